@@ -1,0 +1,63 @@
+//! `ctrvs render --out DIR --n N --seed S`: synthetic endoscope frames as PNG
+//! files plus `labels.csv` (`file,u,v`; empty u and v = no marker in view).
+
+use std::io::Write;
+use std::path::Path;
+use std::process::ExitCode;
+
+use anyhow::{Context, Result};
+use opencv::core::Vector;
+use opencv::imgcodecs;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+use crate::config::Config;
+use crate::sim::scenes::random_view;
+use crate::sim::{RenderStyle, Renderer};
+
+pub fn run(config: &Config, out: &Path, n: u64, seed: u64) -> ExitCode {
+    match write_frames(config, out, n, seed) {
+        Ok(()) => {
+            println!("wrote {n} frames and labels.csv to {}", out.display());
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("ctrvs render: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// Renders `n` frames of random views with seed `seed` into `out`.
+pub fn write_frames(config: &Config, out: &Path, n: u64, seed: u64) -> Result<()> {
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    let labels_path = out.join("labels.csv");
+    let mut labels = std::io::BufWriter::new(
+        std::fs::File::create(&labels_path)
+            .with_context(|| format!("cannot create {}", labels_path.display()))?,
+    );
+    writeln!(labels, "file,u,v")?;
+    let mut renderer = Renderer::new(
+        config.camera.width,
+        config.camera.height,
+        seed,
+        RenderStyle::default(),
+    );
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let digits = n.max(1).to_string().len().max(4);
+    for i in 0..n {
+        let view = random_view(config, &mut rng);
+        let (image, truth) = renderer.render(&view, i)?;
+        let name = format!("frame_{i:0digits$}.png");
+        let path = out.join(&name);
+        let written = imgcodecs::imwrite(&path, &image, &Vector::new())?;
+        anyhow::ensure!(written, "OpenCV could not write {}", path.display());
+        if truth.visible {
+            writeln!(labels, "{name},{:.3},{:.3}", truth.u, truth.v)?;
+        } else {
+            writeln!(labels, "{name},,")?;
+        }
+    }
+    labels.flush()?;
+    Ok(())
+}

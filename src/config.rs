@@ -1,0 +1,437 @@
+//! Typed configuration: one struct per TOML section, defaults that equal
+//! `config/default.toml` (mock hardware, the paper's Table 2), and validation.
+//!
+//! Every struct rejects unknown keys (`deny_unknown_fields`) so that a typo in
+//! a bench config fails loudly instead of silently running on a default.
+//! Loading and error formatting (`PATH:LINE: key: reason`) live in
+//! [`load`]; semantic checks (ranges, consistency) live in [`validate`].
+
+pub mod load;
+pub mod validate;
+
+use std::path::PathBuf;
+
+use serde::{Deserialize, Serialize};
+
+pub use load::{ConfigError, load_config, parse_config};
+
+use crate::units::{JointMap, JointVector};
+
+/// The documented default config file, as printed by `--print-config-template`.
+pub const TEMPLATE: &str = include_str!("../config/default.toml");
+
+/// The whole configuration file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct Config {
+    pub camera: CameraConfig,
+    pub plant: PlantConfig,
+    pub motors: MotorsConfig,
+    pub detector: DetectorConfig,
+    pub servo: ServoConfig,
+    pub safety: SafetyConfig,
+    pub record: RecordConfig,
+}
+
+impl Config {
+    /// Motor-radian <-> joint-unit conversion described by `[motors]`.
+    pub fn joint_map(&self) -> JointMap {
+        self.motors.joint_map()
+    }
+}
+
+/// Where frames come from.
+#[derive(Debug, Clone, PartialEq)]
+pub enum CameraSource {
+    /// The synthetic endoscope over the simulated plant.
+    Sim,
+    /// An OpenCV capture device index (`/dev/videoN`).
+    Device(i32),
+    /// A video file, played back frame by frame.
+    File(PathBuf),
+}
+
+impl Serialize for CameraSource {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match self {
+            CameraSource::Sim => s.serialize_str("sim"),
+            CameraSource::Device(i) => s.serialize_i64(i64::from(*i)),
+            CameraSource::File(p) => s.serialize_str(&p.to_string_lossy()),
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for CameraSource {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        #[derive(Deserialize)]
+        #[serde(untagged)]
+        enum Raw {
+            Index(i64),
+            Text(String),
+        }
+        match Raw::deserialize(d).map_err(|_| {
+            serde::de::Error::custom(
+                "expected \"sim\", a device index such as 0, or a video file path",
+            )
+        })? {
+            Raw::Index(i) => i32::try_from(i)
+                .ok()
+                .filter(|i| *i >= 0)
+                .map(CameraSource::Device)
+                .ok_or_else(|| {
+                    serde::de::Error::custom("device index must be between 0 and 2147483647")
+                }),
+            Raw::Text(t) if t == "sim" => Ok(CameraSource::Sim),
+            Raw::Text(t) if t.is_empty() => Err(serde::de::Error::custom("empty camera source")),
+            Raw::Text(t) => Ok(CameraSource::File(PathBuf::from(t))),
+        }
+    }
+}
+
+/// `[camera]`: source, resolution and pinhole intrinsics (Table 2 defaults).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CameraConfig {
+    pub source: CameraSource,
+    pub width: u32,
+    pub height: u32,
+    pub fx: f64,
+    pub fy: f64,
+    pub cx: f64,
+    pub cy: f64,
+    pub fps: f64,
+}
+
+impl Default for CameraConfig {
+    fn default() -> Self {
+        Self {
+            source: CameraSource::Sim,
+            width: 720,
+            height: 576,
+            fx: 682.7,
+            fy: 682.7,
+            cx: 320.0,
+            cy: 240.0,
+            fps: 30.0,
+        }
+    }
+}
+
+/// One obstacle in the simulated environment.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, tag = "kind", rename_all = "snake_case")]
+pub enum ObstacleConfig {
+    /// A rectangular channel (Fig. 11): free space inside, walls around it.
+    /// Along the insertion axis z the channel spans `entry_z_mm ..
+    /// entry_z_mm + length_mm`; inside that span every point of the tube
+    /// must stay within `width_mm` (x) by `height_mm` (y) around `center_xy_mm`.
+    Channel {
+        center_xy_mm: [f64; 2],
+        entry_z_mm: f64,
+        length_mm: f64,
+        width_mm: f64,
+        height_mm: f64,
+    },
+    /// A solid axis-aligned block the tube cannot enter.
+    Block { min_mm: [f64; 3], max_mm: [f64; 3] },
+}
+
+/// `[plant.target_motion]`: a respiration-like sinusoidal motion of the marker.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TargetMotionConfig {
+    pub amplitude_mm: [f64; 3],
+    pub frequency_hz: f64,
+}
+
+impl Default for TargetMotionConfig {
+    fn default() -> Self {
+        Self {
+            amplitude_mm: [0.0; 3],
+            frequency_hz: 0.25,
+        }
+    }
+}
+
+/// `[plant]`: the simulated CTR (Section II, Table 2) and its world.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PlantConfig {
+    pub outer_curvature_per_mm: f64,
+    pub inner_curvature_per_mm: f64,
+    pub start_s1_mm: f64,
+    pub start_s2_mm: f64,
+    pub start_theta2_rad: f64,
+    pub marker_mm: [f64; 3],
+    pub spot_diameter_mm: f64,
+    pub noise_px: f64,
+    pub backlash_rad: [f64; 3],
+    pub deadband_rad: [f64; 3],
+    pub seed: u64,
+    pub target_motion: TargetMotionConfig,
+    pub obstacles: Vec<ObstacleConfig>,
+}
+
+impl Default for PlantConfig {
+    fn default() -> Self {
+        Self {
+            outer_curvature_per_mm: 0.0,
+            inner_curvature_per_mm: 0.0125,
+            start_s1_mm: 50.0,
+            start_s2_mm: 50.0,
+            start_theta2_rad: 0.0,
+            marker_mm: [80.0, 20.0, 150.0],
+            spot_diameter_mm: 2.0,
+            noise_px: 0.0,
+            backlash_rad: [0.0; 3],
+            deadband_rad: [0.0; 3],
+            seed: 1,
+            target_motion: TargetMotionConfig::default(),
+            obstacles: Vec::new(),
+        }
+    }
+}
+
+impl PlantConfig {
+    /// The joint values (mm, mm, rad) the plant starts at.
+    pub fn start_joint(&self) -> JointVector {
+        JointVector::new(self.start_s1_mm, self.start_s2_mm, self.start_theta2_rad)
+    }
+}
+
+/// Which motor driver runs the joints.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum MotorDriver {
+    Mock,
+    Grbl,
+}
+
+/// `[motors]`: driver, link and the mechanics between motor and joint.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MotorsConfig {
+    pub driver: MotorDriver,
+    pub port: String,
+    pub baud: u32,
+    /// Lead of the q1 and q2 translation stages, mm per motor revolution.
+    pub lead_mm_per_rev: [f64; 2],
+    /// Motor radians per radian of inner-tube rotation (q3).
+    pub rotation_gear_ratio: f64,
+    /// Joint values (mm, mm, deg) when every motor reads zero.
+    pub joint_at_zero: [f64; 3],
+    /// Lower joint limits (mm, mm, deg).
+    pub q_min: [f64; 3],
+    /// Upper joint limits (mm, mm, deg).
+    pub q_max: [f64; 3],
+    /// Largest increment one step may command, per motor, in motor radians.
+    pub max_step_rad: [f64; 3],
+    /// Time one commanded step is expected to take, seconds.
+    pub step_duration_s: f64,
+}
+
+impl Default for MotorsConfig {
+    fn default() -> Self {
+        Self {
+            driver: MotorDriver::Mock,
+            port: String::new(),
+            baud: 115_200,
+            lead_mm_per_rev: [8.0, 8.0],
+            rotation_gear_ratio: 1.0,
+            joint_at_zero: [50.0, 50.0, 0.0],
+            q_min: [20.0, 0.0, -180.0],
+            q_max: [120.0, 100.0, 180.0],
+            max_step_rad: [2.0, 2.0, 0.2],
+            step_duration_s: 0.1,
+        }
+    }
+}
+
+impl MotorsConfig {
+    /// Motor-radian <-> joint-unit conversion.
+    pub fn joint_map(&self) -> JointMap {
+        JointMap::new(
+            self.lead_mm_per_rev,
+            self.rotation_gear_ratio,
+            degrees_to_internal(self.joint_at_zero),
+        )
+    }
+
+    /// Lower joint limits in internal units (mm, mm, rad).
+    pub fn q_min_internal(&self) -> JointVector {
+        degrees_to_internal(self.q_min)
+    }
+
+    /// Upper joint limits in internal units (mm, mm, rad).
+    pub fn q_max_internal(&self) -> JointVector {
+        degrees_to_internal(self.q_max)
+    }
+}
+
+/// Converts a (mm, mm, deg) triple from the config into (mm, mm, rad).
+fn degrees_to_internal(q: [f64; 3]) -> JointVector {
+    JointVector::new(q[0], q[1], q[2].to_radians())
+}
+
+/// The marker detection methods of Table 1.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum DetectorMethod {
+    IntensityGradient,
+    Intensity,
+    Mr,
+    Bd,
+}
+
+/// `[detector]`: constants of the marker detectors (Section III).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DetectorConfig {
+    pub method: DetectorMethod,
+    /// Weight of the grey image in P = lambda*I + mu*R.
+    pub lambda: f64,
+    /// Weight of the red channel in P = lambda*I + mu*R.
+    pub mu: f64,
+    /// Threshold on the gradient image G (Eq. 3), 0..255.
+    pub gradient_threshold: f64,
+    /// Threshold on P, 0..255.
+    pub intensity_threshold: f64,
+    /// Side of the square morphological kernel, pixels (odd).
+    pub morph_kernel_px: u32,
+    /// Contours smaller than this are ignored, pixels.
+    pub min_area_px: f64,
+    /// Half-size of the first tracking window, pixels.
+    pub track_window_px: u32,
+}
+
+impl Default for DetectorConfig {
+    fn default() -> Self {
+        Self {
+            method: DetectorMethod::IntensityGradient,
+            lambda: 0.6,
+            mu: 0.4,
+            gradient_threshold: 40.0,
+            intensity_threshold: 220.0,
+            morph_kernel_px: 3,
+            min_area_px: 4.0,
+            track_window_px: 48,
+        }
+    }
+}
+
+/// The four servo laws.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LawName {
+    Mfvs,
+    Gp,
+    JoCn,
+    JoCnd,
+}
+
+/// `[servo]`: the control loop (Sections IV and V).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ServoConfig {
+    pub law: LawName,
+    /// Reference step on the image plane, pixels (Eq. 5).
+    pub eta_px: f64,
+    /// Constant Broyden update rate (Eq. 18).
+    pub kappa: f64,
+    pub kappa_min: f64,
+    pub kappa_max: f64,
+    /// Null-space gain of SRVS-GP (Eq. 19).
+    pub gamma: f64,
+    /// Relative rise of cond over cond(J_k) that triggers the PSO.
+    pub cond_rise_threshold: f64,
+    pub pso_particles: usize,
+    pub pso_max_iterations: usize,
+    pub pso_inertia: f64,
+    pub pso_c1: f64,
+    pub pso_c2: f64,
+    /// The PSO stops when the global best changes less than this ...
+    pub pso_tolerance: f64,
+    /// ... over this many consecutive iterations.
+    pub pso_stall_iterations: usize,
+    /// Target position on the image, pixels.
+    pub target_px: [f64; 2],
+    /// The task is done when the marker is within this radius of the target.
+    pub target_radius_px: f64,
+    /// Jacobian initialisation increment per motor, motor radians (Eq. 7).
+    pub init_step_rad: [f64; 3],
+    /// Skip the Broyden update when |dq| is below this, motor radians.
+    pub min_dq_rad: f64,
+    /// Skip the Broyden update when the marker moved less than this, pixels.
+    pub noise_floor_px: f64,
+    /// Give up after this many steps.
+    pub max_steps: usize,
+}
+
+impl Default for ServoConfig {
+    fn default() -> Self {
+        Self {
+            law: LawName::JoCn,
+            eta_px: 10.0,
+            kappa: 0.5,
+            kappa_min: 0.0,
+            kappa_max: 1.0,
+            gamma: 0.05,
+            cond_rise_threshold: 0.05,
+            pso_particles: 50,
+            pso_max_iterations: 50,
+            pso_inertia: 0.8,
+            pso_c1: 2.0,
+            pso_c2: 2.0,
+            pso_tolerance: 1e-6,
+            pso_stall_iterations: 5,
+            target_px: [320.0, 240.0],
+            target_radius_px: 5.0,
+            init_step_rad: [1.0, 1.0, 0.05],
+            min_dq_rad: 1e-4,
+            noise_floor_px: 0.5,
+            max_steps: 300,
+        }
+    }
+}
+
+/// `[safety]`: watchdogs that latch the STOP.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SafetyConfig {
+    /// Consecutive frames without a marker before STOP while servoing.
+    pub marker_lost_frames: u32,
+    /// UI heartbeat timeout, milliseconds.
+    pub heartbeat_timeout_ms: u64,
+    /// Motor link silence before STOP, milliseconds.
+    pub link_timeout_ms: u64,
+    /// Condition number above which servoing stops.
+    pub cond_hard_limit: f64,
+}
+
+impl Default for SafetyConfig {
+    fn default() -> Self {
+        Self {
+            marker_lost_frames: 10,
+            heartbeat_timeout_ms: 1000,
+            link_timeout_ms: 500,
+            cond_hard_limit: 1.0e4,
+        }
+    }
+}
+
+/// `[record]`: where run logs go.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RecordConfig {
+    pub enabled: bool,
+    pub dir: PathBuf,
+}
+
+impl Default for RecordConfig {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            dir: PathBuf::from("runs"),
+        }
+    }
+}

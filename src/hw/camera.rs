@@ -1,0 +1,105 @@
+//! The camera interface, and the OpenCV capture behind it (device index or
+//! video file).
+
+use opencv::core::Mat;
+use opencv::prelude::*;
+use opencv::videoio::{self, VideoCapture};
+
+use crate::sim::GroundTruth;
+
+/// One captured frame.
+#[derive(Debug, Clone)]
+pub struct Frame {
+    /// BGR 8-bit image; empty in geometry-only simulation.
+    pub image: Mat,
+    /// Frame counter from the source, starting at 0.
+    pub index: u64,
+    /// Simulation only: where the marker really is.
+    pub truth: Option<GroundTruth>,
+    /// Simulation only: the projected marker plus configured detection noise,
+    /// `None` when out of view. The geometry-only detector reports this.
+    pub sim_marker: Option<(f64, f64)>,
+}
+
+/// Why a capture failed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum CameraError {
+    #[error("camera: {0}")]
+    Device(String),
+    #[error("camera: end of video")]
+    EndOfStream,
+}
+
+/// A source of frames. `Ok(None)` is a dropped frame (try again).
+pub trait Camera: Send {
+    fn grab(&mut self) -> Result<Option<Frame>, CameraError>;
+    fn describe(&self) -> String;
+}
+
+/// OpenCV `VideoCapture` over a device index or a video file.
+pub struct OpenCvCamera {
+    capture: VideoCapture,
+    name: String,
+    index: u64,
+}
+
+impl OpenCvCamera {
+    pub fn open_device(index: i32, width: u32, height: u32) -> Result<Self, CameraError> {
+        let err = |e: opencv::Error| CameraError::Device(format!("device {index}: {}", e.message));
+        let mut capture = VideoCapture::new(index, videoio::CAP_ANY).map_err(err)?;
+        if !capture.is_opened().map_err(err)? {
+            return Err(CameraError::Device(format!(
+                "device {index} could not be opened"
+            )));
+        }
+        // Best effort: a device that cannot do this resolution keeps its own.
+        let _ = capture.set(videoio::CAP_PROP_FRAME_WIDTH, f64::from(width));
+        let _ = capture.set(videoio::CAP_PROP_FRAME_HEIGHT, f64::from(height));
+        Ok(Self {
+            capture,
+            name: format!("device {index}"),
+            index: 0,
+        })
+    }
+
+    pub fn open_file(path: &std::path::Path) -> Result<Self, CameraError> {
+        let shown = path.display().to_string();
+        let err = |e: opencv::Error| CameraError::Device(format!("{shown}: {}", e.message));
+        let capture = VideoCapture::from_file(path, videoio::CAP_ANY).map_err(err)?;
+        if !capture.is_opened().map_err(err)? {
+            return Err(CameraError::Device(format!(
+                "{shown}: not a readable video"
+            )));
+        }
+        Ok(Self {
+            capture,
+            name: shown,
+            index: 0,
+        })
+    }
+}
+
+impl Camera for OpenCvCamera {
+    fn grab(&mut self) -> Result<Option<Frame>, CameraError> {
+        let mut image = Mat::default();
+        let ok = self
+            .capture
+            .read(&mut image)
+            .map_err(|e| CameraError::Device(format!("{}: {}", self.name, e.message)))?;
+        if !ok || image.empty() {
+            return Err(CameraError::EndOfStream);
+        }
+        let frame = Frame {
+            image,
+            index: self.index,
+            truth: None,
+            sim_marker: None,
+        };
+        self.index += 1;
+        Ok(Some(frame))
+    }
+
+    fn describe(&self) -> String {
+        self.name.clone()
+    }
+}

@@ -1,0 +1,13 @@
+//! The edges of the world, each behind a small trait: motors and cameras.
+//! Real drivers and the mock rig implement the same traits, so the runtime,
+//! the studies and the tests run the same code on either.
+
+pub mod camera;
+pub mod mock;
+pub mod motors;
+
+pub use camera::{Camera, CameraError, Frame, OpenCvCamera};
+pub use mock::{FaultPlan, MockCamera, MockMotors, MockRig};
+pub use motors::{
+    LimitedMotors, MotorError, MotorState, MotorStatus, Motors, StepLimits, move_and_wait,
+};

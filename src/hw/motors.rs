@@ -1,0 +1,202 @@
+//! The motor interface every driver implements, and the safety decorator
+//! that clamps every step before it leaves the process (invariant 3).
+
+use std::time::{Duration, Instant};
+
+use crate::config::MotorsConfig;
+use crate::units::{JointMap, JointVector};
+
+/// What a motor controller is doing.
+#[derive(Debug, Clone, PartialEq)]
+pub enum MotorState {
+    Idle,
+    Moving,
+    /// Feed hold: stopped, motion may resume.
+    Hold,
+    /// The controller refuses motion until unlocked or reset.
+    Alarm(String),
+}
+
+/// A snapshot from [`Motors::poll`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct MotorStatus {
+    pub state: MotorState,
+    /// Motor radians from zero; `None` when the position is unknown (e.g.
+    /// after a reset in motion, until the operator re-zeros).
+    pub position_rad: Option<JointVector>,
+}
+
+/// Why a motor call failed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum MotorError {
+    #[error("motor link: {0}")]
+    Link(String),
+    #[error("motor controller alarm: {0}")]
+    Alarm(String),
+    #[error("motor command refused: {0}")]
+    Refused(String),
+    #[error("motor position unknown: {0}")]
+    PositionUnknown(String),
+}
+
+/// A motor controller for the three joints, in motor radians.
+///
+/// `start_move` returns at once; `poll` reports progress; `stop` must work
+/// at any time, including while a move is in progress.
+pub trait Motors: Send {
+    /// Starts a relative move; returns the increment actually commanded.
+    fn start_move(&mut self, dq_rad: &JointVector) -> Result<JointVector, MotorError>;
+    /// Current state and position.
+    fn poll(&mut self) -> Result<MotorStatus, MotorError>;
+    /// Ends any motion as fast as the hardware allows.
+    fn stop(&mut self) -> Result<(), MotorError>;
+    /// A short human name ("mock", "grbl /dev/ttyUSB0").
+    fn describe(&self) -> String;
+}
+
+impl<M: Motors + ?Sized> Motors for Box<M> {
+    fn start_move(&mut self, dq_rad: &JointVector) -> Result<JointVector, MotorError> {
+        (**self).start_move(dq_rad)
+    }
+    fn poll(&mut self) -> Result<MotorStatus, MotorError> {
+        (**self).poll()
+    }
+    fn stop(&mut self) -> Result<(), MotorError> {
+        (**self).stop()
+    }
+    fn describe(&self) -> String {
+        (**self).describe()
+    }
+}
+
+/// Starts a move and polls until the controller is idle again.
+pub fn move_and_wait(
+    motors: &mut dyn Motors,
+    dq_rad: &JointVector,
+    poll_every: Duration,
+    timeout: Duration,
+) -> Result<(JointVector, MotorStatus), MotorError> {
+    let commanded = motors.start_move(dq_rad)?;
+    let deadline = Instant::now() + timeout;
+    loop {
+        let status = motors.poll()?;
+        match &status.state {
+            MotorState::Idle => return Ok((commanded, status)),
+            MotorState::Alarm(a) => return Err(MotorError::Alarm(a.clone())),
+            MotorState::Moving | MotorState::Hold => {}
+        }
+        if Instant::now() >= deadline {
+            return Err(MotorError::Link(format!(
+                "move did not finish within {} ms",
+                timeout.as_millis()
+            )));
+        }
+        std::thread::sleep(poll_every);
+    }
+}
+
+/// Limits that every commanded step must respect.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StepLimits {
+    pub map: JointMap,
+    /// Joint limits, internal units (mm, mm, rad).
+    pub q_min: JointVector,
+    pub q_max: JointVector,
+    /// Largest increment per motor per step, motor radians.
+    pub max_step_rad: JointVector,
+}
+
+impl StepLimits {
+    pub fn from_config(m: &MotorsConfig) -> Self {
+        Self {
+            map: m.joint_map(),
+            q_min: m.q_min_internal(),
+            q_max: m.q_max_internal(),
+            max_step_rad: JointVector::from(m.max_step_rad),
+        }
+    }
+
+    /// Clamps `dq` (motor radians) from motor position `at`: first scaled as
+    /// a whole so that no motor exceeds its maximum step (the direction of
+    /// the step is kept), then cut per joint so the target stays within the
+    /// joint limits.
+    pub fn clamp(&self, at: &JointVector, dq: &JointVector) -> JointVector {
+        if dq.iter().any(|v| !v.is_finite()) {
+            return JointVector::zeros();
+        }
+        let scale = (0..3)
+            .map(|i| dq[i].abs() / self.max_step_rad[i])
+            .fold(1.0_f64, f64::max);
+        let scaled = dq / scale;
+        let lo = self.map.motor_from_joint(&self.q_min);
+        let hi = self.map.motor_from_joint(&self.q_max);
+        JointVector::from_fn(|i, _| {
+            // Widening the interval to include the current position lets a
+            // joint that is already outside its limits move back, never further.
+            let lower = lo[i].min(hi[i]).min(at[i]);
+            let upper = lo[i].max(hi[i]).max(at[i]);
+            (at[i] + scaled[i]).clamp(lower, upper) - at[i]
+        })
+    }
+
+    /// Whether motor position `at` is within the joint limits.
+    pub fn within(&self, at: &JointVector) -> bool {
+        let q = self.map.joint_from_motor(at);
+        (0..3).all(|i| q[i] >= self.q_min[i] - 1e-9 && q[i] <= self.q_max[i] + 1e-9)
+    }
+}
+
+/// Wraps any driver so that every step is clamped by [`StepLimits`] before
+/// the driver sees it. A move is refused while the position is unknown.
+pub struct LimitedMotors<M: Motors> {
+    inner: M,
+    limits: StepLimits,
+    last_position: Option<JointVector>,
+}
+
+impl<M: Motors> LimitedMotors<M> {
+    pub fn new(inner: M, limits: StepLimits) -> Self {
+        Self {
+            inner,
+            limits,
+            last_position: Some(JointVector::zeros()),
+        }
+    }
+
+    pub fn limits(&self) -> &StepLimits {
+        &self.limits
+    }
+
+    pub fn inner_mut(&mut self) -> &mut M {
+        &mut self.inner
+    }
+}
+
+impl<M: Motors> Motors for LimitedMotors<M> {
+    fn start_move(&mut self, dq_rad: &JointVector) -> Result<JointVector, MotorError> {
+        let status = self.inner.poll()?;
+        self.last_position = status.position_rad;
+        let at = self
+            .last_position
+            .ok_or_else(|| MotorError::PositionUnknown("re-zero or home before moving".into()))?;
+        let clamped = self.limits.clamp(&at, dq_rad);
+        if clamped.iter().all(|v| *v == 0.0) {
+            return Ok(clamped);
+        }
+        self.inner.start_move(&clamped)
+    }
+
+    fn poll(&mut self) -> Result<MotorStatus, MotorError> {
+        let status = self.inner.poll()?;
+        self.last_position = status.position_rad;
+        Ok(status)
+    }
+
+    fn stop(&mut self) -> Result<(), MotorError> {
+        self.inner.stop()
+    }
+
+    fn describe(&self) -> String {
+        self.inner.describe()
+    }
+}

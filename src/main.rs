@@ -1,0 +1,27 @@
+use std::process::ExitCode;
+
+use clap::Parser;
+
+use ctrvs::cli::{Cli, Command};
+use ctrvs::commands::{self, check_config, config_or_exit};
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    if cli.print_config_template {
+        print!("{}", ctrvs::config::TEMPLATE);
+        return ExitCode::SUCCESS;
+    }
+    match cli.command {
+        Some(Command::CheckConfig { path }) => check_config::run(&path),
+        Some(Command::Render { out, n, seed }) => match config_or_exit(cli.config.as_deref()) {
+            Ok(config) => commands::render::run(&config, &out, n, seed),
+            Err(code) => code,
+        },
+        None => {
+            println!(
+                "ctrvs: the operator console is not built yet; see `ctrvs --help` for what runs today."
+            );
+            ExitCode::SUCCESS
+        }
+    }
+}

@@ -1,0 +1,142 @@
+//! Forward kinematics of the two-tube CTR under the dominating-stiffness model
+//! (Section II): inside the stiff outer tube the inner tube takes the outer
+//! tube's shape; the part of the inner tube extended beyond the outer tube
+//! relaxes to its own pre-curvature.
+//!
+//! Base frame: z is the insertion axis, the outer tube leaves the actuation
+//! unit at the origin. The tube bends in the local x-z plane; rotating the
+//! inner tube by theta2 turns its bending plane (and the endoscope at its tip)
+//! about the local z axis.
+
+use nalgebra::{Matrix3, Rotation3, Vector3};
+
+use crate::units::JointVector;
+
+/// Position and orientation of the tip. The columns of `rotation` are the
+/// camera axes in the base frame: x right, y down, z = optical axis = tip
+/// tangent.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Pose {
+    pub position: Vector3<f64>,
+    pub rotation: Matrix3<f64>,
+}
+
+impl Pose {
+    fn identity() -> Self {
+        Self {
+            position: Vector3::zeros(),
+            rotation: Matrix3::identity(),
+        }
+    }
+
+    /// Expresses a base-frame point in this frame.
+    pub fn to_local(&self, world: &Vector3<f64>) -> Vector3<f64> {
+        self.rotation.transpose() * (world - self.position)
+    }
+
+    fn compose(&self, local: &Pose) -> Pose {
+        Pose {
+            position: self.position + self.rotation * local.position,
+            rotation: self.rotation * local.rotation,
+        }
+    }
+}
+
+/// Constant-curvature arc of length `s` bending towards local +x.
+fn arc(curvature: f64, s: f64) -> Pose {
+    let angle = curvature * s;
+    if curvature.abs() < 1e-12 {
+        return Pose {
+            position: Vector3::new(0.0, 0.0, s),
+            rotation: Matrix3::identity(),
+        };
+    }
+    Pose {
+        position: Vector3::new(
+            (1.0 - angle.cos()) / curvature,
+            0.0,
+            angle.sin() / curvature,
+        ),
+        rotation: *Rotation3::from_axis_angle(&Vector3::y_axis(), angle).matrix(),
+    }
+}
+
+fn roll(theta: f64) -> Pose {
+    Pose {
+        position: Vector3::zeros(),
+        rotation: *Rotation3::from_axis_angle(&Vector3::z_axis(), theta).matrix(),
+    }
+}
+
+/// The two tubes' pre-curvatures, 1/mm.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CtrKinematics {
+    pub outer_curvature: f64,
+    pub inner_curvature: f64,
+}
+
+impl CtrKinematics {
+    /// Tip pose for joints q = (s1 mm, s2 mm, theta2 rad): s1 is the length of
+    /// the outer tube beyond the base, s2 the inner tube's extension beyond
+    /// the outer tube (negative values are treated as 0: it cannot retract
+    /// past the outer tip), theta2 the inner tube's rotation.
+    pub fn tip_pose(&self, q: &JointVector) -> Pose {
+        let outer_end = arc(self.outer_curvature, q[0].max(0.0));
+        outer_end
+            .compose(&roll(q[2]))
+            .compose(&arc(self.inner_curvature, q[1].max(0.0)))
+    }
+
+    /// Points along the backbone, base to tip, at most `spacing_mm` apart;
+    /// the tip is always the last point. Used for contact checks.
+    pub fn backbone(&self, q: &JointVector, spacing_mm: f64) -> Vec<Vector3<f64>> {
+        let s1 = q[0].max(0.0);
+        let s2 = q[1].max(0.0);
+        let n1 = (s1 / spacing_mm).ceil().max(1.0) as usize;
+        let n2 = (s2 / spacing_mm).ceil().max(1.0) as usize;
+        let mut points = Vec::with_capacity(n1 + n2 + 1);
+        let base = Pose::identity();
+        for i in 1..=n1 {
+            points.push(
+                base.compose(&arc(self.outer_curvature, s1 * i as f64 / n1 as f64))
+                    .position,
+            );
+        }
+        let outer_end = arc(self.outer_curvature, s1).compose(&roll(q[2]));
+        for i in 1..=n2 {
+            points.push(
+                outer_end
+                    .compose(&arc(self.inner_curvature, s2 * i as f64 / n2 as f64))
+                    .position,
+            );
+        }
+        points
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn straight_tubes_translate_along_z() {
+        let k = CtrKinematics {
+            outer_curvature: 0.0,
+            inner_curvature: 0.0,
+        };
+        let p = k.tip_pose(&JointVector::new(30.0, 20.0, 1.0));
+        assert!((p.position - Vector3::new(0.0, 0.0, 50.0)).norm() < 1e-12);
+        assert!((p.rotation.column(2) - Vector3::z()).norm() < 1e-12);
+    }
+
+    #[test]
+    fn backbone_ends_at_tip() {
+        let k = CtrKinematics {
+            outer_curvature: 0.0,
+            inner_curvature: 0.0125,
+        };
+        let q = JointVector::new(50.0, 50.0, 0.3);
+        let pts = k.backbone(&q, 2.0);
+        assert!((pts.last().copied().unwrap_or_default() - k.tip_pose(&q).position).norm() < 1e-9);
+    }
+}

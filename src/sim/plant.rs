@@ -1,0 +1,244 @@
+//! The simulated bench: a CTR driven by motors (with optional backlash and
+//! deadband), a laser marker on tissue (optionally moving), obstacles, and the
+//! endoscope's view of the marker.
+//!
+//! Controllers never touch this type: they reach it only through the
+//! `Motors` and `Camera` traits of `hw::mock`.
+
+use nalgebra::Vector3;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use super::camera::Pinhole;
+use super::ctr::{CtrKinematics, Pose};
+use super::obstacles::{Obstacle, collides};
+use crate::config::Config;
+use crate::units::{JointMap, JointVector};
+
+/// Backbone sampling for contact checks, mm.
+const BACKBONE_SPACING_MM: f64 = 1.0;
+/// Largest joint sub-step while moving: mm for q1/q2, rad for q3.
+const SUBSTEP: [f64; 3] = [0.1, 0.1, 0.002];
+
+/// What the endoscope sees of the marker at this instant (noise-free).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MarkerView {
+    /// Projected centre, pixels; `None` when the marker is behind the camera.
+    pub pixel: Option<(f64, f64)>,
+    /// Depth along the optical axis, mm.
+    pub depth_mm: f64,
+    /// Apparent radius of the laser spot, pixels.
+    pub radius_px: f64,
+    /// Centre inside the image and in front of the camera.
+    pub visible: bool,
+}
+
+/// The simulated CTR bench.
+#[derive(Debug, Clone)]
+pub struct Plant {
+    kinematics: CtrKinematics,
+    obstacles: Vec<Obstacle>,
+    pinhole: Pinhole,
+    joint_map: JointMap,
+    marker_mm: Vector3<f64>,
+    motion_amplitude_mm: Vector3<f64>,
+    motion_frequency_hz: f64,
+    spot_radius_mm: f64,
+    noise_px: f64,
+    backlash_rad: JointVector,
+    deadband_rad: JointVector,
+    /// Where the motors are, motor radians from zero.
+    motor_rad: JointVector,
+    /// Motor position after the backlash in the transmission, motor radians.
+    transmitted_rad: JointVector,
+    /// The physical configuration (mm, mm, rad); differs from the motors'
+    /// idea of it once the tube has been stopped by a wall.
+    q: JointVector,
+    time_s: f64,
+    rng: ChaCha8Rng,
+}
+
+impl Plant {
+    /// A plant at the configured start, motors at zero.
+    pub fn new(config: &Config) -> Self {
+        let p = &config.plant;
+        let start = p.start_joint();
+        Self {
+            kinematics: CtrKinematics {
+                outer_curvature: p.outer_curvature_per_mm,
+                inner_curvature: p.inner_curvature_per_mm,
+            },
+            obstacles: p.obstacles.iter().map(Obstacle::from_config).collect(),
+            pinhole: Pinhole::from_config(&config.camera),
+            joint_map: JointMap::new(
+                config.motors.lead_mm_per_rev,
+                config.motors.rotation_gear_ratio,
+                start,
+            ),
+            marker_mm: Vector3::from(p.marker_mm),
+            motion_amplitude_mm: Vector3::from(p.target_motion.amplitude_mm),
+            motion_frequency_hz: p.target_motion.frequency_hz,
+            spot_radius_mm: p.spot_diameter_mm / 2.0,
+            noise_px: p.noise_px,
+            backlash_rad: Vector3::from(p.backlash_rad),
+            deadband_rad: Vector3::from(p.deadband_rad),
+            motor_rad: JointVector::zeros(),
+            transmitted_rad: JointVector::zeros(),
+            q: start,
+            time_s: 0.0,
+            rng: ChaCha8Rng::seed_from_u64(p.seed),
+        }
+    }
+
+    /// Turns the motors by `dq` motor radians and lets the tube follow as far
+    /// as backlash and obstacles allow.
+    pub fn actuate(&mut self, dq: &JointVector) {
+        let mut commanded = *dq;
+        for i in 0..3 {
+            if commanded[i].abs() < self.deadband_rad[i] {
+                commanded[i] = 0.0;
+            }
+        }
+        self.motor_rad += commanded;
+        let before = self.transmitted_rad;
+        for i in 0..3 {
+            let half = self.backlash_rad[i] / 2.0;
+            let gap = self.motor_rad[i] - self.transmitted_rad[i];
+            if gap > half {
+                self.transmitted_rad[i] = self.motor_rad[i] - half;
+            } else if gap < -half {
+                self.transmitted_rad[i] = self.motor_rad[i] + half;
+            }
+        }
+        let joint_delta = self.joint_map.joint_delta(&(self.transmitted_rad - before));
+        self.move_joints(&joint_delta);
+    }
+
+    /// Moves the physical configuration in small sub-steps; a sub-step that
+    /// would push the backbone into an obstacle keeps only the joint
+    /// components that stay free (the tube slides along the wall), and the
+    /// blocked part of the motion is lost, as when a real tube is stopped.
+    fn move_joints(&mut self, delta: &JointVector) {
+        let n = (0..3)
+            .map(|i| (delta[i].abs() / SUBSTEP[i]).ceil())
+            .fold(1.0_f64, f64::max)
+            .min(10_000.0) as usize;
+        let sub = delta / n as f64;
+        for _ in 0..n {
+            let candidate = self.physical_limits(self.q + sub);
+            if self.is_free(&candidate) {
+                self.q = candidate;
+                continue;
+            }
+            for i in 0..3 {
+                let mut partial = self.q;
+                partial[i] += sub[i];
+                let partial = self.physical_limits(partial);
+                if self.is_free(&partial) {
+                    self.q = partial;
+                }
+            }
+        }
+    }
+
+    /// The inner tube cannot retract behind the outer tube's tip, and the
+    /// outer tube cannot retract into the base.
+    fn physical_limits(&self, mut q: JointVector) -> JointVector {
+        q[0] = q[0].max(0.0);
+        q[1] = q[1].max(0.0);
+        q
+    }
+
+    fn is_free(&self, q: &JointVector) -> bool {
+        self.obstacles.is_empty()
+            || !collides(
+                &self.obstacles,
+                &self.kinematics.backbone(q, BACKBONE_SPACING_MM),
+            )
+    }
+
+    /// Motor positions, radians from zero (what encoders would report).
+    pub fn motor_position(&self) -> JointVector {
+        self.motor_rad
+    }
+
+    /// The physical joint configuration (mm, mm, rad).
+    pub fn joints(&self) -> JointVector {
+        self.q
+    }
+
+    /// The tip (camera) pose.
+    pub fn tip_pose(&self) -> Pose {
+        self.kinematics.tip_pose(&self.q)
+    }
+
+    /// The kinematics, for tests and studies that need closed-form checks.
+    pub fn kinematics(&self) -> CtrKinematics {
+        self.kinematics
+    }
+
+    /// The endoscope model.
+    pub fn pinhole(&self) -> Pinhole {
+        self.pinhole
+    }
+
+    /// Simulated time, seconds.
+    pub fn time_s(&self) -> f64 {
+        self.time_s
+    }
+
+    /// Advances simulated time (the moving target follows it).
+    pub fn advance_time(&mut self, dt_s: f64) {
+        self.time_s += dt_s;
+    }
+
+    /// The marker's position in the base frame now.
+    pub fn marker_world(&self) -> Vector3<f64> {
+        let phase = std::f64::consts::TAU * self.motion_frequency_hz * self.time_s;
+        self.marker_mm + self.motion_amplitude_mm * phase.sin()
+    }
+
+    /// Moves the marker (a study jitters it between runs).
+    pub fn set_marker(&mut self, marker_mm: Vector3<f64>) {
+        self.marker_mm = marker_mm;
+    }
+
+    /// The noise-free view of the marker.
+    pub fn view(&self) -> MarkerView {
+        self.view_at(&self.q)
+    }
+
+    /// The noise-free view of the marker from configuration `q`.
+    pub fn view_at(&self, q: &JointVector) -> MarkerView {
+        let local = self.kinematics.tip_pose(q).to_local(&self.marker_world());
+        let pixel = self.pinhole.project(&local);
+        let depth_mm = local.z;
+        let radius_px = if depth_mm > 1e-6 {
+            self.pinhole.fx * self.spot_radius_mm / depth_mm
+        } else {
+            0.0
+        };
+        let visible = pixel.is_some_and(|(u, v)| self.pinhole.contains(u, v));
+        MarkerView {
+            pixel,
+            depth_mm,
+            radius_px,
+            visible,
+        }
+    }
+
+    /// The projected marker plus detection noise U(-e, e) px on each axis, or
+    /// `None` when the marker is out of view.
+    pub fn noisy_observation(&mut self) -> Option<(f64, f64)> {
+        let view = self.view();
+        let (u, v) = view.pixel.filter(|_| view.visible)?;
+        if self.noise_px <= 0.0 {
+            return Some((u, v));
+        }
+        let e = self.noise_px;
+        Some((
+            u + self.rng.random_range(-e..=e),
+            v + self.rng.random_range(-e..=e),
+        ))
+    }
+}

@@ -1,0 +1,352 @@
+//! The synthetic endoscope: BGR frames of pinkish tissue with vignetting,
+//! specular highlights, sensor noise and the laser spot.
+//!
+//! Everything expensive (the tissue texture, the vignette gain, the noise
+//! table) is computed once per renderer; a frame is one pass that copies the
+//! wrapped texture under the vignette, adds noise, then paints highlights and
+//! the spot into small windows. The tissue texture is attached to the marker
+//! in the image, so the tissue moves with the spot as the tip moves.
+//! Frames depend only on (seed, frame index, marker view): same seed, same
+//! frames.
+
+use opencv::core::{CV_8UC3, Mat, Scalar};
+use opencv::prelude::*;
+
+use super::plant::MarkerView;
+
+/// Side of the square, seamlessly tiling tissue texture, pixels.
+const TILE: usize = 1024;
+/// Extra noise-table length that lets each frame start at its own offset.
+const NOISE_SLACK: usize = 8192;
+
+/// Ground truth returned with every frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GroundTruth {
+    pub u: f64,
+    pub v: f64,
+    /// The spot's centre is in the image (and in front of the camera).
+    pub visible: bool,
+    /// Drawn spot radius, pixels.
+    pub radius_px: f64,
+}
+
+/// Knobs of the scene; the defaults are a plausible endoscope view and the
+/// detector evaluation turns them up for hard cases.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RenderStyle {
+    /// Number of specular highlights.
+    pub highlights: usize,
+    /// 0 = pink tissue, 1 = strongly red (inflamed) tissue.
+    pub redness: f64,
+    /// Softness of spot and highlight edges (defocus), pixels.
+    pub blur_px: f64,
+    /// Sensor noise standard deviation, grey levels.
+    pub noise_sigma: f64,
+    /// Brightness of the laser spot, 0..1 (1 = saturated core).
+    pub spot_gain: f64,
+}
+
+impl Default for RenderStyle {
+    fn default() -> Self {
+        Self {
+            highlights: 5,
+            redness: 0.0,
+            blur_px: 1.5,
+            noise_sigma: 4.0,
+            spot_gain: 1.0,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Highlight {
+    u: f32,
+    v: f32,
+    radius: f32,
+}
+
+/// Renders frames for one seed and style.
+pub struct Renderer {
+    width: usize,
+    height: usize,
+    style: RenderStyle,
+    seed: u64,
+    tissue: Vec<u8>,
+    vignette: Vec<u16>,
+    noise: Vec<i16>,
+    highlights: Vec<Highlight>,
+    texture_anchor: (f64, f64),
+}
+
+impl Renderer {
+    pub fn new(width: u32, height: u32, seed: u64, style: RenderStyle) -> Self {
+        let (width, height) = (width as usize, height as usize);
+        let mut rng = SplitMix(seed ^ 0x005e_ed0f_e4d0);
+        let tissue = tissue_texture(&mut rng, style.redness);
+        let vignette = vignette_gain(width, height);
+        let noise = (0..width * height * 3 + NOISE_SLACK)
+            .map(|_| {
+                (rng.gaussian() * style.noise_sigma)
+                    .round()
+                    .clamp(-120.0, 120.0) as i16
+            })
+            .collect();
+        let highlights = (0..style.highlights)
+            .map(|_| Highlight {
+                u: (rng.unit() * width as f64) as f32,
+                v: (rng.unit() * height as f64) as f32,
+                radius: (1.5 + rng.unit() * 3.5) as f32,
+            })
+            .collect();
+        Self {
+            width,
+            height,
+            style,
+            seed,
+            tissue,
+            vignette,
+            noise,
+            highlights,
+            texture_anchor: (0.0, 0.0),
+        }
+    }
+
+    /// Renders frame `index` of the given marker view.
+    pub fn render(&mut self, view: &MarkerView, index: u64) -> opencv::Result<(Mat, GroundTruth)> {
+        let mut mat = Mat::new_rows_cols_with_default(
+            self.height as i32,
+            self.width as i32,
+            CV_8UC3,
+            Scalar::all(0.0),
+        )?;
+        let truth = self.render_into(view, index, mat.data_bytes_mut()?);
+        Ok((mat, truth))
+    }
+
+    /// Renders into a BGR buffer of `width * height * 3` bytes.
+    pub fn render_into(&mut self, view: &MarkerView, index: u64, out: &mut [u8]) -> GroundTruth {
+        if let Some((u, v)) = view.pixel {
+            self.texture_anchor = (u, v);
+        }
+        self.paint_tissue(index, out);
+        for h in self.highlights.clone() {
+            self.paint_highlight(out, h);
+        }
+        let radius_px = view.radius_px.clamp(1.0, 80.0);
+        let (u, v) = view.pixel.unwrap_or((f64::NAN, f64::NAN));
+        if view.pixel.is_some() {
+            self.paint_spot(out, u, v, radius_px);
+        }
+        GroundTruth {
+            u,
+            v,
+            visible: view.visible,
+            radius_px,
+        }
+    }
+
+    /// Copies the wrapped texture under the vignette and adds sensor noise.
+    fn paint_tissue(&self, index: u64, out: &mut [u8]) {
+        let (w, h) = (self.width, self.height);
+        let ox = (-self.texture_anchor.0).rem_euclid(TILE as f64) as usize;
+        let oy = (-self.texture_anchor.1).rem_euclid(TILE as f64) as usize;
+        let noise_start = (SplitMix(self.seed ^ index.wrapping_mul(0x9e37_79b9_7f4a_7c15)).next()
+            as usize)
+            % NOISE_SLACK;
+        for y in 0..h {
+            let ty = (y + oy) % TILE;
+            let row_out = &mut out[y * w * 3..(y + 1) * w * 3];
+            let gains = &self.vignette[y * w..(y + 1) * w];
+            let noise = &self.noise[noise_start + y * w * 3..noise_start + (y + 1) * w * 3];
+            let mut x = 0;
+            while x < w {
+                let tx = (x + ox) % TILE;
+                let run = (TILE - tx).min(w - x);
+                let src = &self.tissue[(ty * TILE + tx) * 3..(ty * TILE + tx + run) * 3];
+                let dst = &mut row_out[x * 3..(x + run) * 3];
+                let g = &gains[x..x + run];
+                let n = &noise[x * 3..(x + run) * 3];
+                for (i, px) in dst.chunks_exact_mut(3).enumerate() {
+                    let gain = g[i];
+                    for c in 0..3 {
+                        let value = ((u16::from(src[i * 3 + c]) * gain) >> 8) as i16 + n[i * 3 + c];
+                        px[c] = value.clamp(0, 255) as u8;
+                    }
+                }
+                x += run;
+            }
+        }
+    }
+
+    fn paint_highlight(&self, out: &mut [u8], h: Highlight) {
+        let soft = self.style.blur_px.max(0.5) as f32;
+        self.paint_disc(
+            out,
+            f64::from(h.u),
+            f64::from(h.v),
+            f64::from(h.radius + soft),
+            |d| {
+                let a = smoothstep(h.radius + soft, h.radius - soft, d);
+                (a, [255.0, 255.0, 255.0])
+            },
+        );
+    }
+
+    /// The laser spot: a saturated white core inside a red halo, soft-edged.
+    fn paint_spot(&self, out: &mut [u8], u: f64, v: f64, radius: f64) {
+        let r = radius as f32;
+        let soft = self.style.blur_px.max(0.5) as f32;
+        let gain = self.style.spot_gain.clamp(0.0, 1.0) as f32;
+        self.paint_disc(out, u, v, radius + f64::from(soft), |d| {
+            let a = smoothstep(r + soft, r - soft, d) * gain;
+            let core = smoothstep(0.75 * r, 0.35 * r, d);
+            let bg = 70.0 + 185.0 * core;
+            (a, [bg, bg, 255.0])
+        });
+    }
+
+    /// Alpha-blends `shade(distance) -> (alpha, bgr)` over a disc window.
+    fn paint_disc(
+        &self,
+        out: &mut [u8],
+        u: f64,
+        v: f64,
+        reach: f64,
+        shade: impl Fn(f32) -> (f32, [f32; 3]),
+    ) {
+        if !(u.is_finite() && v.is_finite()) {
+            return;
+        }
+        let x0 = (u - reach).floor().max(0.0) as usize;
+        let y0 = (v - reach).floor().max(0.0) as usize;
+        let x1 = ((u + reach).ceil() as isize).min(self.width as isize - 1);
+        let y1 = ((v + reach).ceil() as isize).min(self.height as isize - 1);
+        if x1 < 0 || y1 < 0 {
+            return;
+        }
+        for y in y0..=y1 as usize {
+            for x in x0..=x1 as usize {
+                let d = ((x as f64 - u).hypot(y as f64 - v)) as f32;
+                let (a, color) = shade(d);
+                if a <= 0.0 {
+                    continue;
+                }
+                let i = (y * self.width + x) * 3;
+                for c in 0..3 {
+                    let old = f32::from(out[i + c]);
+                    out[i + c] = (old + (color[c] - old) * a).round().clamp(0.0, 255.0) as u8;
+                }
+            }
+        }
+    }
+}
+
+/// Hermite step from 0 at `edge0` to 1 at `edge1` (edges may be reversed).
+fn smoothstep(edge0: f32, edge1: f32, x: f32) -> f32 {
+    let t = ((x - edge0) / (edge1 - edge0)).clamp(0.0, 1.0);
+    t * t * (3.0 - 2.0 * t)
+}
+
+/// Per-pixel brightness gain in 1/256 units: bright centre, dark rim.
+fn vignette_gain(width: usize, height: usize) -> Vec<u16> {
+    let (cx, cy) = (width as f64 / 2.0, height as f64 / 2.0);
+    let rmax = cx.hypot(cy);
+    let mut g = Vec::with_capacity(width * height);
+    for y in 0..height {
+        for x in 0..width {
+            let r = (x as f64 - cx).hypot(y as f64 - cy) / rmax;
+            g.push((256.0 * (1.0 - 0.75 * r.powi(2)).max(0.1)) as u16);
+        }
+    }
+    g
+}
+
+/// A seamlessly tiling tissue texture: smooth periodic value noise in pink
+/// tones, with darker red vessel-like ridges.
+fn tissue_texture(rng: &mut SplitMix, redness: f64) -> Vec<u8> {
+    let base = PeriodicNoise::new(rng, &[8, 16, 32, 64]);
+    let vessels = PeriodicNoise::new(rng, &[4, 8]);
+    let redness = redness.clamp(0.0, 1.0);
+    let mut out = vec![0u8; TILE * TILE * 3];
+    for y in 0..TILE {
+        for x in 0..TILE {
+            let (fx, fy) = (x as f64 / TILE as f64, y as f64 / TILE as f64);
+            let n = base.sample(fx, fy);
+            let ridge = 1.0 - ((vessels.sample(fx, fy) - 0.5).abs() * 18.0).min(1.0);
+            let shade = 0.75 + 0.5 * n - 0.35 * ridge;
+            let r = (205.0 + 25.0 * redness) * shade;
+            let g = (120.0 - 70.0 * redness) * shade * (1.0 - 0.3 * ridge);
+            let b = (135.0 - 65.0 * redness) * shade * (1.0 - 0.2 * ridge);
+            let i = (y * TILE + x) * 3;
+            out[i] = b.clamp(0.0, 255.0) as u8;
+            out[i + 1] = g.clamp(0.0, 255.0) as u8;
+            out[i + 2] = r.clamp(0.0, 230.0) as u8;
+        }
+    }
+    out
+}
+
+/// Sum of octaves of value noise on lattices that divide the tile, so the
+/// result wraps around seamlessly.
+struct PeriodicNoise {
+    octaves: Vec<(usize, Vec<f64>)>,
+}
+
+impl PeriodicNoise {
+    fn new(rng: &mut SplitMix, cells: &[usize]) -> Self {
+        Self {
+            octaves: cells
+                .iter()
+                .map(|&n| (n, (0..n * n).map(|_| rng.unit()).collect()))
+                .collect(),
+        }
+    }
+
+    /// Value in 0..1 at tile coordinates (0..1, 0..1).
+    fn sample(&self, fx: f64, fy: f64) -> f64 {
+        let mut sum = 0.0;
+        let mut weight = 0.0;
+        let mut amplitude = 1.0;
+        for (n, lattice) in &self.octaves {
+            let (gx, gy) = (fx * *n as f64, fy * *n as f64);
+            let (ix, iy) = (gx.floor() as usize % n, gy.floor() as usize % n);
+            let (tx, ty) = (fade(gx.fract()), fade(gy.fract()));
+            let at = |x: usize, y: usize| lattice[(y % n) * n + (x % n)];
+            let top = at(ix, iy) + (at(ix + 1, iy) - at(ix, iy)) * tx;
+            let bottom = at(ix, iy + 1) + (at(ix + 1, iy + 1) - at(ix, iy + 1)) * tx;
+            sum += amplitude * (top + (bottom - top) * ty);
+            weight += amplitude;
+            amplitude *= 0.55;
+        }
+        sum / weight
+    }
+}
+
+fn fade(t: f64) -> f64 {
+    t * t * (3.0 - 2.0 * t)
+}
+
+/// SplitMix64: a tiny, fast, well-mixed generator for texture and noise
+/// tables, so a seed fully determines every frame.
+struct SplitMix(u64);
+
+impl SplitMix {
+    fn next(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        z ^ (z >> 31)
+    }
+
+    /// Uniform in [0, 1).
+    fn unit(&mut self) -> f64 {
+        (self.next() >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    /// Approximately standard normal (sum of four uniforms, rescaled).
+    fn gaussian(&mut self) -> f64 {
+        let s: f64 = (0..4).map(|_| self.unit()).sum();
+        (s - 2.0) * (3.0_f64).sqrt()
+    }
+}

@@ -1,0 +1,86 @@
+//! Joint vectors and the conversion between motor radians and joint units.
+//!
+//! The servo laws and the `Motors` trait speak **motor radians** (as in the
+//! paper's figures), so that the columns of the image Jacobian are comparable
+//! and its condition number means something. Operators, limits and displays
+//! speak **joint units**: q1 and q2 in millimetres, q3 in radians (shown in
+//! degrees). [`JointMap`] is the one place that converts between the two.
+
+use nalgebra::Vector3;
+
+/// Three joint values: q1 = outer+inner tube translation, q2 = inner tube
+/// extension beyond the outer tube, q3 = inner tube rotation.
+pub type JointVector = Vector3<f64>;
+
+/// Names of the joints, in order, as operators and CLIs spell them.
+pub const JOINT_NAMES: [&str; 3] = ["q1", "q2", "q3"];
+
+/// Converts motor radians to joint units and back.
+///
+/// `joint = joint_at_zero + motor / motor_rad_per_unit`, per joint. For a
+/// translation stage `motor_rad_per_unit = 2*pi / lead` (lead in mm per
+/// revolution); for the rotation joint it is the gear ratio.
+#[derive(Debug, Clone, PartialEq)]
+pub struct JointMap {
+    motor_rad_per_unit: JointVector,
+    joint_at_zero: JointVector,
+}
+
+impl JointMap {
+    /// Builds the map from the translation-stage leads (mm/rev), the rotation
+    /// gear ratio (motor rad per joint rad) and the joint values at motor zero.
+    pub fn new(
+        lead_mm_per_rev: [f64; 2],
+        rotation_gear_ratio: f64,
+        joint_at_zero: JointVector,
+    ) -> Self {
+        let tau = std::f64::consts::TAU;
+        Self {
+            motor_rad_per_unit: JointVector::new(
+                tau / lead_mm_per_rev[0],
+                tau / lead_mm_per_rev[1],
+                rotation_gear_ratio,
+            ),
+            joint_at_zero,
+        }
+    }
+
+    /// Absolute joint values for absolute motor positions.
+    pub fn joint_from_motor(&self, motor_rad: &JointVector) -> JointVector {
+        self.joint_at_zero + motor_rad.component_div(&self.motor_rad_per_unit)
+    }
+
+    /// Absolute motor positions for absolute joint values.
+    pub fn motor_from_joint(&self, joint: &JointVector) -> JointVector {
+        (joint - self.joint_at_zero).component_mul(&self.motor_rad_per_unit)
+    }
+
+    /// A joint-unit increment for a motor-radian increment.
+    pub fn joint_delta(&self, motor_delta: &JointVector) -> JointVector {
+        motor_delta.component_div(&self.motor_rad_per_unit)
+    }
+
+    /// A motor-radian increment for a joint-unit increment.
+    pub fn motor_delta(&self, joint_delta: &JointVector) -> JointVector {
+        joint_delta.component_mul(&self.motor_rad_per_unit)
+    }
+
+    /// Joint values at motor zero.
+    pub fn joint_at_zero(&self) -> JointVector {
+        self.joint_at_zero
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn round_trip_motor_joint() {
+        let map = JointMap::new([8.0, 4.0], 2.0, JointVector::new(50.0, 50.0, 0.0));
+        let m = JointVector::new(std::f64::consts::TAU, -std::f64::consts::PI, 1.0);
+        let j = map.joint_from_motor(&m);
+        assert!((j - JointVector::new(58.0, 48.0, 0.5)).norm() < 1e-12);
+        assert!((map.motor_from_joint(&j) - m).norm() < 1e-12);
+    }
+}
