@@ -13,4 +13,5 @@ pub mod commands;
 pub mod config;
 pub mod hw;
 pub mod sim;
+pub mod trace;
 pub mod units;
