@@ -1,0 +1,135 @@
+//! The binary's foundation commands, run as a user would.
+
+use std::process::{Command, Output};
+
+fn ctrvs(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_ctrvs"))
+        .args(args)
+        .output()
+        .unwrap_or_else(|e| panic!("cannot run ctrvs: {e}"))
+}
+
+fn text(bytes: &[u8]) -> String {
+    String::from_utf8_lossy(bytes).into_owned()
+}
+
+#[test]
+fn help_and_version() {
+    let help = ctrvs(&["--help"]);
+    assert!(help.status.success());
+    let out = text(&help.stdout);
+    for word in [
+        "check-config",
+        "render",
+        "--print-config-template",
+        "--config",
+    ] {
+        assert!(out.contains(word), "--help lacks {word}:\n{out}");
+    }
+    let version = ctrvs(&["--version"]);
+    assert_eq!(
+        text(&version.stdout).trim(),
+        format!("ctrvs {}", env!("CARGO_PKG_VERSION"))
+    );
+}
+
+#[test]
+fn check_config_accepts_the_default_and_prints_it() {
+    let out = ctrvs(&["check-config", "config/default.toml"]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let printed = text(&out.stdout);
+    assert!(
+        printed.contains("fx = 682.7") && printed.contains("[servo]"),
+        "{printed}"
+    );
+}
+
+#[test]
+fn check_config_rejects_a_bad_file_with_one_line_and_exit_2() {
+    let out = ctrvs(&[
+        "check-config",
+        "tests/invalid_configs/unknown_key_typo.toml",
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = text(&out.stderr);
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(
+        err.starts_with("tests/invalid_configs/unknown_key_typo.toml:3: camera.fxx: "),
+        "{err}"
+    );
+    assert!(out.stdout.is_empty());
+}
+
+#[test]
+fn printed_template_is_a_valid_config() {
+    let out = ctrvs(&["--print-config-template"]);
+    assert!(out.status.success());
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let path = dir.path().join("t.toml");
+    std::fs::write(&path, &out.stdout).unwrap_or_else(|e| panic!("{e}"));
+    let checked = ctrvs(&["check-config", &path.to_string_lossy()]);
+    assert!(checked.status.success(), "{}", text(&checked.stderr));
+}
+
+#[test]
+fn render_writes_frames_and_labels() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let out_dir = dir.path().join("frames");
+    let out = ctrvs(&[
+        "render",
+        "--out",
+        &out_dir.to_string_lossy(),
+        "--n",
+        "12",
+        "--seed",
+        "5",
+    ]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let labels = std::fs::read_to_string(out_dir.join("labels.csv")).unwrap_or_default();
+    let rows: Vec<&str> = labels.lines().collect();
+    assert_eq!(rows[0], "file,u,v");
+    assert_eq!(rows.len(), 13);
+    for row in &rows[1..] {
+        let cols: Vec<&str> = row.split(',').collect();
+        assert_eq!(cols.len(), 3, "{row}");
+        assert!(out_dir.join(cols[0]).exists(), "{} missing", cols[0]);
+        assert_eq!(cols[1].is_empty(), cols[2].is_empty(), "{row}");
+    }
+    // Same seed, same frames.
+    let again = dir.path().join("again");
+    ctrvs(&[
+        "render",
+        "--out",
+        &again.to_string_lossy(),
+        "--n",
+        "12",
+        "--seed",
+        "5",
+    ]);
+    assert_eq!(
+        labels,
+        std::fs::read_to_string(again.join("labels.csv")).unwrap_or_default()
+    );
+    let a = std::fs::read(out_dir.join("frame_0003.png")).unwrap_or_default();
+    assert!(!a.is_empty() && a == std::fs::read(again.join("frame_0003.png")).unwrap_or_default());
+}
+
+#[test]
+fn bad_arguments_fail_with_exit_2() {
+    let out = ctrvs(&["render", "--n", "abc", "--out", "x"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        text(&out.stderr).contains("invalid value 'abc'"),
+        "{}",
+        text(&out.stderr)
+    );
+    let out = ctrvs(&[
+        "--config",
+        "tests/invalid_configs/negative_focal.toml",
+        "render",
+        "--out",
+        "/tmp/ctrvs-never",
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(text(&out.stderr).contains("camera.fy: must be a positive number"));
+}
