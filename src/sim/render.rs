@@ -72,8 +72,9 @@ pub struct Renderer {
     style: RenderStyle,
     seed: u64,
     tissue: Vec<u8>,
-    vignette: Vec<u16>,
-    noise: Vec<i16>,
+    /// Vignette gain per output byte (B, G and R of each pixel), 1/256 units.
+    vignette: Vec<u8>,
+    noise: Vec<i8>,
     highlights: Vec<Highlight>,
     texture_anchor: (f64, f64),
 }
@@ -88,7 +89,7 @@ impl Renderer {
             .map(|_| {
                 (rng.gaussian() * style.noise_sigma)
                     .round()
-                    .clamp(-120.0, 120.0) as i16
+                    .clamp(-127.0, 127.0) as i8
             })
             .collect();
         let highlights = (0..style.highlights)
@@ -155,23 +156,25 @@ impl Renderer {
             % NOISE_SLACK;
         for y in 0..h {
             let ty = (y + oy) % TILE;
-            let row_out = &mut out[y * w * 3..(y + 1) * w * 3];
-            let gains = &self.vignette[y * w..(y + 1) * w];
-            let noise = &self.noise[noise_start + y * w * 3..noise_start + (y + 1) * w * 3];
+            let row = y * w * 3..(y + 1) * w * 3;
+            let row_out = &mut out[row.clone()];
+            let gains = &self.vignette[row.clone()];
+            let noise = &self.noise[noise_start + row.start..noise_start + row.end];
             let mut x = 0;
             while x < w {
                 let tx = (x + ox) % TILE;
                 let run = (TILE - tx).min(w - x);
+                let bytes = x * 3..(x + run) * 3;
                 let src = &self.tissue[(ty * TILE + tx) * 3..(ty * TILE + tx + run) * 3];
-                let dst = &mut row_out[x * 3..(x + run) * 3];
-                let g = &gains[x..x + run];
-                let n = &noise[x * 3..(x + run) * 3];
-                for (i, px) in dst.chunks_exact_mut(3).enumerate() {
-                    let gain = g[i];
-                    for c in 0..3 {
-                        let value = ((u16::from(src[i * 3 + c]) * gain) >> 8) as i16 + n[i * 3 + c];
-                        px[c] = value.clamp(0, 255) as u8;
-                    }
+                // Byte-linear so the compiler can vectorise it.
+                for (((d, s), g), n) in row_out[bytes.clone()]
+                    .iter_mut()
+                    .zip(src)
+                    .zip(&gains[bytes.clone()])
+                    .zip(&noise[bytes])
+                {
+                    let value = ((u16::from(*s) * u16::from(*g)) >> 8) as i16 + i16::from(*n);
+                    *d = value.clamp(0, 255) as u8;
                 }
                 x += run;
             }
@@ -247,15 +250,16 @@ fn smoothstep(edge0: f32, edge1: f32, x: f32) -> f32 {
     t * t * (3.0 - 2.0 * t)
 }
 
-/// Per-pixel brightness gain in 1/256 units: bright centre, dark rim.
-fn vignette_gain(width: usize, height: usize) -> Vec<u16> {
+/// Brightness gain per output byte in 1/256 units: bright centre, dark rim.
+fn vignette_gain(width: usize, height: usize) -> Vec<u8> {
     let (cx, cy) = (width as f64 / 2.0, height as f64 / 2.0);
     let rmax = cx.hypot(cy);
-    let mut g = Vec::with_capacity(width * height);
+    let mut g = Vec::with_capacity(width * height * 3);
     for y in 0..height {
         for x in 0..width {
             let r = (x as f64 - cx).hypot(y as f64 - cy) / rmax;
-            g.push((256.0 * (1.0 - 0.75 * r.powi(2)).max(0.1)) as u16);
+            let gain = (255.0 * (1.0 - 0.75 * r.powi(2)).max(0.1)) as u8;
+            g.extend_from_slice(&[gain; 3]);
         }
     }
     g
