@@ -1,0 +1,269 @@
+//! Jacobian initialisation (Eq. 7) as a state machine the caller drives one
+//! move at a time: each actuator alone moves out by `servo.init_step_rad`
+//! and back; column i of J0 is the marker displacement per motor radian,
+//! averaged over the out and the back leg (which halves the noise and
+//! cancels a slow drift of the target).
+//!
+//! ```text
+//! init.observe(marker);                       // the base observation first
+//! while let Some(dq) = init.next_move() {
+//!     let applied = move(dq);
+//!     init.observe_applied(&applied, marker);  // or observe(marker)
+//! }
+//! match init.result() { Some(Ok(r)) => r.j0, Some(Err(why)) => ..., None => unreachable }
+//! ```
+
+use super::jacobian::{Jacobian, Pixel, cond};
+use crate::config::ServoConfig;
+use crate::units::{JOINT_NAMES, JointVector};
+
+/// J0 and its condition number.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct InitResult {
+    pub j0: Jacobian,
+    pub cond: f64,
+}
+
+/// Why initialisation refused to produce a J0.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum InitRefusal {
+    #[error("marker not detected {when}")]
+    MarkerLost { when: String },
+    #[error(
+        "moving {joint} by {step_rad:.3} rad moved the marker only {moved_px:.2} px \
+         (noise floor {floor_px} px): that joint cannot be estimated here"
+    )]
+    NoMotion {
+        joint: &'static str,
+        step_rad: f64,
+        moved_px: f64,
+        floor_px: f64,
+    },
+    #[error("{0}")]
+    OutOfOrder(String),
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Phase {
+    /// Waiting for the base observation.
+    Base,
+    /// Move joint i out is due.
+    Out(usize),
+    /// Waiting for the observation after moving joint i out.
+    SeenOut(usize),
+    /// Move joint i back is due.
+    Back(usize),
+    /// Waiting for the observation after moving joint i back.
+    SeenBack(usize),
+    Finished,
+}
+
+/// The initialisation state machine.
+#[derive(Debug, Clone)]
+pub struct JacobianInit {
+    step_rad: JointVector,
+    noise_floor_px: f64,
+    phase: Phase,
+    before: Pixel,
+    out: Pixel,
+    applied_out: f64,
+    applied_back: f64,
+    columns: [Pixel; 3],
+    result: Option<Result<InitResult, InitRefusal>>,
+}
+
+impl JacobianInit {
+    pub fn new(cfg: &ServoConfig) -> Self {
+        Self {
+            step_rad: JointVector::from(cfg.init_step_rad),
+            noise_floor_px: cfg.noise_floor_px,
+            phase: Phase::Base,
+            before: Pixel::zeros(),
+            out: Pixel::zeros(),
+            applied_out: 0.0,
+            applied_back: 0.0,
+            columns: [Pixel::zeros(); 3],
+            result: None,
+        }
+    }
+
+    /// The next move to make, or `None` when an observation is due or the
+    /// procedure is over. Calling it marks the move as issued.
+    pub fn next_move(&mut self) -> Option<JointVector> {
+        match self.phase {
+            Phase::Out(i) => {
+                self.phase = Phase::SeenOut(i);
+                let mut dq = JointVector::zeros();
+                dq[i] = self.step_rad[i];
+                self.applied_out = dq[i];
+                Some(dq)
+            }
+            Phase::Back(i) => {
+                self.phase = Phase::SeenBack(i);
+                let mut dq = JointVector::zeros();
+                dq[i] = -self.applied_out;
+                self.applied_back = dq[i];
+                Some(dq)
+            }
+            _ => None,
+        }
+    }
+
+    /// Whether an observation is expected now.
+    pub fn wants_observation(&self) -> bool {
+        matches!(
+            self.phase,
+            Phase::Base | Phase::SeenOut(_) | Phase::SeenBack(_)
+        )
+    }
+
+    /// Feeds the observation after the last move (or the base observation),
+    /// assuming the move went out exactly as asked.
+    pub fn observe(&mut self, marker: Option<Pixel>) {
+        self.observe_inner(None, marker);
+    }
+
+    /// Like [`observe`](Self::observe), with the increment the motors really
+    /// executed (a limit may have cut it).
+    pub fn observe_applied(&mut self, applied: &JointVector, marker: Option<Pixel>) {
+        self.observe_inner(Some(*applied), marker);
+    }
+
+    fn observe_inner(&mut self, applied: Option<JointVector>, marker: Option<Pixel>) {
+        if self.phase == Phase::Finished {
+            return;
+        }
+        let Some(x) = marker.filter(|m| m.iter().all(|v| v.is_finite())) else {
+            let when = match self.phase {
+                Phase::Base => "before initialisation".to_string(),
+                Phase::SeenOut(i) | Phase::Out(i) => format!("after moving {}", JOINT_NAMES[i]),
+                Phase::SeenBack(i) | Phase::Back(i) => {
+                    format!("after moving {} back", JOINT_NAMES[i])
+                }
+                Phase::Finished => String::new(),
+            };
+            return self.finish(Err(InitRefusal::MarkerLost { when }));
+        };
+        match self.phase {
+            Phase::Base => {
+                self.before = x;
+                self.phase = Phase::Out(0);
+            }
+            Phase::SeenOut(i) => {
+                if let Some(a) = applied {
+                    self.applied_out = a[i];
+                }
+                self.out = x;
+                self.phase = Phase::Back(i);
+            }
+            Phase::SeenBack(i) => {
+                if let Some(a) = applied {
+                    self.applied_back = a[i];
+                }
+                let d_out = self.out - self.before;
+                let d_back = self.out - x;
+                let moved = 0.5 * (d_out.norm() + d_back.norm());
+                if moved < self.noise_floor_px
+                    || self.applied_out.abs() < f64::EPSILON
+                    || self.applied_back.abs() < f64::EPSILON
+                {
+                    return self.finish(Err(InitRefusal::NoMotion {
+                        joint: JOINT_NAMES[i],
+                        step_rad: self.applied_out,
+                        moved_px: moved,
+                        floor_px: self.noise_floor_px,
+                    }));
+                }
+                self.columns[i] = 0.5 * (d_out / self.applied_out - d_back / self.applied_back);
+                self.before = x;
+                if i + 1 < 3 {
+                    self.phase = Phase::Out(i + 1);
+                } else {
+                    let j0 = Jacobian::from_columns(&self.columns);
+                    let c = cond(&j0);
+                    self.finish(Ok(InitResult { j0, cond: c }));
+                }
+            }
+            Phase::Out(_) | Phase::Back(_) => {
+                self.finish(Err(InitRefusal::OutOfOrder(
+                    "an observation arrived before the due move was issued".into(),
+                )));
+            }
+            Phase::Finished => {}
+        }
+    }
+
+    fn finish(&mut self, r: Result<InitResult, InitRefusal>) {
+        self.phase = Phase::Finished;
+        self.result = Some(r);
+    }
+
+    /// `None` while running; then J0 or the refusal.
+    pub fn result(&self) -> Option<Result<InitResult, InitRefusal>> {
+        self.result.clone()
+    }
+
+    /// Moves made so far / total moves (6), for a progress display.
+    pub fn progress(&self) -> (usize, usize) {
+        let done = match self.phase {
+            Phase::Base | Phase::Out(0) => 0,
+            Phase::SeenOut(i) | Phase::Back(i) => 2 * i + 1,
+            Phase::SeenBack(i) => 2 * i + 2,
+            Phase::Out(i) => 2 * i,
+            Phase::Finished => 6,
+        };
+        (done, 6)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A linear "plant": marker = J * q.
+    fn drive(
+        j: &Jacobian,
+        noise: impl Fn(usize) -> Pixel,
+    ) -> Option<Result<InitResult, InitRefusal>> {
+        let mut init = JacobianInit::new(&ServoConfig::default());
+        let mut q = JointVector::zeros();
+        let mut k = 0;
+        init.observe(Some(j * q + noise(k)));
+        while let Some(dq) = init.next_move() {
+            q += dq;
+            k += 1;
+            init.observe(Some(j * q + noise(k)));
+        }
+        init.result()
+    }
+
+    #[test]
+    fn recovers_a_linear_map() {
+        let j = Jacobian::new(10.0, -3.0, 40.0, 2.0, 8.0, -60.0);
+        let r = drive(&j, |_| Pixel::zeros());
+        let r = r.and_then(Result::ok).map(|r| r.j0).unwrap_or_default();
+        assert!((r - j).norm() < 1e-9);
+    }
+
+    #[test]
+    fn refuses_a_dead_joint() {
+        let j = Jacobian::new(10.0, 0.0, 40.0, 2.0, 0.0, -60.0);
+        match drive(&j, |_| Pixel::zeros()) {
+            Some(Err(InitRefusal::NoMotion { joint, .. })) => assert_eq!(joint, "q2"),
+            other => panic!("expected a refusal, got {other:?}"),
+        }
+    }
+
+    #[test]
+    fn refuses_when_marker_lost() {
+        let mut init = JacobianInit::new(&ServoConfig::default());
+        init.observe(Some(Pixel::new(1.0, 1.0)));
+        assert!(init.next_move().is_some());
+        init.observe(None);
+        assert!(matches!(
+            init.result(),
+            Some(Err(InitRefusal::MarkerLost { .. }))
+        ));
+        assert!(init.next_move().is_none());
+    }
+}

@@ -1,0 +1,365 @@
+//! The servo core: pure math shared by the console, the studies and the
+//! tests (no I/O, no clock; the only randomness is the PSO's, from an RNG
+//! the caller hands in).
+//!
+//! # Driving it (the console's contract)
+//!
+//! ```text
+//! // 1. Jacobian initialisation (Eq. 7), one move at a time:
+//! let mut init = JacobianInit::new(&config.servo);
+//! init.observe(marker_now);                      // base observation
+//! while let Some(dq) = init.next_move() {
+//!     let applied = motors.start_move(&dq)?;     // ... wait for idle ...
+//!     init.observe_applied(&applied, marker_after_move);
+//! }
+//! let InitResult { j0, cond } = init.result().expect("finished")?; // or InitRefusal
+//!
+//! // 2. Servoing, one step per observation:
+//! let mut servo = Servo::new(&config, LawName::JoCn, j0);
+//! let mut applied = JointVector::zeros();        // nothing moved yet
+//! loop {
+//!     let out = servo.step(marker, &applied, &motor_position, &mut rng);
+//!     log(out.to_record(step, t_s, q_after));
+//!     if out.status.is_final() { break }
+//!     applied = motors.start_move(&out.dq)?;     // what really went out
+//! }
+//! ```
+
+pub mod init;
+pub mod jacobian;
+pub mod law;
+pub mod metrics;
+pub mod pso;
+pub mod reference;
+
+use nalgebra::RowVector3;
+use rand::Rng;
+
+pub use init::{InitRefusal, InitResult, JacobianInit};
+pub use jacobian::{Ellipse, Jacobian, Pixel, SkipReason, cond, ellipse};
+pub use law::{JacobianUpdate, Law};
+pub use metrics::{Outcome, RunMetrics};
+
+use crate::config::{Config, LawName, ServoConfig};
+use crate::hw::StepLimits;
+use crate::trace::StepRecord;
+use crate::units::JointVector;
+
+/// A motion the estimate predicted to move the marker by this many `eta`
+/// but that stayed below the noise floor is folded in anyway (see `step`).
+const STUCK_FACTOR: f64 = 2.0;
+
+/// Why a run ended without reaching the target.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FailReason {
+    /// No marker for `safety.marker_lost_frames` consecutive steps.
+    MarkerLost,
+    /// The joint limits leave no usable motion towards the reference.
+    JointLimit,
+    /// cond(J) exceeded `safety.cond_hard_limit`.
+    CondHardLimit,
+    /// `servo.max_steps` steps without reaching the target.
+    StepCap,
+}
+
+impl FailReason {
+    /// Short name for tables and CSVs.
+    pub fn key(self) -> &'static str {
+        match self {
+            FailReason::MarkerLost => "marker_lost",
+            FailReason::JointLimit => "joint_limit",
+            FailReason::CondHardLimit => "cond_limit",
+            FailReason::StepCap => "step_cap",
+        }
+    }
+}
+
+/// What a step decided.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StepStatus {
+    /// Move by `dq` and call `step` again after the move.
+    Moving,
+    /// The marker is within `servo.target_radius_px` of the target; `dq` = 0.
+    Reached,
+    /// No marker this step (`consecutive` so far); `dq` = 0, the estimate is
+    /// untouched, and motion applied meanwhile is remembered for the next
+    /// update.
+    MarkerLost { consecutive: u32 },
+    /// The run is over; `dq` = 0.
+    Failed(FailReason),
+}
+
+impl StepStatus {
+    /// Reached or failed: stop calling `step`.
+    pub fn is_final(&self) -> bool {
+        matches!(self, StepStatus::Reached | StepStatus::Failed(_))
+    }
+}
+
+/// Everything one control step decided, for commanding, display and logs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StepOutcome {
+    pub status: StepStatus,
+    /// Motor increment to command, motor radians, already clamped to the
+    /// maximum step and the joint limits (zero unless `Moving`).
+    pub dq: JointVector,
+    /// The observation this step used.
+    pub marker: Option<Pixel>,
+    /// The target.
+    pub target: Pixel,
+    /// Next reference point (Eq. 5); the marker itself when lost.
+    pub reference: Pixel,
+    /// |marker - target|, pixels (NaN when lost).
+    pub error_px: f64,
+    /// The estimate this step planned with (after folding in the last motion).
+    pub jacobian: Jacobian,
+    /// cond of `jacobian` (Eq. 20).
+    pub cond: f64,
+    /// cond before this step's update.
+    pub cond_before: f64,
+    /// Rate used by this step's update (0 when skipped).
+    pub kappa: f64,
+    /// PSO iterations in this step (0 when the PSO did not run).
+    pub pso_iterations: usize,
+    /// Set when the update was skipped by a guard (or there was no motion yet).
+    pub update_skipped: Option<SkipReason>,
+    /// SRVS-GP took the gradient-projection step (Eq. 19).
+    pub used_gradient_projection: bool,
+    /// The limits changed the planned increment.
+    pub clamped: bool,
+}
+
+impl StepOutcome {
+    /// Whether this step ends the run.
+    pub fn done(&self) -> bool {
+        self.status.is_final()
+    }
+
+    /// The shared log row. `q_after` is the joint configuration (mm, mm,
+    /// rad) after `dq` was applied, `t_s` the caller's time stamp.
+    pub fn to_record(&self, step: usize, t_s: f64, q_after: &JointVector) -> StepRecord {
+        let m = self.marker.unwrap_or(Pixel::new(f64::NAN, f64::NAN));
+        let j = jacobian::to_row_major(&self.jacobian);
+        StepRecord {
+            step,
+            t_s,
+            u: m.x,
+            v: m.y,
+            target_u: self.target.x,
+            target_v: self.target.y,
+            ref_u: self.reference.x,
+            ref_v: self.reference.y,
+            error_px: self.error_px,
+            dq1: self.dq[0],
+            dq2: self.dq[1],
+            dq3: self.dq[2],
+            q1: q_after[0],
+            q2: q_after[1],
+            q3: q_after[2],
+            j11: j[0],
+            j12: j[1],
+            j13: j[2],
+            j21: j[3],
+            j22: j[4],
+            j23: j[5],
+            cond: self.cond,
+            kappa: self.kappa,
+            pso_iterations: self.pso_iterations,
+            detect_ms: 0.0,
+        }
+    }
+}
+
+/// A per-law controller, stepped once per observation.
+#[derive(Debug, Clone)]
+pub struct Servo {
+    cfg: ServoConfig,
+    law: LawName,
+    limits: StepLimits,
+    cond_hard_limit: f64,
+    marker_lost_frames: u32,
+    target: Pixel,
+    j: Jacobian,
+    cond_gradient: RowVector3<f64>,
+    last_marker: Option<Pixel>,
+    /// Motion applied since `last_marker` was seen.
+    pending_dq: JointVector,
+    lost: u32,
+    steps: usize,
+}
+
+impl Servo {
+    /// A controller for `law` starting from `j0` (from [`JacobianInit`]).
+    /// Uses `config.servo` (gains, target), `config.motors` (maximum step,
+    /// joint limits) and `config.safety` (cond hard limit, marker-lost count).
+    pub fn new(config: &Config, law: LawName, j0: Jacobian) -> Self {
+        Self {
+            cfg: config.servo.clone(),
+            law,
+            limits: StepLimits::from_config(&config.motors),
+            cond_hard_limit: config.safety.cond_hard_limit,
+            marker_lost_frames: config.safety.marker_lost_frames,
+            target: Pixel::new(config.servo.target_px[0], config.servo.target_px[1]),
+            j: j0,
+            cond_gradient: RowVector3::zeros(),
+            last_marker: None,
+            pending_dq: JointVector::zeros(),
+            lost: 0,
+            steps: 0,
+        }
+    }
+
+    /// Moves the target (the operator picked another point).
+    pub fn set_target(&mut self, target: Pixel) {
+        self.target = target;
+    }
+
+    pub fn target(&self) -> Pixel {
+        self.target
+    }
+
+    pub fn law(&self) -> LawName {
+        self.law
+    }
+
+    /// The current estimate.
+    pub fn jacobian(&self) -> &Jacobian {
+        &self.j
+    }
+
+    /// Control steps taken (marker-lost steps included).
+    pub fn steps(&self) -> usize {
+        self.steps
+    }
+
+    /// One control step.
+    ///
+    /// * `marker`: this step's observation (`None` = not detected).
+    /// * `applied_dq`: the increment the motors really executed since the
+    ///   previous call (what `Motors::start_move` returned; zero on the first).
+    /// * `motor_position`: motor radians from zero now, for the joint limits.
+    /// * `rng`: the PSO's randomness.
+    pub fn step<R: Rng + ?Sized>(
+        &mut self,
+        marker: Option<Pixel>,
+        applied_dq: &JointVector,
+        motor_position: &JointVector,
+        rng: &mut R,
+    ) -> StepOutcome {
+        self.steps += 1;
+        self.pending_dq += applied_dq;
+        let cond_now = cond(&self.j);
+        let Some(x) = marker.filter(|m| m.iter().all(|v| v.is_finite())) else {
+            self.lost += 1;
+            let status = if self.lost >= self.marker_lost_frames {
+                StepStatus::Failed(FailReason::MarkerLost)
+            } else {
+                StepStatus::MarkerLost {
+                    consecutive: self.lost,
+                }
+            };
+            let reference = self.last_marker.unwrap_or(self.target);
+            return self.idle(status, None, reference, f64::NAN, cond_now, None);
+        };
+        self.lost = 0;
+
+        // 1. Fold the motion since the last observation into the estimate.
+        let mut update = None;
+        if let Some(prev) = self.last_marker {
+            let dx = x - prev;
+            let mut u =
+                law::update_jacobian(self.law, &self.cfg, &self.j, &self.pending_dq, &dx, rng);
+            if u.skipped == Some(SkipReason::BelowNoiseFloor)
+                && (self.j * self.pending_dq).norm() > STUCK_FACTOR * self.cfg.eta_px
+            {
+                // The estimate predicted a clearly visible motion that did
+                // not happen (a tube held by a wall): that is a measurement,
+                // not noise, so it is folded in despite the noise floor.
+                let mut cfg = self.cfg.clone();
+                cfg.noise_floor_px = 0.0;
+                u = law::update_jacobian(self.law, &cfg, &self.j, &self.pending_dq, &dx, rng);
+            }
+            if u.skipped.is_none() && self.law == LawName::Gp {
+                self.cond_gradient = law::update_cond_gradient(
+                    &self.cond_gradient,
+                    &self.pending_dq,
+                    u.cond_after - u.cond_before,
+                );
+            }
+            self.j = u.jacobian;
+            update = Some(u);
+        }
+        // Motion skipped as below the noise floor is kept: small steps add
+        // up to a measurable secant instead of being thrown away.
+        if update.is_none_or(|u| u.skipped != Some(SkipReason::BelowNoiseFloor)) {
+            self.pending_dq = JointVector::zeros();
+            self.last_marker = Some(x);
+        }
+
+        let c = cond(&self.j);
+        let error = (self.target - x).norm();
+        let reference = reference::next_reference(&x, &self.target, self.cfg.eta_px);
+        let mut out = self.idle(StepStatus::Moving, Some(x), reference, error, c, update);
+        if error <= self.cfg.target_radius_px {
+            out.status = StepStatus::Reached;
+            return out;
+        }
+        if c.is_nan() || c > self.cond_hard_limit {
+            out.status = StepStatus::Failed(FailReason::CondHardLimit);
+            return out;
+        }
+        if self.steps > self.cfg.max_steps {
+            out.status = StepStatus::Failed(FailReason::StepCap);
+            return out;
+        }
+
+        // 2. Plan and clamp.
+        let dx_d = reference::desired_displacement(&x, &reference);
+        let (dq, gp) = law::plan_step(self.law, &self.cfg, &self.j, &dx_d, &self.cond_gradient);
+        let clamped = self.limits.clamp(motor_position, &dq);
+        out.used_gradient_projection = gp;
+        out.clamped = (clamped - dq).norm() > 1e-12;
+        // Scaling to the maximum step keeps direction; only the joint limits
+        // can leave nothing to move.
+        let scale = (0..3)
+            .map(|i| dq[i].abs() / self.limits.max_step_rad[i])
+            .fold(1.0_f64, f64::max);
+        let wanted = dq / scale;
+        if clamped.norm() < self.cfg.min_dq_rad && wanted.norm() >= self.cfg.min_dq_rad {
+            out.status = StepStatus::Failed(FailReason::JointLimit);
+            return out;
+        }
+        out.dq = clamped;
+        out
+    }
+
+    fn idle(
+        &self,
+        status: StepStatus,
+        marker: Option<Pixel>,
+        reference: Pixel,
+        error_px: f64,
+        cond_now: f64,
+        update: Option<JacobianUpdate>,
+    ) -> StepOutcome {
+        StepOutcome {
+            status,
+            dq: JointVector::zeros(),
+            marker,
+            target: self.target,
+            reference,
+            error_px,
+            jacobian: self.j,
+            cond: cond_now,
+            cond_before: update.map_or(cond_now, |u| u.cond_before),
+            kappa: update.map_or(0.0, |u| u.kappa),
+            pso_iterations: update.map_or(0, |u| u.pso_iterations),
+            update_skipped: match update {
+                Some(u) => u.skipped,
+                None => Some(SkipReason::TinyStep),
+            },
+            used_gradient_projection: false,
+            clamped: false,
+        }
+    }
+}
