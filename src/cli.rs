@@ -48,4 +48,6 @@ pub enum Command {
         #[arg(long, default_value_t = 1)]
         seed: u64,
     },
+    /// Headless studies of the paper on the mock rig: noise, confined, singular3.
+    Sim(crate::commands::sim::SimArgs),
 }

@@ -2,6 +2,7 @@
 
 pub mod check_config;
 pub mod render;
+pub mod sim;
 
 use std::path::Path;
 use std::process::ExitCode;

@@ -60,6 +60,9 @@ pub enum FailReason {
     CondHardLimit,
     /// `servo.max_steps` steps without reaching the target.
     StepCap,
+    /// Jacobian initialisation refused (never returned by [`Servo::step`];
+    /// the studies use it for runs that could not start).
+    InitRefused,
 }
 
 impl FailReason {
@@ -70,6 +73,7 @@ impl FailReason {
             FailReason::JointLimit => "joint_limit",
             FailReason::CondHardLimit => "cond_limit",
             FailReason::StepCap => "step_cap",
+            FailReason::InitRefused => "init_refused",
         }
     }
 }

@@ -1,0 +1,107 @@
+//! `ctrvs sim --study noise|confined|singular3`: the paper's simulation
+//! studies, headless, on the mock rig through the same traits and servo code
+//! as the console.
+
+use std::io::IsTerminal;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::Args;
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+
+use crate::config::{Config, LawName};
+use crate::study::{StudyKind, StudyOptions, levels, output, run_study};
+
+/// Arguments of `ctrvs sim`.
+#[derive(Debug, Clone, Args)]
+pub struct SimArgs {
+    /// Which study: noise (Figs. 6-7), confined (Figs. 12-13, Table 3), singular3 (Figs. 8-9).
+    #[arg(long, value_parser = parse_study)]
+    pub study: StudyKind,
+    /// Runs per law (and per noise level in the noise study).
+    #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u32).range(1..=100_000))]
+    pub runs: u32,
+    /// Seed of every random draw of the study.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Write one CSV per run, summary.csv and the plots (PNG + SVG) here.
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Print the summary as one JSON object on the last line.
+    #[arg(long)]
+    pub json: bool,
+    /// Observe the projected marker plus noise instead of rendering frames
+    /// and running the detector.
+    #[arg(long)]
+    pub geometry_only: bool,
+    /// Laws to run, comma-separated: mfvs,gp,jo-cn,jo-cnd.
+    #[arg(long, value_delimiter = ',', value_parser = parse_law, default_value = "mfvs,gp,jo-cn,jo-cnd")]
+    pub laws: Vec<LawName>,
+}
+
+fn parse_study(s: &str) -> Result<StudyKind, String> {
+    StudyKind::from_key(s)
+        .ok_or_else(|| format!("unknown study '{s}' (expected noise, confined or singular3)"))
+}
+
+fn parse_law(s: &str) -> Result<LawName, String> {
+    LawName::from_key(s)
+        .ok_or_else(|| format!("unknown law '{s}' (expected mfvs, gp, jo-cn or jo-cnd)"))
+}
+
+/// Runs the study and prints/writes its results.
+pub fn run(config: &Config, args: &SimArgs) -> ExitCode {
+    match run_inner(config, args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("ctrvs sim: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run_inner(config: &Config, args: &SimArgs) -> anyhow::Result<()> {
+    let mut laws = Vec::new();
+    for l in &args.laws {
+        if !laws.contains(l) {
+            laws.push(*l);
+        }
+    }
+    let opts = StudyOptions {
+        kind: args.study,
+        runs: args.runs as usize,
+        seed: args.seed,
+        laws,
+        geometry_only: args.geometry_only,
+    };
+    let total = (opts.runs * opts.laws.len() * levels(opts.kind, config).len()) as u64;
+    let bar = if std::io::stderr().is_terminal() {
+        let b = ProgressBar::with_draw_target(Some(total), ProgressDrawTarget::stderr());
+        if let Ok(style) =
+            ProgressStyle::with_template("{prefix} [{bar:40}] {pos}/{len} runs ({eta})")
+        {
+            b.set_style(style.progress_chars("=> "));
+        }
+        b.set_prefix(format!("sim {}", opts.kind.key()));
+        b
+    } else {
+        ProgressBar::hidden()
+    };
+    let report = run_study(config, &opts, &|| bar.inc(1))?;
+    bar.finish_and_clear();
+    print!("{}", output::table(&report));
+    if let Some(dir) = &args.out {
+        output::write_csvs(dir, &report)?;
+        let plots = crate::report::study_plots(dir, &report)?;
+        println!(
+            "\nwrote {} run CSVs, summary.csv and {} plots to {}",
+            report.runs.len(),
+            plots,
+            dir.display()
+        );
+    }
+    if args.json {
+        println!("{}", output::json_summary(&report));
+    }
+    Ok(())
+}

@@ -1,0 +1,237 @@
+//! What a study prints and writes: the stdout table, the `--json` line, one
+//! CSV per run and `summary.csv`.
+
+use std::fmt::Write as _;
+use std::io::Write;
+use std::path::Path;
+
+use anyhow::{Context, Result};
+use serde_json::{Map, Value, json};
+
+use super::{LawSummary, StudyKind, StudyReport};
+use crate::trace::StepRecord;
+
+/// The CSV header of a step file: the [`StepRecord`] fields in order.
+pub const STEP_CSV_HEADER: &str = "step,t_s,u,v,target_u,target_v,ref_u,ref_v,error_px,dq1,dq2,dq3,q1,q2,q3,j11,j12,j13,j21,j22,j23,cond,kappa,pso_iterations,detect_ms";
+
+/// One CSV line (no newline) for a step record, in [`STEP_CSV_HEADER`] order.
+pub fn step_csv_line(r: &StepRecord) -> String {
+    let f = [
+        r.t_s, r.u, r.v, r.target_u, r.target_v, r.ref_u, r.ref_v, r.error_px, r.dq1, r.dq2, r.dq3,
+        r.q1, r.q2, r.q3, r.j11, r.j12, r.j13, r.j21, r.j22, r.j23, r.cond, r.kappa,
+    ];
+    let mut s = r.step.to_string();
+    for v in f {
+        let _ = write!(s, ",{v}");
+    }
+    let _ = write!(s, ",{},{}", r.pso_iterations, r.detect_ms);
+    s
+}
+
+/// Writes step records as CSV.
+pub fn write_step_csv(path: &Path, rows: &[StepRecord]) -> Result<()> {
+    let mut w = std::io::BufWriter::new(
+        std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?,
+    );
+    writeln!(w, "{STEP_CSV_HEADER}")?;
+    for r in rows {
+        writeln!(w, "{}", step_csv_line(r))?;
+    }
+    w.flush()?;
+    Ok(())
+}
+
+fn fmt_stat(mean: f64, sd: f64) -> String {
+    if mean.is_finite() {
+        format!("{mean:.2} ± {sd:.2}")
+    } else {
+        "—".into()
+    }
+}
+
+fn row(s: &LawSummary, kind: StudyKind) -> String {
+    let outcomes: Vec<String> = s.outcomes.iter().map(|(k, n)| format!("{k}:{n}")).collect();
+    match kind {
+        StudyKind::Singular3 => format!(
+            "{:<12} {:>5} {:>7.0}% {:>12.3e} {:>18} {:>16} {:>14}  {}",
+            s.law.paper_name(),
+            s.runs,
+            100.0 * s.success_rate,
+            s.peak_cond,
+            fmt_stat(s.max_cond.mean, s.max_cond.sd),
+            fmt_stat(s.max_error_jump_px.mean, s.max_error_jump_px.sd),
+            fmt_stat(s.steps.mean, s.steps.sd),
+            outcomes.join(" ")
+        ),
+        _ => format!(
+            "{:<12} {:>5} {:>7.0}% {:>16} {:>14} {:>18} {:>20} {:>16}  {}",
+            s.law.paper_name(),
+            s.runs,
+            100.0 * s.success_rate,
+            fmt_stat(s.distance_px.mean, s.distance_px.sd),
+            fmt_stat(s.quality.mean, s.quality.sd),
+            fmt_stat(s.avg_cond.mean, s.avg_cond.sd),
+            fmt_stat(s.max_cond.mean, s.max_cond.sd),
+            fmt_stat(s.steps.mean, s.steps.sd),
+            outcomes.join(" ")
+        ),
+    }
+}
+
+/// The human table printed on stdout.
+pub fn table(report: &StudyReport) -> String {
+    let mut out = String::new();
+    let kind = report.kind;
+    let header = match kind {
+        StudyKind::Singular3 => format!(
+            "{:<12} {:>5} {:>8} {:>12} {:>18} {:>16} {:>14}  outcomes",
+            "law", "runs", "success", "peak cond", "max cond", "error jump px", "steps"
+        ),
+        _ => format!(
+            "{:<12} {:>5} {:>8} {:>16} {:>14} {:>18} {:>20} {:>16}  outcomes",
+            "law", "runs", "success", "distance px", "quality", "avg cond", "max cond", "steps"
+        ),
+    };
+    let _ = writeln!(
+        out,
+        "study {} — {} runs per law{}, seed {}{}",
+        kind.key(),
+        report.options.runs,
+        if kind == StudyKind::Noise {
+            " and level"
+        } else {
+            ""
+        },
+        report.options.seed,
+        if report.options.geometry_only {
+            ", geometry only"
+        } else {
+            ", full pipeline"
+        }
+    );
+    if kind == StudyKind::Confined {
+        let _ = writeln!(
+            out,
+            "(distance and quality over successful runs, as Table 3)"
+        );
+    }
+    for level in &report.levels {
+        let _ = writeln!(out, "\nnoise U(±{} px)", level.noise_px);
+        let _ = writeln!(out, "{header}");
+        for s in &level.laws {
+            let _ = writeln!(out, "{}", row(s, kind));
+        }
+    }
+    out
+}
+
+fn law_json(s: &LawSummary) -> Value {
+    let num = |v: f64| if v.is_finite() { json!(v) } else { Value::Null };
+    json!({
+        "success_rate": num(s.success_rate),
+        "avg_cond": num(s.avg_cond.mean),
+        "avg_cond_sd": num(s.avg_cond.sd),
+        "max_cond": num(s.max_cond.mean),
+        "max_cond_sd": num(s.max_cond.sd),
+        "peak_cond": num(s.peak_cond),
+        "distance_px": num(s.distance_px.mean),
+        "distance_px_sd": num(s.distance_px.sd),
+        "quality": num(s.quality.mean),
+        "quality_sd": num(s.quality.sd),
+        "steps": num(s.steps.mean),
+        "steps_sd": num(s.steps.sd),
+        "max_error_jump_px": num(s.max_error_jump_px.mean),
+        "pso_iterations_per_call": num(s.pso_iterations_per_call),
+        "runs": s.runs,
+        "outcomes": s.outcomes,
+    })
+}
+
+fn laws_json(laws: &[LawSummary]) -> Value {
+    let mut m = Map::new();
+    for s in laws {
+        m.insert(s.law.key().to_string(), law_json(s));
+    }
+    Value::Object(m)
+}
+
+/// The one-line JSON object of `--json`.
+pub fn json_summary(report: &StudyReport) -> Value {
+    let mut v = json!({
+        "study": report.kind.key(),
+        "runs": report.options.runs,
+        "seed": report.options.seed,
+        "geometry_only": report.options.geometry_only,
+        "laws": laws_json(&report.overall),
+    });
+    if report.kind == StudyKind::Noise
+        && let Some(obj) = v.as_object_mut()
+    {
+        let levels: Vec<Value> = report
+            .levels
+            .iter()
+            .map(|l| json!({"noise_px": l.noise_px, "laws": laws_json(&l.laws)}))
+            .collect();
+        obj.insert("levels".into(), Value::Array(levels));
+    }
+    v
+}
+
+/// `summary.csv`: one row per level and law.
+pub fn write_summary_csv(path: &Path, report: &StudyReport) -> Result<()> {
+    let mut w = std::io::BufWriter::new(
+        std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?,
+    );
+    writeln!(
+        w,
+        "study,noise_px,law,runs,success_rate,distance_px,distance_px_sd,quality,quality_sd,avg_cond,avg_cond_sd,max_cond,max_cond_sd,peak_cond,steps,steps_sd,max_error_jump_px,pso_iterations_per_call"
+    )?;
+    for l in &report.levels {
+        for s in &l.laws {
+            writeln!(
+                w,
+                "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+                report.kind.key(),
+                l.noise_px,
+                s.law.key(),
+                s.runs,
+                s.success_rate,
+                s.distance_px.mean,
+                s.distance_px.sd,
+                s.quality.mean,
+                s.quality.sd,
+                s.avg_cond.mean,
+                s.avg_cond.sd,
+                s.max_cond.mean,
+                s.max_cond.sd,
+                s.peak_cond,
+                s.steps.mean,
+                s.steps.sd,
+                s.max_error_jump_px.mean,
+                s.pso_iterations_per_call
+            )?;
+        }
+    }
+    w.flush()?;
+    Ok(())
+}
+
+/// File name of one run's CSV.
+pub fn run_file_name(report: &StudyReport, level: usize, run: usize, law: &str) -> String {
+    if report.kind == StudyKind::Noise {
+        let noise = report.levels.get(level).map_or(0.0, |l| l.noise_px);
+        format!("run_noise{noise}_{law}_{run:04}.csv")
+    } else {
+        format!("run_{law}_{run:04}.csv")
+    }
+}
+
+/// Writes every run's CSV and `summary.csv` into `dir`.
+pub fn write_csvs(dir: &Path, report: &StudyReport) -> Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    for r in &report.runs {
+        let name = run_file_name(report, r.level, r.run, r.result.law.key());
+        write_step_csv(&dir.join(name), &r.result.rows)?;
+    }
+    write_summary_csv(&dir.join("summary.csv"), report)
+}

@@ -1,0 +1,168 @@
+//! One servo run on the mock rig, driven exactly as the console drives the
+//! bench: through the `Motors` and `Camera` traits, the same
+//! [`JacobianInit`] and [`Servo`], one step per frame.
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+use crate::config::{Config, LawName};
+use crate::hw::{Camera, Frame, LimitedMotors, MockRig, Motors, StepLimits};
+use crate::servo::metrics::run_metrics;
+use crate::servo::{
+    FailReason, InitRefusal, InitResult, JacobianInit, Outcome, Pixel, RunMetrics, Servo,
+};
+use crate::trace::StepRecord;
+use crate::units::JointVector;
+
+/// Turns a frame into a marker observation.
+pub trait MarkerSource {
+    /// The marker in `frame` (`None` = not detected) and the detection time
+    /// in milliseconds (0 when no detector ran).
+    fn observe(&mut self, frame: &Frame) -> anyhow::Result<(Option<Pixel>, f64)>;
+}
+
+/// Geometry-only observation: the projected marker plus the plant's
+/// detection noise, as carried by `Frame::sim_marker`; no image is looked at.
+#[derive(Debug, Default, Clone, Copy)]
+pub struct GeometryOnly;
+
+impl MarkerSource for GeometryOnly {
+    fn observe(&mut self, frame: &Frame) -> anyhow::Result<(Option<Pixel>, f64)> {
+        Ok((frame.sim_marker.map(|(u, v)| Pixel::new(u, v)), 0.0))
+    }
+}
+
+/// What one run produced.
+#[derive(Debug, Clone)]
+pub struct RunResult {
+    pub law: LawName,
+    /// One row per control step.
+    pub rows: Vec<StepRecord>,
+    pub metrics: RunMetrics,
+    /// J0 and its cond, or why initialisation refused.
+    pub init: Result<InitResult, InitRefusal>,
+}
+
+fn grab(
+    camera: &mut dyn Camera,
+    source: &mut dyn MarkerSource,
+) -> anyhow::Result<(Option<Pixel>, f64, u64)> {
+    // A dropped frame is retried a few times, as the console's capture task does.
+    for _ in 0..8 {
+        if let Some(frame) = camera.grab()? {
+            let (m, ms) = source.observe(&frame)?;
+            return Ok((m, ms, frame.index));
+        }
+    }
+    Ok((None, 0.0, 0))
+}
+
+fn joints(
+    motors: &mut dyn Motors,
+    limits: &StepLimits,
+) -> anyhow::Result<(JointVector, JointVector)> {
+    let pos = motors
+        .poll()?
+        .position_rad
+        .ok_or_else(|| anyhow::anyhow!("motor position unknown"))?;
+    Ok((pos, limits.map.joint_from_motor(&pos)))
+}
+
+/// Runs `law` on a fresh mock rig built from `config`, with `source`
+/// turning frames into observations and `rng_seed` seeding the PSO.
+pub fn run_on_rig(
+    config: &Config,
+    law: LawName,
+    rng_seed: u64,
+    camera_factory: impl FnOnce(&MockRig) -> Box<dyn Camera>,
+    source: &mut dyn MarkerSource,
+) -> anyhow::Result<RunResult> {
+    let rig = MockRig::new(config);
+    let limits = StepLimits::from_config(&config.motors);
+    let mut motors = LimitedMotors::new(rig.motors(), limits.clone());
+    let mut camera = camera_factory(&rig);
+    let mut rng = ChaCha8Rng::seed_from_u64(rng_seed);
+    let dt = 1.0 / config.camera.fps;
+
+    let mut init = JacobianInit::new(&config.servo);
+    let (m, _, _) = grab(camera.as_mut(), source)?;
+    init.observe(m);
+    while let Some(dq) = init.next_move() {
+        let applied = motors.start_move(&dq)?;
+        let (m, _, _) = grab(camera.as_mut(), source)?;
+        init.observe_applied(&applied, m);
+    }
+    let init = init.result().unwrap_or_else(|| {
+        Err(InitRefusal::OutOfOrder(
+            "initialisation did not finish".into(),
+        ))
+    });
+    let j0 = match &init {
+        Ok(r) => r.j0,
+        Err(_) => {
+            return Ok(RunResult {
+                law,
+                rows: Vec::new(),
+                metrics: run_metrics(&[], Outcome::Failed(FailReason::InitRefused)),
+                init,
+            });
+        }
+    };
+
+    let mut servo = Servo::new(config, law, j0);
+    let mut applied = JointVector::zeros();
+    let mut rows = Vec::new();
+    let outcome = loop {
+        let (marker, detect_ms, index) = grab(camera.as_mut(), source)?;
+        let (pos, _) = joints(&mut motors, &limits)?;
+        let out = servo.step(marker, &applied, &pos, &mut rng);
+        applied = if out.dq.iter().any(|v| *v != 0.0) {
+            motors.start_move(&out.dq)?
+        } else {
+            JointVector::zeros()
+        };
+        let (_, q_after) = joints(&mut motors, &limits)?;
+        let mut row = out.to_record(rows.len(), index as f64 * dt, &q_after);
+        row.detect_ms = detect_ms;
+        rows.push(row);
+        match out.status {
+            crate::servo::StepStatus::Reached => break Outcome::Reached,
+            crate::servo::StepStatus::Failed(r) => break Outcome::Failed(r),
+            _ => {}
+        }
+    };
+    Ok(RunResult {
+        law,
+        metrics: run_metrics(&rows, outcome),
+        rows,
+        init,
+    })
+}
+
+/// A geometry-only run (no rendering, no detector): fast, for the studies'
+/// default and for tests.
+pub fn run_geometry(config: &Config, law: LawName, rng_seed: u64) -> anyhow::Result<RunResult> {
+    let cfg = config.clone();
+    run_on_rig(
+        config,
+        law,
+        rng_seed,
+        move |rig| Box::new(rig.geometry_camera(&cfg)),
+        &mut GeometryOnly,
+    )
+}
+
+/// The full pipeline: each step renders a synthetic frame and runs the
+/// adopted marker detector on it. The detector lives on the vision branch;
+/// until it is merged this refuses with a clear message instead of silently
+/// falling back to geometry.
+pub fn run_full_pipeline(
+    _config: &Config,
+    _law: LawName,
+    _rng_seed: u64,
+) -> anyhow::Result<RunResult> {
+    anyhow::bail!(
+        "the full pipeline needs the vision detector, which is not merged into this build; \
+         use --geometry-only"
+    )
+}
