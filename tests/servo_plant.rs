@@ -1,0 +1,115 @@
+//! The servo core on the simulated plant: initialisation against a finite
+//! difference Jacobian, and every law reaching the target in free space.
+
+use ctrvs::config::{Config, LawName};
+use ctrvs::servo::jacobian::{Jacobian, Pixel};
+use ctrvs::servo::{JacobianInit, Outcome};
+use ctrvs::sim::Plant;
+use ctrvs::study::run::run_geometry;
+use ctrvs::units::JointVector;
+
+fn pixel(plant: &Plant, q: &JointVector) -> Pixel {
+    let (u, v) = plant.view_at(q).pixel.unwrap_or((f64::NAN, f64::NAN));
+    Pixel::new(u, v)
+}
+
+/// Central differences of the projected marker, in pixels per motor radian.
+fn finite_difference(config: &Config) -> Jacobian {
+    let plant = Plant::new(config);
+    let map = config.joint_map();
+    let q0 = plant.joints();
+    let h = 1e-4;
+    let cols: Vec<Pixel> = (0..3)
+        .map(|i| {
+            let mut d = JointVector::zeros();
+            d[i] = h;
+            let dj = map.joint_delta(&d);
+            (pixel(&plant, &(q0 + dj)) - pixel(&plant, &(q0 - dj))) / (2.0 * h)
+        })
+        .collect();
+    Jacobian::from_columns(&cols)
+}
+
+#[test]
+fn initialisation_recovers_the_finite_difference_jacobian() {
+    let config = Config::default();
+    let mut plant = Plant::new(&config);
+    let mut init = JacobianInit::new(&config.servo);
+    let obs = |p: &mut Plant| p.noisy_observation().map(|(u, v)| Pixel::new(u, v));
+    init.observe(obs(&mut plant));
+    while let Some(dq) = init.next_move() {
+        plant.actuate(&dq);
+        init.observe(obs(&mut plant));
+    }
+    let r = match init.result() {
+        Some(Ok(r)) => r,
+        other => panic!("initialisation failed: {other:?}"),
+    };
+    let fd = finite_difference(&config);
+    for i in 0..3 {
+        let rel = (r.j0.column(i) - fd.column(i)).norm() / fd.column(i).norm();
+        assert!(
+            rel < 0.10,
+            "column q{} off by {:.1}%: {:?} vs {:?}",
+            i + 1,
+            100.0 * rel,
+            r.j0.column(i),
+            fd.column(i)
+        );
+    }
+    assert!(r.cond.is_finite() && r.cond >= 1.0);
+}
+
+#[test]
+fn initialisation_refuses_when_a_joint_is_stuck_behind_the_noise_floor() {
+    let mut config = Config::default();
+    // q3 moves by a deadband-swallowed increment: the marker does not move.
+    config.plant.deadband_rad = [0.0, 0.0, 1.0];
+    let mut plant = Plant::new(&config);
+    let mut init = JacobianInit::new(&config.servo);
+    init.observe(plant.noisy_observation().map(|(u, v)| Pixel::new(u, v)));
+    while let Some(dq) = init.next_move() {
+        plant.actuate(&dq);
+        init.observe(plant.noisy_observation().map(|(u, v)| Pixel::new(u, v)));
+    }
+    let msg = match init.result() {
+        Some(Err(e)) => e.to_string(),
+        other => panic!("expected a refusal, got {other:?}"),
+    };
+    assert!(msg.contains("q3"), "{msg}");
+}
+
+#[test]
+fn every_law_reaches_the_target_in_free_space_without_noise() {
+    let config = Config::default();
+    for law in LawName::ALL {
+        let r = run_geometry(&config, law, 1).unwrap_or_else(|e| panic!("{law:?}: {e}"));
+        assert_eq!(
+            r.metrics.outcome,
+            Outcome::Reached,
+            "{law:?}: {:?}",
+            r.metrics
+        );
+        let last = r.rows.last().map(|row| row.error_px).unwrap_or(f64::NAN);
+        assert!(
+            last <= config.servo.target_radius_px,
+            "{law:?} ended {last} px away"
+        );
+        assert!(r.metrics.quality > 0.9, "{law:?}: {:?}", r.metrics);
+    }
+}
+
+#[test]
+fn every_commanded_step_respects_the_maximum_step() {
+    let mut config = Config::default();
+    config.plant.noise_px = 20.0;
+    let max = config.motors.max_step_rad;
+    for law in LawName::ALL {
+        let r = run_geometry(&config, law, 5).unwrap_or_else(|e| panic!("{law:?}: {e}"));
+        for row in &r.rows {
+            for (d, m) in [row.dq1, row.dq2, row.dq3].iter().zip(max) {
+                assert!(d.abs() <= m + 1e-12, "{law:?} step {}: {d} > {m}", row.step);
+            }
+        }
+    }
+}

@@ -1,0 +1,158 @@
+//! `ctrvs sim` as a user runs it.
+
+use std::process::Command;
+
+fn ctrvs(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_ctrvs"))
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .unwrap_or_else(|e| panic!("cannot run ctrvs: {e}"))
+}
+
+#[test]
+fn json_is_the_last_line_with_every_law() {
+    let out = ctrvs(&[
+        "sim",
+        "--study",
+        "singular3",
+        "--runs",
+        "2",
+        "--geometry-only",
+        "--json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let last = stdout.lines().last().unwrap_or_default();
+    let v: serde_json::Value = serde_json::from_str(last).unwrap_or_else(|e| panic!("{e}: {last}"));
+    assert_eq!(v["study"], "singular3");
+    for law in ["mfvs", "gp", "jo-cn", "jo-cnd"] {
+        let l = &v["laws"][law];
+        for key in [
+            "success_rate",
+            "avg_cond",
+            "max_cond",
+            "distance_px",
+            "quality",
+            "steps",
+        ] {
+            assert!(l.get(key).is_some(), "{law}.{key} missing in {last}");
+        }
+    }
+}
+
+#[test]
+fn noise_json_has_four_levels() {
+    let out = ctrvs(&[
+        "sim",
+        "--study",
+        "noise",
+        "--runs",
+        "1",
+        "--geometry-only",
+        "--json",
+        "--laws",
+        "mfvs,jo-cn",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let v: serde_json::Value =
+        serde_json::from_str(stdout.lines().last().unwrap_or_default()).unwrap_or_default();
+    let levels = v["levels"].as_array().cloned().unwrap_or_default();
+    let noise: Vec<f64> = levels
+        .iter()
+        .filter_map(|l| l["noise_px"].as_f64())
+        .collect();
+    assert_eq!(noise, vec![5.0, 10.0, 15.0, 20.0]);
+    assert!(levels[0]["laws"]["jo-cn"].is_object());
+    assert!(
+        levels[0]["laws"]["gp"].is_null(),
+        "only the requested laws run"
+    );
+}
+
+#[test]
+fn out_dir_gets_run_csvs_summary_and_plots() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let d = dir.path().to_string_lossy().to_string();
+    let out = ctrvs(&[
+        "sim",
+        "--study",
+        "confined",
+        "--runs",
+        "1",
+        "--geometry-only",
+        "--laws",
+        "mfvs",
+        "--out",
+        &d,
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for f in [
+        "summary.csv",
+        "run_mfvs_0000.csv",
+        "bars_max_cond.png",
+        "bars_max_cond.svg",
+        "trajectory_mfvs.png",
+        "cond_mfvs.svg",
+    ] {
+        assert!(dir.path().join(f).exists(), "{f} missing");
+    }
+    let csv = std::fs::read_to_string(dir.path().join("run_mfvs_0000.csv")).unwrap_or_default();
+    let mut lines = csv.lines();
+    assert_eq!(lines.next(), Some(ctrvs::study::output::STEP_CSV_HEADER));
+    assert!(lines.count() > 0);
+}
+
+#[test]
+fn bad_arguments_fail_with_one_line() {
+    for (args, needle) in [
+        (vec!["sim", "--study", "bogus"], "unknown study 'bogus'"),
+        (
+            vec!["sim", "--study", "noise", "--laws", "mfvs,pid"],
+            "unknown law 'pid'",
+        ),
+        (vec!["sim", "--study", "noise", "--runs", "0"], "--runs"),
+    ] {
+        let out = ctrvs(&args);
+        assert!(!out.status.success(), "{args:?} should fail");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(stderr.contains(needle), "{args:?}: {stderr}");
+        assert!(
+            stderr
+                .lines()
+                .next()
+                .is_some_and(|l| l.contains(needle) || l.starts_with("error:"))
+        );
+    }
+}
+
+#[test]
+fn full_pipeline_without_a_detector_says_so() {
+    let out = ctrvs(&[
+        "sim",
+        "--study",
+        "singular3",
+        "--runs",
+        "1",
+        "--laws",
+        "mfvs",
+    ]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    if !out.status.success() {
+        assert!(stderr.contains("--geometry-only"), "{stderr}");
+        assert_eq!(stderr.lines().count(), 1, "{stderr}");
+    }
+}

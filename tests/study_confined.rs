@@ -1,0 +1,86 @@
+//! The confined study (Sec. VI.C) and the studies' determinism.
+
+use ctrvs::config::{Config, LawName};
+use ctrvs::study::{StudyKind, StudyOptions, run_study};
+
+fn confined(runs: usize) -> ctrvs::study::StudyReport {
+    let opts = StudyOptions {
+        kind: StudyKind::Confined,
+        runs,
+        seed: 1,
+        laws: vec![LawName::Mfvs, LawName::JoCn],
+        geometry_only: true,
+    };
+    run_study(&Config::default(), &opts, &|| {}).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// The half of the paper's claim that the plant reproduces: SRVS-JO-CN keeps
+/// the condition number far lower than MFVS in the channel.
+#[test]
+fn jo_cn_keeps_a_lower_maximum_cond_than_mfvs_in_the_channel() {
+    let r = confined(6);
+    let (mfvs, jo) = (&r.overall[0], &r.overall[1]);
+    assert!(
+        jo.max_cond.mean < mfvs.max_cond.mean,
+        "JO-CN max cond {} vs MFVS {}",
+        jo.max_cond.mean,
+        mfvs.max_cond.mean
+    );
+}
+
+/// The other half (Table 3: JO-CN 100 % vs MFVS 12.5 %) does NOT hold on
+/// this plant: with kappa_min = 0 the PSO freezes the estimate whenever the
+/// wall would make it ill-conditioned, so JO-CN keeps commanding the
+/// free-space motion into the wall until a joint limit (see docs/servo.md).
+/// Kept, ignored, so the claim stays runnable: `cargo test -- --ignored`.
+#[test]
+#[ignore = "the plant does not reproduce Table 3's success ordering; see docs/servo.md"]
+fn jo_cn_succeeds_more_often_than_mfvs_in_the_channel() {
+    let r = confined(6);
+    let (mfvs, jo) = (&r.overall[0], &r.overall[1]);
+    assert!(
+        jo.success_rate > mfvs.success_rate,
+        "JO-CN {} vs MFVS {}",
+        jo.success_rate,
+        mfvs.success_rate
+    );
+}
+
+#[test]
+fn results_do_not_depend_on_the_thread_count() {
+    let opts = StudyOptions {
+        kind: StudyKind::Noise,
+        runs: 3,
+        seed: 9,
+        laws: LawName::ALL.to_vec(),
+        geometry_only: true,
+    };
+    let run_with = |threads| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap_or_else(|e| panic!("{e}"));
+        pool.install(|| run_study(&Config::default(), &opts, &|| {}))
+            .unwrap_or_else(|e| panic!("{e}"))
+    };
+    let (a, b) = (run_with(1), run_with(2));
+    assert_eq!(format!("{:?}", a.levels), format!("{:?}", b.levels));
+    let rows = |r: &ctrvs::study::StudyReport| -> Vec<_> {
+        // Compared as CSV text: NaN fields (marker lost) are != themselves.
+        r.runs
+            .iter()
+            .flat_map(|x| {
+                x.result
+                    .rows
+                    .iter()
+                    .map(ctrvs::study::output::step_csv_line)
+            })
+            .collect()
+    };
+    assert_eq!(rows(&a), rows(&b));
+    // A different seed gives different draws.
+    let mut other = opts.clone();
+    other.seed = 10;
+    let c = run_study(&Config::default(), &other, &|| {}).unwrap_or_else(|e| panic!("{e}"));
+    assert_ne!(format!("{:?}", a.levels), format!("{:?}", c.levels));
+}
