@@ -302,6 +302,19 @@ pub struct DetectorConfig {
     pub min_area_px: f64,
     /// Half-size of the first tracking window, pixels.
     pub track_window_px: u32,
+    /// A laser-red pixel has red >= this (0..255): the laser saturates red.
+    pub marker_red_min: f64,
+    /// ... and red - max(green, blue) >= this (0..255).
+    pub marker_red_excess: f64,
+    /// A candidate is the marker only if at least this fraction of the ring
+    /// around it is laser-red (0 = the paper's pure gradient criterion).
+    pub halo_min_fraction: f64,
+    /// MR/BD: saliency threshold as a fraction of the map's maximum (0..1).
+    pub saliency_threshold: f64,
+    /// MR/BD: the frame is shrunk by this integer factor before SLIC.
+    pub saliency_downsample: u32,
+    /// MR/BD: SLIC region size on the shrunk frame, pixels.
+    pub superpixel_size_px: u32,
 }
 
 impl Default for DetectorConfig {
@@ -315,6 +328,12 @@ impl Default for DetectorConfig {
             morph_kernel_px: 3,
             min_area_px: 4.0,
             track_window_px: 48,
+            marker_red_min: 235.0,
+            marker_red_excess: 150.0,
+            halo_min_fraction: 0.08,
+            saliency_threshold: 0.5,
+            saliency_downsample: 3,
+            superpixel_size_px: 8,
         }
     }
 }

@@ -232,6 +232,32 @@ fn detector(c: &Config) -> Check {
             format!("must be between 8 and 1024, got {}", d.track_window_px),
         );
     }
+    within("detector.marker_red_min", d.marker_red_min, 0.0, 255.0)?;
+    within(
+        "detector.marker_red_excess",
+        d.marker_red_excess,
+        0.0,
+        255.0,
+    )?;
+    within("detector.halo_min_fraction", d.halo_min_fraction, 0.0, 1.0)?;
+    within(
+        "detector.saliency_threshold",
+        d.saliency_threshold,
+        0.0,
+        1.0,
+    )?;
+    if !(1..=8).contains(&d.saliency_downsample) {
+        return fail(
+            "detector.saliency_downsample",
+            format!("must be between 1 and 8, got {}", d.saliency_downsample),
+        );
+    }
+    if !(4..=64).contains(&d.superpixel_size_px) {
+        return fail(
+            "detector.superpixel_size_px",
+            format!("must be between 4 and 64, got {}", d.superpixel_size_px),
+        );
+    }
     Ok(())
 }
 

@@ -1,0 +1,254 @@
+//! The shared front end of the intensity detectors: P = lambda*I + mu*R
+//! thresholded on a coarse grid to find bright blobs fast, then each blob
+//! analysed at full resolution inside a small window.
+//!
+//! Why a coarse grid: thresholding P over a whole 720x576 frame and running
+//! morphology, contours and Sobel on it costs several milliseconds; the marker
+//! is a few hundred pixels. One pass over the frame marks 4x4 blocks holding
+//! any pixel with P >= threshold (no pixel is lost, only its position is
+//! blurred), and the paper's pipeline then runs unchanged, at full
+//! resolution, in a window around each marked blob.
+
+use opencv::core::{CV_8UC1, Mat, Point, Rect, Scalar, Size, Vector};
+use opencv::imgproc;
+use opencv::prelude::*;
+
+/// Side of a coarse block, pixels.
+pub const BLOCK: i32 = 4;
+/// At most this many blobs (the largest) are analysed per search; a frame
+/// with more bright blobs is mostly glare and the rest are noise.
+pub const MAX_BLOBS: usize = 48;
+
+/// P = lambda*I + mu*R in fixed point (x1024), I = BT.601 grey.
+#[derive(Debug, Clone, Copy)]
+pub struct Weights {
+    b: u32,
+    g: u32,
+    r: u32,
+    threshold: u32,
+}
+
+impl Weights {
+    pub fn new(lambda: f64, mu: f64, threshold: f64) -> Self {
+        let q = |w: f64| (w * 1024.0).round().max(0.0) as u32;
+        Self {
+            b: q(lambda * 0.114),
+            g: q(lambda * 0.587),
+            r: q(lambda * 0.299 + mu),
+            threshold: q(threshold),
+        }
+    }
+
+    #[inline]
+    fn p(&self, px: &[u8]) -> u32 {
+        self.b * u32::from(px[0]) + self.g * u32::from(px[1]) + self.r * u32::from(px[2])
+    }
+
+    #[inline]
+    pub fn above(&self, px: &[u8]) -> bool {
+        self.p(px) >= self.threshold
+    }
+}
+
+/// BT.601 grey of one BGR pixel, 0..255.
+#[inline]
+pub fn grey(px: &[u8]) -> i32 {
+    (117 * i32::from(px[0]) + 601 * i32::from(px[1]) + 306 * i32::from(px[2]) + 512) >> 10
+}
+
+/// A bright blob found on the coarse grid, as a full-resolution rectangle.
+#[derive(Debug, Clone, Copy)]
+pub struct Blob {
+    pub rect: Rect,
+    pub blocks: usize,
+}
+
+/// Reused buffers of the coarse search.
+#[derive(Debug, Default)]
+pub struct CoarseSearch {
+    grid: Vec<u8>,
+    stack: Vec<usize>,
+}
+
+impl CoarseSearch {
+    /// Bright blobs of the continuous BGR frame `data` (`width` pixels per
+    /// row) inside `roi`, largest first, at most [`MAX_BLOBS`].
+    pub fn find(&mut self, data: &[u8], width: i32, roi: Rect, w: &Weights) -> Vec<Blob> {
+        let gw = ((roi.width + BLOCK - 1) / BLOCK) as usize;
+        let gh = ((roi.height + BLOCK - 1) / BLOCK) as usize;
+        self.grid.clear();
+        self.grid.resize(gw * gh, 0);
+        let stride = width as usize * 3;
+        for y in 0..roi.height as usize {
+            let start = (roi.y as usize + y) * stride + roi.x as usize * 3;
+            let row = &data[start..start + roi.width as usize * 3];
+            let cells = &mut self.grid[(y / BLOCK as usize) * gw..][..gw];
+            for (cell, chunk) in cells.iter_mut().zip(row.chunks(BLOCK as usize * 3)) {
+                let mut any = false;
+                for px in chunk.chunks_exact(3) {
+                    any |= w.above(px);
+                }
+                *cell |= u8::from(any);
+            }
+        }
+        let mut blobs = Vec::new();
+        for seed in 0..self.grid.len() {
+            if self.grid[seed] != 1 {
+                continue;
+            }
+            self.grid[seed] = 2;
+            self.stack.push(seed);
+            let (mut x0, mut y0, mut x1, mut y1, mut n) = (usize::MAX, usize::MAX, 0, 0, 0);
+            while let Some(i) = self.stack.pop() {
+                let (x, y) = (i % gw, i / gw);
+                (x0, y0, x1, y1, n) = (x0.min(x), y0.min(y), x1.max(x), y1.max(y), n + 1);
+                for ny in y.saturating_sub(1)..=(y + 1).min(gh - 1) {
+                    for nx in x.saturating_sub(1)..=(x + 1).min(gw - 1) {
+                        let j = ny * gw + nx;
+                        if self.grid[j] == 1 {
+                            self.grid[j] = 2;
+                            self.stack.push(j);
+                        }
+                    }
+                }
+            }
+            let rx = roi.x + x0 as i32 * BLOCK;
+            let ry = roi.y + y0 as i32 * BLOCK;
+            let rx1 = (roi.x + (x1 as i32 + 1) * BLOCK).min(roi.x + roi.width);
+            let ry1 = (roi.y + (y1 as i32 + 1) * BLOCK).min(roi.y + roi.height);
+            blobs.push(Blob {
+                rect: Rect::new(rx, ry, rx1 - rx, ry1 - ry),
+                blocks: n,
+            });
+        }
+        blobs.sort_by_key(|b| std::cmp::Reverse(b.blocks));
+        blobs.truncate(MAX_BLOBS);
+        blobs
+    }
+}
+
+/// `rect` grown by `pad` on every side and clipped to a `width` x `height` image.
+pub fn grow(rect: Rect, pad: i32, width: i32, height: i32) -> Rect {
+    let x0 = (rect.x - pad).max(0);
+    let y0 = (rect.y - pad).max(0);
+    let x1 = (rect.x + rect.width + pad).min(width);
+    let y1 = (rect.y + rect.height + pad).min(height);
+    Rect::new(x0, y0, (x1 - x0).max(0), (y1 - y0).max(0))
+}
+
+/// One contour of the cleaned binary P image inside a window.
+#[derive(Debug, Clone)]
+pub struct Region {
+    /// Full-frame bounding rectangle.
+    pub rect: Rect,
+    /// Full-frame contour points.
+    pub contour: Vec<Point>,
+    /// Pixels of the mask inside the rectangle and their centroid (Eqs. 1-2).
+    pub area: f64,
+    pub u: f64,
+    pub v: f64,
+}
+
+/// The binary P image of a window after opening then closing (the paper's
+/// "morphological operations"), with its contours.
+pub struct WindowMask {
+    pub window: Rect,
+    pub mask: Mat,
+    pub regions: Vec<Region>,
+}
+
+/// Thresholds P in `window` of the frame, cleans it with `kernel` and
+/// returns its outer contours with at least `min_area` pixels.
+pub fn window_regions(
+    data: &[u8],
+    width: i32,
+    window: Rect,
+    w: &Weights,
+    kernel: &Mat,
+    min_area: f64,
+) -> opencv::Result<WindowMask> {
+    let mut raw =
+        Mat::new_rows_cols_with_default(window.height, window.width, CV_8UC1, Scalar::all(0.0))?;
+    {
+        let out = raw.data_bytes_mut()?;
+        let stride = width as usize * 3;
+        for y in 0..window.height as usize {
+            let start = (window.y as usize + y) * stride + window.x as usize * 3;
+            let row = &data[start..start + window.width as usize * 3];
+            let dst = &mut out[y * window.width as usize..][..window.width as usize];
+            for (d, px) in dst.iter_mut().zip(row.chunks_exact(3)) {
+                *d = if w.above(px) { 255 } else { 0 };
+            }
+        }
+    }
+    let mut opened = Mat::default();
+    let border = imgproc::morphology_default_border_value()?;
+    let anchor = Point::new(-1, -1);
+    imgproc::morphology_ex(
+        &raw,
+        &mut opened,
+        imgproc::MORPH_OPEN,
+        kernel,
+        anchor,
+        1,
+        opencv::core::BORDER_CONSTANT,
+        border,
+    )?;
+    let mut mask = Mat::default();
+    imgproc::morphology_ex(
+        &opened,
+        &mut mask,
+        imgproc::MORPH_CLOSE,
+        kernel,
+        anchor,
+        1,
+        opencv::core::BORDER_CONSTANT,
+        border,
+    )?;
+    let mut contours = Vector::<Vector<Point>>::new();
+    imgproc::find_contours(
+        &mask,
+        &mut contours,
+        imgproc::RETR_EXTERNAL,
+        imgproc::CHAIN_APPROX_NONE,
+        Point::new(0, 0),
+    )?;
+    let bytes = mask.data_bytes()?;
+    let mut regions = Vec::new();
+    for c in contours.iter() {
+        let r = imgproc::bounding_rect(&c)?;
+        let (mut m00, mut m10, mut m01) = (0.0, 0.0, 0.0);
+        for y in r.y..r.y + r.height {
+            let row = &bytes[(y * window.width) as usize..][..window.width as usize];
+            for x in r.x..r.x + r.width {
+                if row[x as usize] != 0 {
+                    m00 += 1.0;
+                    m10 += f64::from(x);
+                    m01 += f64::from(y);
+                }
+            }
+        }
+        if m00 < min_area.max(1.0) {
+            continue;
+        }
+        let off = Point::new(window.x, window.y);
+        regions.push(Region {
+            rect: Rect::new(r.x + window.x, r.y + window.y, r.width, r.height),
+            contour: c.iter().map(|p| p + off).collect(),
+            area: m00,
+            u: m10 / m00 + f64::from(window.x),
+            v: m01 / m00 + f64::from(window.y),
+        });
+    }
+    Ok(WindowMask {
+        window,
+        mask,
+        regions,
+    })
+}
+
+/// The square structuring element of side `k` (odd).
+pub fn kernel(k: u32) -> opencv::Result<Mat> {
+    let k = k.max(1) as i32;
+    imgproc::get_structuring_element(imgproc::MORPH_RECT, Size::new(k, k), Point::new(-1, -1))
+}
