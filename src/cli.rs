@@ -48,4 +48,28 @@ pub enum Command {
         #[arg(long, default_value_t = 1)]
         seed: u64,
     },
+    /// Detect the laser marker in images, folders or videos (one JSON line per
+    /// frame), or evaluate the detectors on a labelled set (a Table 1).
+    Detect {
+        /// Image files, folders of images, or video files.
+        paths: Vec<PathBuf>,
+        /// Detector; `all` only with --eval. Default: [detector].method of the config.
+        #[arg(long, value_parser = ["intensity-gradient", "intensity", "mr", "bd", "all"])]
+        method: Option<String>,
+        /// Write annotated PNGs here (with --eval: the failures only).
+        #[arg(long, value_name = "DIR")]
+        overlay: Option<PathBuf>,
+        /// Evaluate on DIR (images + labels.csv) or on `synthetic` frames.
+        #[arg(long, value_name = "DIR|synthetic")]
+        eval: Option<String>,
+        /// Number of synthetic frames (with --eval synthetic).
+        #[arg(long, default_value_t = 2000)]
+        n: u64,
+        /// Seed of the synthetic set (with --eval synthetic).
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// With --eval: one JSON line per method instead of the table.
+        #[arg(long)]
+        json: bool,
+    },
 }

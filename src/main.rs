@@ -17,6 +17,29 @@ fn main() -> ExitCode {
             Ok(config) => commands::render::run(&config, &out, n, seed),
             Err(code) => code,
         },
+        Some(Command::Detect {
+            paths,
+            method,
+            overlay,
+            eval,
+            n,
+            seed,
+            json,
+        }) => match config_or_exit(cli.config.as_deref()) {
+            Ok(config) => {
+                let args = commands::detect::DetectArgs {
+                    paths,
+                    method,
+                    overlay,
+                    eval,
+                    n,
+                    seed,
+                    json,
+                };
+                commands::detect::run(&config, &args)
+            }
+            Err(code) => code,
+        },
         None => {
             println!(
                 "ctrvs: the operator console is not built yet; see `ctrvs --help` for what runs today."

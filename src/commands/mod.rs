@@ -27,3 +27,4 @@ pub fn config_or_exit(path: Option<&Path>) -> Result<Config, ExitCode> {
         }),
     }
 }
+pub mod detect;

@@ -44,6 +44,8 @@ pub struct RenderStyle {
     pub noise_sigma: f64,
     /// Brightness of the laser spot, 0..1 (1 = saturated core).
     pub spot_gain: f64,
+    /// Largest specular highlight radius, pixels (smallest is 1.5).
+    pub highlight_max_radius_px: f64,
 }
 
 impl Default for RenderStyle {
@@ -54,6 +56,7 @@ impl Default for RenderStyle {
             blur_px: 1.5,
             noise_sigma: 4.0,
             spot_gain: 1.0,
+            highlight_max_radius_px: 5.0,
         }
     }
 }
@@ -91,13 +94,7 @@ impl Renderer {
                     .clamp(-120.0, 120.0) as i16
             })
             .collect();
-        let highlights = (0..style.highlights)
-            .map(|_| Highlight {
-                u: (rng.unit() * width as f64) as f32,
-                v: (rng.unit() * height as f64) as f32,
-                radius: (1.5 + rng.unit() * 3.5) as f32,
-            })
-            .collect();
+        let highlights = scatter(&mut rng, &style, width, height);
         Self {
             width,
             height,
@@ -109,6 +106,13 @@ impl Renderer {
             highlights,
             texture_anchor: (0.0, 0.0),
         }
+    }
+
+    /// Moves the specular highlights to new random places (same count and
+    /// size range), so that datasets do not reuse one highlight layout.
+    pub fn scatter_highlights(&mut self, seed: u64) {
+        let mut rng = SplitMix(seed ^ 0x0419_b7c3_5d2e);
+        self.highlights = scatter(&mut rng, &self.style, self.width, self.height);
     }
 
     /// Renders frame `index` of the given marker view.
@@ -239,6 +243,18 @@ impl Renderer {
             }
         }
     }
+}
+
+/// Random highlight positions and radii for `style`.
+fn scatter(rng: &mut SplitMix, style: &RenderStyle, width: usize, height: usize) -> Vec<Highlight> {
+    let spread = (style.highlight_max_radius_px - 1.5).max(0.0);
+    (0..style.highlights)
+        .map(|_| Highlight {
+            u: (rng.unit() * width as f64) as f32,
+            v: (rng.unit() * height as f64) as f32,
+            radius: (1.5 + rng.unit() * spread) as f32,
+        })
+        .collect()
 }
 
 /// Hermite step from 0 at `edge0` to 1 at `edge1` (edges may be reversed).
