@@ -332,8 +332,8 @@ impl Default for DetectorConfig {
             marker_red_excess: 150.0,
             halo_min_fraction: 0.08,
             saliency_threshold: 0.5,
-            saliency_downsample: 3,
-            superpixel_size_px: 8,
+            saliency_downsample: 2,
+            superpixel_size_px: 10,
         }
     }
 }

@@ -1,22 +1,124 @@
-//! Placeholder; implemented in the next commit.
+//! MR: saliency by graph-based manifold ranking (Yang, Zhang, Lu, Ruan and
+//! Yang, CVPR 2013), then the paper's post-processing.
+//!
+//! Graph: superpixels, each linked to its neighbours and its neighbours'
+//! neighbours, and all boundary superpixels linked to one another;
+//! w_ij = exp(-d_ij / sigma^2) with d the Lab distance scaled to 0..1 over
+//! the edges and sigma^2 = 0.1. Ranking f = (D - alpha W)^-1 y, alpha = 0.99.
+//! Stage 1 ranks against each image side as background queries,
+//! S_side = 1 - normalised f, and multiplies the four; stage 2 ranks against
+//! the superpixels above the mean of stage 1 as foreground queries.
+//! (The paper's optional zeroed diagonal of the ranking matrix is omitted.)
 
-use anyhow::{Result, bail};
+use anyhow::Result;
 use opencv::core::Mat;
 
+use super::frame::to_bgr8;
+use super::saliency::{SparseSym, marker_from_saliency, normalise};
+use super::superpixels::{Superpixels, segment};
 use super::{Detector, Marker};
 use crate::config::DetectorConfig;
 
-pub struct SaliencyMr;
+const ALPHA: f64 = 0.99;
+const SIGMA2: f64 = 0.1;
+
+pub struct SaliencyMr {
+    downsample: u32,
+    region: u32,
+    threshold: f64,
+    min_area_px: f64,
+}
 
 impl SaliencyMr {
-    pub fn new(_c: &DetectorConfig) -> Self {
-        Self
+    pub fn new(c: &DetectorConfig) -> Self {
+        Self {
+            downsample: c.saliency_downsample,
+            region: c.superpixel_size_px,
+            threshold: c.saliency_threshold,
+            min_area_px: c.min_area_px,
+        }
     }
 }
 
+/// Per-superpixel MR saliency, 0..1.
+pub fn mr_saliency(sp: &Superpixels) -> Vec<f64> {
+    let n = sp.len();
+    let mut edges: Vec<Vec<usize>> = sp
+        .neighbours
+        .iter()
+        .enumerate()
+        .map(|(i, near)| {
+            let mut e = near.clone();
+            for &j in near {
+                e.extend(sp.neighbours[j].iter().copied().filter(|&k| k != i));
+            }
+            e
+        })
+        .collect();
+    let boundary = sp.boundary();
+    for &i in &boundary {
+        edges[i].extend(boundary.iter().copied().filter(|&j| j != i));
+    }
+    for e in &mut edges {
+        e.sort_unstable();
+        e.dedup();
+    }
+    let dmax = edges
+        .iter()
+        .enumerate()
+        .flat_map(|(i, e)| e.iter().map(move |&j| (i, j)))
+        .map(|(i, j)| sp.colour_distance(i, j))
+        .fold(1e-9, f64::max);
+    let mut a = SparseSym::new(n);
+    for (i, e) in edges.iter().enumerate() {
+        let mut degree = 0.0;
+        for &j in e {
+            let w = (-(sp.colour_distance(i, j) / dmax) / SIGMA2).exp();
+            degree += w;
+            a.off[i].push((j, -ALPHA * w));
+        }
+        a.diag[i] = degree.max(1e-9);
+    }
+    let mut stage1 = vec![1.0; n];
+    for side in &sp.sides {
+        let mut y = vec![0.0; n];
+        for &i in side {
+            y[i] = 1.0;
+        }
+        let mut f = a.solve(&y);
+        normalise(&mut f);
+        for (s, fi) in stage1.iter_mut().zip(&f) {
+            *s *= 1.0 - fi;
+        }
+    }
+    let mean = stage1.iter().sum::<f64>() / n.max(1) as f64;
+    let y: Vec<f64> = stage1
+        .iter()
+        .map(|&s| if s > mean { 1.0 } else { 0.0 })
+        .collect();
+    let mut f = a.solve(&y);
+    normalise(&mut f);
+    f
+}
+
 impl Detector for SaliencyMr {
-    fn detect(&mut self, _frame: &Mat) -> Result<Option<Marker>> {
-        bail!("mr: not implemented yet")
+    fn detect(&mut self, frame: &Mat) -> Result<Option<Marker>> {
+        let Some(bgr) = to_bgr8(frame)? else {
+            return Ok(None);
+        };
+        let (_, sp) = segment(&bgr, self.downsample, self.region)?;
+        if sp.len() < 2 {
+            return Ok(None);
+        }
+        let s = mr_saliency(&sp);
+        let f2 = f64::from(self.downsample * self.downsample);
+        marker_from_saliency(
+            &sp,
+            &s,
+            self.threshold,
+            self.min_area_px / f2,
+            self.downsample,
+        )
     }
 
     fn name(&self) -> &'static str {
