@@ -18,3 +18,4 @@ pub mod sim;
 pub mod study;
 pub mod trace;
 pub mod units;
+pub mod vision;

@@ -28,3 +28,4 @@ pub fn config_or_exit(path: Option<&Path>) -> Result<Config, ExitCode> {
         }),
     }
 }
+pub mod detect;
