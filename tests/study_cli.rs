@@ -140,7 +140,7 @@ fn bad_arguments_fail_with_one_line() {
 }
 
 #[test]
-fn full_pipeline_without_a_detector_says_so() {
+fn full_pipeline_renders_and_detects() {
     let out = ctrvs(&[
         "sim",
         "--study",
@@ -148,11 +148,20 @@ fn full_pipeline_without_a_detector_says_so() {
         "--runs",
         "1",
         "--laws",
-        "mfvs",
+        "jo-cn",
+        "--json",
     ]);
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    if !out.status.success() {
-        assert!(stderr.contains("--geometry-only"), "{stderr}");
-        assert_eq!(stderr.lines().count(), 1, "{stderr}");
-    }
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains("full pipeline"), "{stdout}");
+    let v: serde_json::Value =
+        serde_json::from_str(stdout.lines().last().unwrap_or_default()).unwrap_or_default();
+    assert!(
+        v["laws"]["jo-cn"]["steps"].as_f64().unwrap_or(0.0) >= 1.0,
+        "{stdout}"
+    );
 }

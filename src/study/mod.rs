@@ -64,7 +64,7 @@ pub struct StudyOptions {
 }
 
 /// Singular3: marker depth and start offset from the principal point.
-pub const SINGULAR3_DEPTH_MM: f64 = 200.0;
+pub const SINGULAR3_DEPTH_MM: f64 = 100.0;
 pub const SINGULAR3_OFFSET_PX: f64 = 80.0;
 /// Singular3 observes with this detection noise unless the config sets one,
 /// so that the R runs differ (the paper's simulation had noise too).
@@ -125,6 +125,8 @@ pub struct LawSummary {
     pub pso_iterations_per_call: f64,
     /// Outcome counts by key (`reached`, `joint_limit`, ...).
     pub outcomes: BTreeMap<String, usize>,
+    /// The first initialisation refusal, if any run could not start.
+    pub init_refusal: Option<String>,
 }
 
 impl LawSummary {
@@ -172,6 +174,9 @@ impl LawSummary {
                 iters as f64 / calls as f64
             },
             outcomes,
+            init_refusal: runs
+                .iter()
+                .find_map(|r| r.init.as_ref().err().map(ToString::to_string)),
         }
     }
 }

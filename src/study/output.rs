@@ -121,6 +121,15 @@ pub fn table(report: &StudyReport) -> String {
         for s in &level.laws {
             let _ = writeln!(out, "{}", row(s, kind));
         }
+        for s in &level.laws {
+            if let Some(why) = &s.init_refusal {
+                let _ = writeln!(
+                    out,
+                    "  {}: initialisation refused: {why}",
+                    s.law.paper_name()
+                );
+            }
+        }
     }
     out
 }

@@ -2,7 +2,7 @@
 //! bench: through the `Motors` and `Camera` traits, the same
 //! [`JacobianInit`] and [`Servo`], one step per frame.
 
-use rand::SeedableRng;
+use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use crate::config::{Config, LawName};
@@ -11,8 +11,10 @@ use crate::servo::metrics::run_metrics;
 use crate::servo::{
     FailReason, InitRefusal, InitResult, JacobianInit, Outcome, Pixel, RunMetrics, Servo,
 };
+use crate::sim::RenderStyle;
 use crate::trace::StepRecord;
 use crate::units::JointVector;
+use crate::vision::{Detector, detector_from_config};
 
 /// Turns a frame into a marker observation.
 pub trait MarkerSource {
@@ -152,17 +154,63 @@ pub fn run_geometry(config: &Config, law: LawName, rng_seed: u64) -> anyhow::Res
     )
 }
 
-/// The full pipeline: each step renders a synthetic frame and runs the
-/// adopted marker detector on it. The detector lives on the vision branch;
-/// until it is merged this refuses with a clear message instead of silently
-/// falling back to geometry.
+/// The full pipeline's observation: the adopted detector (tracked
+/// intensity+gradient, from `[detector]`) on the rendered frame, plus the
+/// study's detection noise U(+-e) px per axis (the paper added its noise "when
+/// detecting the target position"; a rendered frame carries none of the
+/// plant's geometry noise).
+pub struct Detected {
+    detector: Box<dyn Detector + Send>,
+    noise_px: f64,
+    rng: ChaCha8Rng,
+}
+
+impl Detected {
+    pub fn new(config: &Config, noise_seed: u64) -> Self {
+        Self {
+            detector: detector_from_config(&config.detector),
+            noise_px: config.plant.noise_px,
+            rng: ChaCha8Rng::seed_from_u64(noise_seed),
+        }
+    }
+}
+
+impl MarkerSource for Detected {
+    fn observe(&mut self, frame: &Frame) -> anyhow::Result<(Option<Pixel>, f64)> {
+        let t0 = std::time::Instant::now();
+        let marker = self.detector.detect(&frame.image)?;
+        let ms = t0.elapsed().as_secs_f64() * 1e3;
+        let e = self.noise_px;
+        Ok((
+            marker.map(|m| {
+                if e > 0.0 {
+                    Pixel::new(
+                        m.u + self.rng.random_range(-e..=e),
+                        m.v + self.rng.random_range(-e..=e),
+                    )
+                } else {
+                    Pixel::new(m.u, m.v)
+                }
+            }),
+            ms,
+        ))
+    }
+}
+
+/// The full pipeline: each step renders a synthetic frame of the plant and
+/// runs the adopted marker detector on it (see [`Detected`]).
 pub fn run_full_pipeline(
-    _config: &Config,
-    _law: LawName,
-    _rng_seed: u64,
+    config: &Config,
+    law: LawName,
+    rng_seed: u64,
 ) -> anyhow::Result<RunResult> {
-    anyhow::bail!(
-        "the full pipeline needs the vision detector, which is not merged into this build; \
-         use --geometry-only"
+    let cfg = config.clone();
+    let mut source = Detected::new(config, config.plant.seed ^ 0x5EED);
+    run_on_rig(
+        config,
+        law,
+        rng_seed,
+        move |rig| Box::new(rig.camera(&cfg, RenderStyle::default())),
+        &mut source,
     )
 }
