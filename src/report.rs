@@ -162,6 +162,7 @@ where
     }
     chart
         .configure_series_labels()
+        .label_font(("sans-serif", 16))
         .background_style(WHITE.mix(0.8))
         .border_style(BLACK)
         .draw()
@@ -226,6 +227,7 @@ where
                 .configure_mesh()
                 .x_desc("step")
                 .y_desc(y_desc)
+                .axis_desc_style(("sans-serif", 16))
                 .draw()
                 .map_err(err)?;
             for (i, (name, pts)) in series.iter().enumerate() {
@@ -243,6 +245,7 @@ where
             }
             chart
                 .configure_series_labels()
+                .label_font(("sans-serif", 16))
                 .background_style(WHITE.mix(0.8))
                 .border_style(BLACK)
                 .draw()
@@ -372,6 +375,7 @@ where
             }
         })
         .y_desc(y_desc)
+        .axis_desc_style(("sans-serif", 16))
         .draw()
         .map_err(err)?;
     let bar_w = 0.8 / n_ser as f64;
@@ -407,6 +411,7 @@ where
     }
     chart
         .configure_series_labels()
+        .label_font(("sans-serif", 16))
         .background_style(WHITE.mix(0.8))
         .border_style(BLACK)
         .draw()
