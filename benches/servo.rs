@@ -47,17 +47,11 @@ fn control_step(c: &mut Criterion) {
             &pos,
             &mut rng,
         );
-        let mut k = 0u32;
+        // An observation that makes cond rise, so the JO laws run their
+        // PSO in every measured step (the worst case the p99 target is about).
+        let m = Pixel::new(503.0, 395.0);
         c.bench_function(&format!("control_step_{}", law.key()), |b| {
             b.iter(|| {
-                k = k.wrapping_add(1);
-                // Alternate observations so the update (and, for JO, the PSO)
-                // runs every step.
-                let m = if k.is_multiple_of(2) {
-                    Pixel::new(497.0, 391.0)
-                } else {
-                    Pixel::new(503.0, 395.0)
-                };
                 let mut fresh = servo.clone();
                 black_box(fresh.step(Some(m), &dq, &pos, &mut rng))
             })
