@@ -450,6 +450,27 @@ fn bars_of(report: &StudyReport, pick: impl Fn(&LawSummary) -> (f64, f64)) -> Ba
     BarData { categories, series }
 }
 
+/// The four per-run plots of one run (trajectory with ellipses, cond, feature
+/// error, motor increments) as `DIR/{trajectory,cond,error,increments}_NAME`
+/// .png/.svg; for `ctrvs report RUN.csv --out DIR`. Returns the file count.
+pub fn run_plots(
+    dir: &Path,
+    name: &str,
+    rows: &[StepRecord],
+    title: &str,
+    target_radius_px: f64,
+    image_size: (f64, f64),
+) -> Result<usize> {
+    std::fs::create_dir_all(dir)?;
+    let p = |kind: &str| dir.join(format!("{kind}_{name}"));
+    Ok(
+        trajectory_plot(&p("trajectory"), rows, title, target_radius_px, image_size)?
+            + cond_plot(&p("cond"), rows, title)?
+            + error_plot(&p("error"), rows, title)?
+            + increments_plot(&p("increments"), rows, title)?,
+    )
+}
+
 /// All plots of a study into `dir`; returns the number of files written.
 pub fn study_plots(dir: &Path, report: &StudyReport) -> Result<usize> {
     std::fs::create_dir_all(dir)?;
@@ -496,7 +517,6 @@ pub fn study_plots(dir: &Path, report: &StudyReport) -> Result<usize> {
         if rows.is_empty() {
             continue;
         }
-        let name = law.key();
         let title = format!(
             "{} — {} ({}, {} steps)",
             law.paper_name(),
@@ -504,10 +524,7 @@ pub fn study_plots(dir: &Path, report: &StudyReport) -> Result<usize> {
             r.result.metrics.outcome.key(),
             rows.len()
         );
-        n += trajectory_plot(&p(&format!("trajectory_{name}")), rows, &title, 5.0, image)?;
-        n += cond_plot(&p(&format!("cond_{name}")), rows, &title)?;
-        n += error_plot(&p(&format!("error_{name}")), rows, &title)?;
-        n += increments_plot(&p(&format!("increments_{name}")), rows, &title)?;
+        n += run_plots(dir, law.key(), rows, &title, 5.0, image)?;
     }
     Ok(n)
 }

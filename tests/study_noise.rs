@@ -1,0 +1,44 @@
+//! The noise study (Figs. 6-7): the orderings the paper reports.
+
+use ctrvs::config::{Config, LawName};
+use ctrvs::study::{StudyKind, StudyOptions, run_study};
+
+#[test]
+fn noise_study_shows_the_papers_orderings() {
+    let opts = StudyOptions {
+        kind: StudyKind::Noise,
+        runs: 8,
+        seed: 3,
+        laws: vec![LawName::Mfvs, LawName::JoCn],
+        geometry_only: true,
+    };
+    let r = run_study(&Config::default(), &opts, &|| {}).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(r.levels.len(), 4);
+    let mut last = [0.0_f64; 2];
+    for level in &r.levels {
+        let (mfvs, jo) = (&level.laws[0], &level.laws[1]);
+        // Fig. 7: JO-CN keeps a lower average cond than MFVS at every level.
+        assert!(
+            jo.avg_cond.mean < mfvs.avg_cond.mean,
+            "U(±{}): JO-CN {} vs MFVS {}",
+            level.noise_px,
+            jo.avg_cond.mean,
+            mfvs.avg_cond.mean
+        );
+        // Fig. 6: every law follows the reference worse as noise grows.
+        for (i, s) in level.laws.iter().enumerate() {
+            assert!(
+                s.distance_px.mean > last[i],
+                "{:?} at U(±{}): {} after {}",
+                s.law,
+                level.noise_px,
+                s.distance_px.mean,
+                last[i]
+            );
+            last[i] = s.distance_px.mean;
+        }
+    }
+    // At the lowest level every run of both laws reaches the target.
+    assert_eq!(r.levels[0].laws[0].success_rate, 1.0);
+    assert_eq!(r.levels[0].laws[1].success_rate, 1.0);
+}
