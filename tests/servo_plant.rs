@@ -113,3 +113,38 @@ fn every_commanded_step_respects_the_maximum_step() {
         }
     }
 }
+
+#[test]
+fn joint_limits_hold_and_end_the_run_in_the_channel() {
+    use rand::SeedableRng;
+    let base = Config::default();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2);
+    let config = ctrvs::study::scenarios::confined_config(&base, 2, &mut rng);
+    let (lo, hi) = (
+        config.motors.q_min_internal(),
+        config.motors.q_max_internal(),
+    );
+    let mut saw_limit = false;
+    for law in LawName::ALL {
+        let r = run_geometry(&config, law, 2).unwrap_or_else(|e| panic!("{law:?}: {e}"));
+        for row in &r.rows {
+            let q = [row.q1, row.q2, row.q3];
+            for i in 0..3 {
+                assert!(
+                    q[i] >= lo[i] - 1e-9 && q[i] <= hi[i] + 1e-9,
+                    "{law:?} step {}: q{} = {} outside [{}, {}]",
+                    row.step,
+                    i + 1,
+                    q[i],
+                    lo[i],
+                    hi[i]
+                );
+            }
+        }
+        saw_limit |= r.metrics.outcome == Outcome::Failed(ctrvs::servo::FailReason::JointLimit);
+    }
+    assert!(
+        saw_limit,
+        "the channel run should drive some law into a limit"
+    );
+}
