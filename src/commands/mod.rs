@@ -2,6 +2,7 @@
 
 pub mod check_config;
 pub mod render;
+pub mod sim;
 
 use std::path::Path;
 use std::process::ExitCode;
@@ -27,3 +28,4 @@ pub fn config_or_exit(path: Option<&Path>) -> Result<Config, ExitCode> {
         }),
     }
 }
+pub mod detect;
