@@ -228,6 +228,8 @@ pub struct MotorsConfig {
     pub max_step_rad: [f64; 3],
     /// Time one commanded step is expected to take, seconds.
     pub step_duration_s: f64,
+    /// `[motors.grbl]`: the GRBL 1.1 driver (unused by mock).
+    pub grbl: GrblConfig,
 }
 
 impl Default for MotorsConfig {
@@ -243,6 +245,46 @@ impl Default for MotorsConfig {
             q_max: [120.0, 100.0, 180.0],
             max_step_rad: [2.0, 2.0, 0.2],
             step_duration_s: 0.1,
+            grbl: GrblConfig::default(),
+        }
+    }
+}
+
+/// `[motors.grbl]`: what the GRBL controller is expected to be set to, and
+/// the link's timing. Axes: X = q1 (mm), Y = q2 (mm), Z = q3 (radians of
+/// inner-tube rotation, so `$102` is steps per radian).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GrblConfig {
+    /// Expected `$100..$102`: X, Y steps/mm, Z steps/rad. Checked at connect.
+    pub steps_per_unit: [f64; 3],
+    /// Jog feed caps (and expected `$110..$112`): X, Y mm/min, Z rad/min.
+    pub max_rate_per_min: [f64; 3],
+    /// Background status queries (`?`) per second.
+    pub poll_hz: f64,
+    /// Wait for the `Grbl 1.1` banner after opening the port (DTR reset).
+    pub banner_timeout_ms: u64,
+    /// Wait for `ok`/`error:N` to a line before latching a link fault.
+    pub reply_timeout_ms: u64,
+    /// Bound from STOP to motion ended before a soft reset is sent.
+    pub stop_confirm_ms: u64,
+    /// A write that blocks this long is a link fault.
+    pub write_timeout_ms: u64,
+    /// Unparseable lines in a row that latch a link fault.
+    pub max_garbage_lines: u32,
+}
+
+impl Default for GrblConfig {
+    fn default() -> Self {
+        Self {
+            steps_per_unit: [400.0, 400.0, 509.3],
+            max_rate_per_min: [600.0, 600.0, 60.0],
+            poll_hz: 20.0,
+            banner_timeout_ms: 2500,
+            reply_timeout_ms: 1000,
+            stop_confirm_ms: 500,
+            write_timeout_ms: 100,
+            max_garbage_lines: 3,
         }
     }
 }

@@ -170,6 +170,7 @@ fn motors(c: &Config) -> Check {
             "q2 (inner tube extension) cannot go below 0 mm",
         );
     }
+    grbl(&m.grbl)?;
     match m.driver {
         MotorDriver::Grbl => {
             if m.port.trim().is_empty() {
@@ -180,6 +181,17 @@ fn motors(c: &Config) -> Check {
             }
             if m.baud == 0 {
                 return fail("motors.baud", "must be a positive baud rate such as 115200");
+            }
+            let period_ms = 1000.0 / m.grbl.poll_hz;
+            if (c.safety.link_timeout_ms as f64) < 3.0 * period_ms {
+                return fail(
+                    "safety.link_timeout_ms",
+                    format!(
+                        "must be at least 3 grbl poll periods ({:.0} ms at motors.grbl.poll_hz = {}) so one late status does not trip it",
+                        3.0 * period_ms,
+                        m.grbl.poll_hz
+                    ),
+                );
             }
         }
         MotorDriver::Mock => {
@@ -196,6 +208,46 @@ fn motors(c: &Config) -> Check {
                 );
             }
         }
+    }
+    Ok(())
+}
+
+fn grbl(g: &super::GrblConfig) -> Check {
+    for v in g.steps_per_unit {
+        positive("motors.grbl.steps_per_unit", v)?;
+    }
+    for v in g.max_rate_per_min {
+        positive("motors.grbl.max_rate_per_min", v)?;
+    }
+    within("motors.grbl.poll_hz", g.poll_hz, 1.0, 100.0)?;
+    let ms = |key: &str, v: u64, lo: u64, hi: u64| {
+        if (lo..=hi).contains(&v) {
+            Ok(())
+        } else {
+            fail(key, format!("must be between {lo} and {hi} ms, got {v}"))
+        }
+    };
+    ms(
+        "motors.grbl.banner_timeout_ms",
+        g.banner_timeout_ms,
+        100,
+        60_000,
+    )?;
+    ms(
+        "motors.grbl.reply_timeout_ms",
+        g.reply_timeout_ms,
+        10,
+        60_000,
+    )?;
+    ms("motors.grbl.stop_confirm_ms", g.stop_confirm_ms, 10, 10_000)?;
+    ms(
+        "motors.grbl.write_timeout_ms",
+        g.write_timeout_ms,
+        1,
+        10_000,
+    )?;
+    if g.max_garbage_lines == 0 {
+        return fail("motors.grbl.max_garbage_lines", "must be at least 1");
     }
     Ok(())
 }

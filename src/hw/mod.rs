@@ -11,3 +11,9 @@ pub use mock::{FaultPlan, MockCamera, MockMotors, MockRig};
 pub use motors::{
     LimitedMotors, MotorError, MotorState, MotorStatus, Motors, StepLimits, move_and_wait,
 };
+
+mod factory;
+pub mod grbl;
+
+pub use factory::open_motors;
+pub use grbl::GrblMotors;

@@ -52,6 +52,27 @@ pub trait Motors: Send {
     fn stop(&mut self) -> Result<(), MotorError>;
     /// A short human name ("mock", "grbl /dev/ttyUSB0").
     fn describe(&self) -> String;
+
+    /// Clears a controller alarm (GRBL `$X`) and trusts the position again:
+    /// an explicit operator action, never automatic.
+    fn unlock(&mut self) -> Result<(), MotorError> {
+        Ok(())
+    }
+
+    /// Reopens the link after a fault: an explicit operator action.
+    fn reconnect(&mut self) -> Result<(), MotorError> {
+        Ok(())
+    }
+
+    /// The controller's last raw status line, when it has one.
+    fn raw_status(&self) -> Option<String> {
+        None
+    }
+
+    /// Connect-time notes for the operator (banner, settings mismatches).
+    fn notes(&self) -> Vec<String> {
+        Vec::new()
+    }
 }
 
 impl<M: Motors + ?Sized> Motors for Box<M> {
@@ -66,6 +87,18 @@ impl<M: Motors + ?Sized> Motors for Box<M> {
     }
     fn describe(&self) -> String {
         (**self).describe()
+    }
+    fn unlock(&mut self) -> Result<(), MotorError> {
+        (**self).unlock()
+    }
+    fn reconnect(&mut self) -> Result<(), MotorError> {
+        (**self).reconnect()
+    }
+    fn raw_status(&self) -> Option<String> {
+        (**self).raw_status()
+    }
+    fn notes(&self) -> Vec<String> {
+        (**self).notes()
     }
 }
 
@@ -198,5 +231,21 @@ impl<M: Motors> Motors for LimitedMotors<M> {
 
     fn describe(&self) -> String {
         self.inner.describe()
+    }
+
+    fn unlock(&mut self) -> Result<(), MotorError> {
+        self.inner.unlock()
+    }
+
+    fn reconnect(&mut self) -> Result<(), MotorError> {
+        self.inner.reconnect()
+    }
+
+    fn raw_status(&self) -> Option<String> {
+        self.inner.raw_status()
+    }
+
+    fn notes(&self) -> Vec<String> {
+        self.inner.notes()
     }
 }

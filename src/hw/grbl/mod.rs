@@ -1,0 +1,440 @@
+//! GRBL 1.1 motor driver: the [`Motors`] trait over a serial link.
+//!
+//! Axes: X = q1 (mm), Y = q2 (mm), Z = q3 (radians of inner-tube rotation).
+//! Moves are relative `$J=` jogs, so a jog cancel (0x85) ends them at once
+//! without a reset; completion and position come from `?` status reports.
+//! Joint limits are enforced by [`super::LimitedMotors`] before anything
+//! reaches this driver: the CTR's coupled limits cannot be GRBL soft limits.
+
+pub mod link;
+pub mod protocol;
+mod settings;
+
+use std::time::{Duration, Instant};
+
+use serialport::SerialPort;
+
+use self::link::{Link, LinkOptions, StopKind};
+use self::protocol::{GrblState, StatusReport, jog_axes, jog_line, realtime};
+use super::motors::{MotorError, MotorState, MotorStatus, Motors};
+use crate::config::{Config, GrblConfig};
+use crate::units::{JointMap, JointVector};
+
+pub use settings::check_settings;
+
+/// The GRBL driver. Create with [`GrblMotors::open`] (a port path) or
+/// [`GrblMotors::from_port`] (an already open port, e.g. a pty in tests).
+pub struct GrblMotors {
+    link: Link,
+    /// Set when opened by path, so that [`Motors::reconnect`] can reopen it.
+    path: Option<(String, u32)>,
+    grbl: GrblConfig,
+    map: JointMap,
+    step_duration_s: f64,
+    silence: Duration,
+    /// Effective feed caps: the lower of config and `$110..$112`.
+    max_rate: [f64; 3],
+    /// Connect-time notes: settings mismatches, build info.
+    notes: Vec<String>,
+    /// A jog was sent and no Idle seen since.
+    jog_in_flight: bool,
+    /// Statuses older than this do not describe the last command.
+    fresh_after: Instant,
+}
+
+fn link_err(e: String) -> MotorError {
+    MotorError::Link(e)
+}
+
+impl GrblMotors {
+    /// Opens `config.motors.port`, waits for the banner, reads `$I` and `$$`.
+    pub fn open(config: &Config) -> Result<Self, MotorError> {
+        let m = &config.motors;
+        let port = open_port(&m.port, m.baud, &m.grbl)?;
+        let mut me = Self::from_port(port, &m.port, config)?;
+        me.path = Some((m.port.clone(), m.baud));
+        Ok(me)
+    }
+
+    /// Like [`GrblMotors::open`], but writes jog cancel and feed hold the
+    /// moment the port is open (before the handshake), then confirms the
+    /// stop: the fastest STOP a separate process (`ctrvs hw stop`) can give.
+    pub fn open_and_stop(config: &Config) -> Result<(Self, Instant), MotorError> {
+        let m = &config.motors;
+        let mut port = open_port(&m.port, m.baud, &m.grbl)?;
+        port.write_all(&[realtime::JOG_CANCEL, realtime::FEED_HOLD])
+            .and_then(|()| port.flush())
+            .map_err(|e| MotorError::Link(format!("write to {} failed: {e}", m.port)))?;
+        let sent = Instant::now();
+        let mut me = Self::from_port(port, &m.port, config)?;
+        me.path = Some((m.port.clone(), m.baud));
+        // A feed hold in Idle leaves Hold:0; the confirmation resets it.
+        me.link
+            .stop(StopKind::FeedHoldThenReset)
+            .map_err(link_err)?;
+        Ok((me, sent))
+    }
+
+    /// Runs the handshake on an open port.
+    pub fn from_port(
+        port: Box<dyn SerialPort>,
+        name: &str,
+        config: &Config,
+    ) -> Result<Self, MotorError> {
+        let m = &config.motors;
+        let g = &m.grbl;
+        let silence = Duration::from_millis(config.safety.link_timeout_ms);
+        let options = LinkOptions {
+            poll_period: Duration::from_secs_f64(1.0 / g.poll_hz),
+            silence_timeout: silence,
+            max_garbage_lines: g.max_garbage_lines,
+            stop_confirm: Duration::from_millis(g.stop_confirm_ms),
+        };
+        let link = Link::start(
+            port,
+            name,
+            options,
+            Duration::from_millis(g.write_timeout_ms),
+        )
+        .map_err(link_err)?;
+        let mut me = Self {
+            link,
+            path: None,
+            grbl: g.clone(),
+            map: m.joint_map(),
+            step_duration_s: m.step_duration_s,
+            silence,
+            max_rate: g.max_rate_per_min,
+            notes: Vec::new(),
+            jog_in_flight: false,
+            fresh_after: Instant::now(),
+        };
+        me.handshake()?;
+        Ok(me)
+    }
+
+    fn reply_timeout(&self) -> Duration {
+        Duration::from_millis(self.grbl.reply_timeout_ms)
+    }
+
+    fn handshake(&mut self) -> Result<(), MotorError> {
+        let name = self.link.port_name().to_string();
+        let banner_timeout = Duration::from_millis(self.grbl.banner_timeout_ms);
+        let got_banner = self.link.wait_until(banner_timeout, |s| s.banner.is_some());
+        if !got_banner {
+            // Boards that do not reset on DTR (grblHAL, native USB) stay
+            // quiet; a status answer proves the controller is there.
+            self.link
+                .send_realtime(&[realtime::STATUS])
+                .map_err(link_err)?;
+            let answered = self
+                .link
+                .wait_until(self.reply_timeout(), |s| s.status.is_some());
+            if !answered {
+                let fault = self.link.state().fault.clone();
+                return Err(MotorError::Link(fault.unwrap_or_else(|| {
+                    format!(
+                        "no GRBL banner or status from {name} within {} ms (check the port, baud rate 115200 and power)",
+                        banner_timeout.as_millis() + self.reply_timeout().as_millis()
+                    )
+                })));
+            }
+            self.notes
+                .push("no banner at connect (controller did not reset); it answered `?`".into());
+        }
+        if let Some(b) = self.link.state().banner.clone() {
+            if !b.contains(" 1.1") {
+                return Err(MotorError::Refused(format!(
+                    "{name} answered `{b}`, which is not GRBL 1.1"
+                )));
+            }
+            self.notes.push(b);
+        }
+        // Give a post-reset `[MSG:'$H'|'$X' to unlock]` / ALARM line a moment.
+        let timeout = self.reply_timeout();
+        match self.link.command("$I", timeout) {
+            Ok(info) => self.notes.extend(info),
+            Err(e) if self.link.state().fault.is_some() => return Err(MotorError::Link(e)),
+            Err(e) => self.notes.push(format!("$I: {e}")),
+        }
+        match self.link.command("$$", timeout) {
+            Ok(_) => {}
+            Err(e) if self.link.state().fault.is_some() => return Err(MotorError::Link(e)),
+            Err(e) => self.notes.push(format!("$$: {e}")),
+        }
+        let settings = self.link.state().settings.clone();
+        let check = check_settings(&settings, &self.grbl)?;
+        self.max_rate = check.max_rate;
+        self.notes.extend(check.warnings.iter().cloned());
+        for w in &check.warnings {
+            tracing::warn!("grbl {name}: {w}");
+        }
+        self.link.start_watching();
+        self.fresh_after = Instant::now();
+        let status = self.poll()?;
+        if let MotorState::Alarm(a) = &status.state {
+            let mut s = self.link.state();
+            if s.position_lost.is_none() {
+                s.position_lost = Some(format!(
+                    "controller was in alarm at connect ({a}); home or unlock"
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// Connect-time notes: banner, build info, settings mismatches.
+    pub fn notes(&self) -> &[String] {
+        &self.notes
+    }
+
+    /// When the last STOP-class real-time byte left (for latency figures).
+    pub fn last_stop_byte_at(&self) -> Option<Instant> {
+        self.link.last_realtime_at()
+    }
+
+    /// When motion was last confirmed ended after a STOP.
+    pub fn stop_confirmed_at(&self) -> Option<Instant> {
+        self.link.state().stop_confirmed_at
+    }
+
+    /// Waits until the last STOP is confirmed (or the link faults).
+    pub fn wait_stop_confirmed(&self, timeout: Duration) -> Result<(), MotorError> {
+        let ok = self.link.wait_until(timeout, |s| {
+            s.stop_confirmed_at.is_some() || s.fault.is_some()
+        });
+        let s = self.link.state();
+        if let Some(f) = &s.fault {
+            return Err(MotorError::Link(f.clone()));
+        }
+        if ok {
+            Ok(())
+        } else {
+            Err(MotorError::Link(format!(
+                "motion not confirmed ended within {} ms of STOP",
+                timeout.as_millis()
+            )))
+        }
+    }
+
+    /// Bytes we believe sit unacknowledged in GRBL's RX buffer.
+    pub fn in_flight_bytes(&self) -> usize {
+        self.link.state().in_flight_bytes()
+    }
+
+    /// Feed (units/min) for a jog of `d` GRBL units: the configured step
+    /// duration, capped so that no axis exceeds its max rate.
+    fn feed_for(&self, d: [f64; 3]) -> f64 {
+        let len = d.iter().map(|v| v * v).sum::<f64>().sqrt();
+        let mut feed = len / self.step_duration_s * 60.0;
+        for i in 0..3 {
+            if d[i].abs() > 0.0 {
+                feed = feed.min(self.max_rate[i] * len / d[i].abs());
+            }
+        }
+        feed
+    }
+
+    /// Waits for a status report newer than `fresh_after`, asking for one.
+    fn fresh_status(&mut self) -> Result<StatusReport, MotorError> {
+        let after = self.fresh_after;
+        let fresh = |s: &link::LinkState| {
+            s.fault.is_some() || s.status.as_ref().is_some_and(|st| st.at > after)
+        };
+        if !fresh(&self.link.state()) {
+            self.link
+                .send_realtime(&[realtime::STATUS])
+                .map_err(link_err)?;
+            self.link.wait_until(self.silence, fresh);
+        }
+        let s = self.link.state();
+        if let Some(f) = &s.fault {
+            return Err(MotorError::Link(f.clone()));
+        }
+        match &s.status {
+            Some(st) if st.at > after => Ok(st.report.clone()),
+            _ => Err(MotorError::Link(format!(
+                "no status report from {} within {} ms",
+                self.link.port_name(),
+                self.silence.as_millis()
+            ))),
+        }
+    }
+
+    fn alarm_text(&self) -> String {
+        self.link
+            .state()
+            .alarm
+            .clone()
+            .unwrap_or_else(|| "controller in alarm state; unlock ($X) or home ($H)".into())
+    }
+}
+
+fn open_port(path: &str, baud: u32, g: &GrblConfig) -> Result<Box<dyn SerialPort>, MotorError> {
+    serialport::new(path, baud)
+        .timeout(Duration::from_millis(g.write_timeout_ms))
+        .open()
+        .map_err(|e| MotorError::Link(format!("cannot open {path} at {baud} baud: {e}")))
+}
+
+fn motor_state(state: GrblState, alarm: impl FnOnce() -> String) -> MotorState {
+    match state {
+        GrblState::Idle => MotorState::Idle,
+        GrblState::Run | GrblState::Jog | GrblState::Home | GrblState::Hold(1) => {
+            MotorState::Moving
+        }
+        GrblState::Hold(_) => MotorState::Hold,
+        GrblState::Door(n) => MotorState::Alarm(format!("safety door open (Door:{n})")),
+        GrblState::Alarm => MotorState::Alarm(alarm()),
+        GrblState::Check => MotorState::Alarm("check mode ($C) is on: motion is simulated".into()),
+        GrblState::Sleep => MotorState::Alarm("controller asleep; soft reset to wake".into()),
+    }
+}
+
+impl Motors for GrblMotors {
+    fn start_move(&mut self, dq_rad: &JointVector) -> Result<JointVector, MotorError> {
+        {
+            let s = self.link.state();
+            if let Some(f) = &s.fault {
+                return Err(MotorError::Link(f.clone()));
+            }
+            if let Some(p) = &s.position_lost {
+                return Err(MotorError::PositionUnknown(p.clone()));
+            }
+        }
+        let d = self.map.joint_delta(dq_rad);
+        let delta = [d[0], d[1], d[2]];
+        let Some(line) = jog_line(delta, self.feed_for(delta)) else {
+            return Ok(JointVector::zeros());
+        };
+        self.jog_in_flight = true;
+        let timeout = self.reply_timeout();
+        if let Err(e) = self.link.command(&line, timeout) {
+            if self.link.state().fault.is_some() {
+                return Err(MotorError::Link(e));
+            }
+            self.jog_in_flight = false;
+            return Err(if e.contains("error:9") {
+                MotorError::Alarm(format!("{e}; {}", self.alarm_text()))
+            } else {
+                MotorError::Refused(e)
+            });
+        }
+        self.fresh_after = Instant::now();
+        let (sent, _) = jog_axes(&line).unwrap_or((delta, 0.0));
+        Ok(self
+            .map
+            .motor_delta(&JointVector::new(sent[0], sent[1], sent[2])))
+    }
+
+    fn poll(&mut self) -> Result<MotorStatus, MotorError> {
+        let report = self.fresh_status()?;
+        let (lost, wco) = {
+            let s = self.link.state();
+            (s.position_lost.is_some(), s.last_wco)
+        };
+        let state = motor_state(report.state, || self.alarm_text());
+        if state == MotorState::Idle {
+            self.jog_in_flight = false;
+        }
+        let position_rad = if lost {
+            None
+        } else {
+            report
+                .machine_position(wco)
+                .map(|p| self.map.motor_delta(&JointVector::new(p[0], p[1], p[2])))
+        };
+        Ok(MotorStatus {
+            state,
+            position_rad,
+        })
+    }
+
+    fn stop(&mut self) -> Result<(), MotorError> {
+        let last = self.link.state().status.as_ref().map(|s| s.report.state);
+        let kind = match last {
+            Some(GrblState::Run | GrblState::Hold(_) | GrblState::Home) if !self.jog_in_flight => {
+                StopKind::FeedHoldThenReset
+            }
+            _ => StopKind::JogCancel,
+        };
+        self.link.stop(kind).map_err(link_err)
+    }
+
+    fn describe(&self) -> String {
+        format!("grbl {}", self.link.port_name())
+    }
+
+    fn unlock(&mut self) -> Result<(), MotorError> {
+        let timeout = self.reply_timeout();
+        self.link.command("$X", timeout).map_err(|e| {
+            if self.link.state().fault.is_some() {
+                MotorError::Link(e)
+            } else {
+                MotorError::Refused(e)
+            }
+        })?;
+        let mut s = self.link.state();
+        s.alarm = None;
+        if let Some(p) = s.position_lost.take() {
+            tracing::warn!("grbl: operator unlocked; position trusted again after: {p}");
+        }
+        drop(s);
+        self.fresh_after = Instant::now();
+        Ok(())
+    }
+
+    fn reconnect(&mut self) -> Result<(), MotorError> {
+        let Some((path, baud)) = self.path.clone() else {
+            return Err(MotorError::Refused(
+                "this link was not opened by path; cannot reopen it".into(),
+            ));
+        };
+        // Close the old port first: it is opened exclusively.
+        self.link.close();
+        let port = open_port(&path, baud, &self.grbl)?;
+        let options = self.link_options();
+        self.link = Link::start(
+            port,
+            &path,
+            options,
+            Duration::from_millis(self.grbl.write_timeout_ms),
+        )
+        .map_err(link_err)?;
+        self.notes.clear();
+        self.jog_in_flight = false;
+        self.handshake()
+    }
+
+    fn raw_status(&self) -> Option<String> {
+        self.link
+            .state()
+            .status
+            .as_ref()
+            .map(|s| s.report.raw.clone())
+    }
+
+    fn notes(&self) -> Vec<String> {
+        self.notes.clone()
+    }
+}
+
+impl GrblMotors {
+    fn link_options(&self) -> LinkOptions {
+        LinkOptions {
+            poll_period: Duration::from_secs_f64(1.0 / self.grbl.poll_hz),
+            silence_timeout: self.silence,
+            max_garbage_lines: self.grbl.max_garbage_lines,
+            stop_confirm: Duration::from_millis(self.grbl.stop_confirm_ms),
+        }
+    }
+}
+
+impl Drop for GrblMotors {
+    fn drop(&mut self) {
+        // A dropped driver must not leave a jog running.
+        if self.jog_in_flight {
+            let _ = self.link.send_realtime(&[realtime::JOG_CANCEL]);
+        }
+    }
+}
