@@ -48,4 +48,9 @@ pub enum Command {
         #[arg(long, default_value_t = 1)]
         seed: u64,
     },
+    /// Motor controller bring-up: ports, status, jog, stop, unlock.
+    Hw {
+        #[command(subcommand)]
+        action: crate::commands::hw::HwAction,
+    },
 }

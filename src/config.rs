@@ -256,9 +256,14 @@ impl Default for MotorsConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct GrblConfig {
-    /// Expected `$100..$102`: X, Y steps/mm, Z steps/rad. Checked at connect.
+    /// GRBL Z units per radian of q3: 1 (radians, the default) or
+    /// 57.29578 (degrees). GRBL reports positions with 3 decimals, so
+    /// degrees read back 57x finer (0.001 deg) than radians (1 mrad).
+    pub z_units_per_rad: f64,
+    /// Expected `$100..$102`: X, Y steps/mm, Z steps per Z unit. Checked
+    /// at connect.
     pub steps_per_unit: [f64; 3],
-    /// Jog feed caps (and expected `$110..$112`): X, Y mm/min, Z rad/min.
+    /// Jog feed caps (and expected `$110..$112`): X, Y mm/min, Z units/min.
     pub max_rate_per_min: [f64; 3],
     /// Background status queries (`?`) per second.
     pub poll_hz: f64,
@@ -277,6 +282,7 @@ pub struct GrblConfig {
 impl Default for GrblConfig {
     fn default() -> Self {
         Self {
+            z_units_per_rad: 1.0,
             steps_per_unit: [400.0, 400.0, 509.3],
             max_rate_per_min: [600.0, 600.0, 60.0],
             poll_hz: 20.0,

@@ -78,7 +78,9 @@ fn jog_completes_and_position_matches() {
     )
     .unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(status.state, MotorState::Idle);
-    let at = status.position_rad.unwrap_or_else(|| panic!("position unknown"));
+    let at = status
+        .position_rad
+        .unwrap_or_else(|| panic!("position unknown"));
     assert!((commanded - dq).norm() < 1e-3, "{commanded} vs {dq}");
     // The fake reports MPos with 3 decimals: 1 um -> ~8e-4 motor rad on q1/q2.
     assert!((at - dq).norm() < 2e-3, "{at} vs {dq}");
@@ -102,9 +104,16 @@ fn wpos_reports_with_occasional_wco_give_machine_position() {
     let c = config();
     let (_fake, mut m) = connect(knobs, &c);
     let dq = JointVector::new(0.5, 0.5, 0.05);
-    let (_, status) = move_and_wait(&mut m, &dq, Duration::from_millis(10), Duration::from_secs(5))
-        .unwrap_or_else(|e| panic!("{e}"));
-    let at = status.position_rad.unwrap_or_else(|| panic!("position unknown"));
+    let (_, status) = move_and_wait(
+        &mut m,
+        &dq,
+        Duration::from_millis(10),
+        Duration::from_secs(5),
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+    let at = status
+        .position_rad
+        .unwrap_or_else(|| panic!("position unknown"));
     assert!((at - dq).norm() < 2e-3, "{at} vs {dq}");
 }
 
@@ -115,7 +124,9 @@ fn stop_during_a_jog_ends_motion_without_losing_position() {
     let (fake, mut m) = connect(Knobs::default(), &c);
     let dq = JointVector::new(2.0, 0.0, 0.0);
     m.start_move(&dq).unwrap_or_else(|e| panic!("{e}"));
-    let moving = poll_until(&mut m, Duration::from_secs(2), |s| s.state == MotorState::Moving);
+    let moving = poll_until(&mut m, Duration::from_secs(2), |s| {
+        s.state == MotorState::Moving
+    });
     assert_eq!(moving.state, MotorState::Moving);
     // Let it travel a measurable distance (the fake reports 1 um steps).
     std::thread::sleep(Duration::from_millis(300));
@@ -124,7 +135,9 @@ fn stop_during_a_jog_ends_motion_without_losing_position() {
         .unwrap_or_else(|e| panic!("{e}"));
     let s = m.poll().unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(s.state, MotorState::Idle);
-    let at = s.position_rad.unwrap_or_else(|| panic!("position lost by a jog cancel"));
+    let at = s
+        .position_rad
+        .unwrap_or_else(|| panic!("position lost by a jog cancel"));
     assert!(at[0] > 0.0 && at[0] < dq[0] - 0.1, "stopped at {at}");
     let seen = fake.seen();
     assert_eq!(seen.realtime.first().map(|r| r.0), Some(0x85));
@@ -157,14 +170,22 @@ fn ignored_stop_escalates_to_reset_alarm_3_and_unknown_position() {
     let MotorState::Alarm(why) = &s.state else {
         panic!("expected an alarm, got {s:?}")
     };
-    assert!(why.contains("ALARM:3") && why.contains("reset while in motion"), "{why}");
+    assert!(
+        why.contains("ALARM:3") && why.contains("reset while in motion"),
+        "{why}"
+    );
     assert_eq!(s.position_rad, None);
     assert_eq!(fake.seen().resets_in_motion, 1);
     let refused = m.start_move(&JointVector::new(0.1, 0.0, 0.0));
-    assert!(matches!(refused, Err(MotorError::PositionUnknown(_))), "{refused:?}");
+    assert!(
+        matches!(refused, Err(MotorError::PositionUnknown(_))),
+        "{refused:?}"
+    );
     // The operator's explicit unlock clears the alarm and trusts the position.
     m.unlock().unwrap_or_else(|e| panic!("{e}"));
-    let s = poll_until(&mut m, Duration::from_secs(2), |s| s.state == MotorState::Idle);
+    let s = poll_until(&mut m, Duration::from_secs(2), |s| {
+        s.state == MotorState::Idle
+    });
     assert_eq!(s.state, MotorState::Idle);
     assert!(s.position_rad.is_some());
 }
@@ -180,7 +201,10 @@ fn error_n_is_refused_with_its_meaning_and_the_link_stays_up() {
     let Err(MotorError::Refused(text)) = &e else {
         panic!("expected Refused, got {e:?}")
     };
-    assert!(text.contains("error:15 (jog target exceeds machine travel"), "{text}");
+    assert!(
+        text.contains("error:15 (jog target exceeds machine travel"),
+        "{text}"
+    );
     assert!(m.poll().is_ok());
 }
 
@@ -223,7 +247,10 @@ fn a_silent_controller_trips_a_link_fault() {
     let MotorError::Link(text) = &err else {
         panic!("expected a link fault, got {err:?}")
     };
-    assert!(text.contains("silent") || text.contains("no status"), "{text}");
+    assert!(
+        text.contains("silent") || text.contains("no status"),
+        "{text}"
+    );
     // Latched: moves are refused, STOP still writes its byte.
     assert!(matches!(
         m.start_move(&JointVector::new(0.1, 0.0, 0.0)),

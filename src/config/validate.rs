@@ -213,6 +213,7 @@ fn motors(c: &Config) -> Check {
 }
 
 fn grbl(g: &super::GrblConfig) -> Check {
+    within("motors.grbl.z_units_per_rad", g.z_units_per_rad, 1e-3, 1e6)?;
     for v in g.steps_per_unit {
         positive("motors.grbl.steps_per_unit", v)?;
     }

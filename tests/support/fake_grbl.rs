@@ -202,7 +202,11 @@ fn status(m: &mut Machine, k: &Knobs) -> String {
         State::Alarm => "Alarm",
     };
     let pos = if k.wpos_mode {
-        let w = [m.pos[0] - k.wco[0], m.pos[1] - k.wco[1], m.pos[2] - k.wco[2]];
+        let w = [
+            m.pos[0] - k.wco[0],
+            m.pos[1] - k.wco[1],
+            m.pos[2] - k.wco[2],
+        ];
         format!("WPos:{}", fmt3(w))
     } else {
         format!("MPos:{}", fmt3(m.pos))
@@ -247,7 +251,13 @@ fn parse_jog(body: &str) -> Result<[f64; 4], u8> {
     Ok(out)
 }
 
-fn run(mut port: TTYPort, knobs: &Mutex<Knobs>, seen: &Mutex<Seen>, quit: &AtomicBool, banner: bool) {
+fn run(
+    mut port: TTYPort,
+    knobs: &Mutex<Knobs>,
+    seen: &Mutex<Seen>,
+    quit: &AtomicBool,
+    banner: bool,
+) {
     let mut m = Machine {
         state: State::Idle,
         pos: [0.0; 3],
@@ -343,7 +353,9 @@ fn run(mut port: TTYPort, knobs: &Mutex<Knobs>, seen: &Mutex<Seen>, quit: &Atomi
             if *due > Instant::now() || k.silent {
                 break;
             }
-            let Some((_, _, reply)) = queue.pop_front() else { break };
+            let Some((_, _, reply)) = queue.pop_front() else {
+                break;
+            };
             let Some(reply) = reply else { continue };
             if reply.ends_with("ok\r\n") && lock(knobs).drop_oks > 0 {
                 lock(knobs).drop_oks -= 1;
@@ -370,7 +382,14 @@ fn answer(text: &str, m: &mut Machine, k: &Knobs) -> String {
         "$I" => "[VER:1.1h.20190825:]\r\n[OPT:V,15,128]\r\nok\r\n".into(),
         "$$" => {
             let mut s = String::new();
-            for (n, v) in [(0, 10.0), (1, 25.0), (10, 1.0), (13, 0.0), (20, 0.0), (22, 0.0)] {
+            for (n, v) in [
+                (0, 10.0),
+                (1, 25.0),
+                (10, 1.0),
+                (13, 0.0),
+                (20, 0.0),
+                (22, 0.0),
+            ] {
                 s.push_str(&format!("${n}={v}\r\n"));
             }
             for i in 0..3 {

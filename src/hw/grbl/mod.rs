@@ -303,7 +303,7 @@ impl Motors for GrblMotors {
             }
         }
         let d = self.map.joint_delta(dq_rad);
-        let delta = [d[0], d[1], d[2]];
+        let delta = [d[0], d[1], d[2] * self.grbl.z_units_per_rad];
         let Some(line) = jog_line(delta, self.feed_for(delta)) else {
             return Ok(JointVector::zeros());
         };
@@ -322,9 +322,7 @@ impl Motors for GrblMotors {
         }
         self.fresh_after = Instant::now();
         let (sent, _) = jog_axes(&line).unwrap_or((delta, 0.0));
-        Ok(self
-            .map
-            .motor_delta(&JointVector::new(sent[0], sent[1], sent[2])))
+        Ok(self.motor_from_grbl(sent))
     }
 
     fn poll(&mut self) -> Result<MotorStatus, MotorError> {
@@ -342,7 +340,7 @@ impl Motors for GrblMotors {
         } else {
             report
                 .machine_position(wco)
-                .map(|p| self.map.motor_delta(&JointVector::new(p[0], p[1], p[2])))
+                .map(|p| self.motor_from_grbl(p))
         };
         Ok(MotorStatus {
             state,
@@ -420,6 +418,15 @@ impl Motors for GrblMotors {
 }
 
 impl GrblMotors {
+    /// Motor radians for GRBL axis values (X mm, Y mm, Z units).
+    fn motor_from_grbl(&self, p: [f64; 3]) -> JointVector {
+        self.map.motor_delta(&JointVector::new(
+            p[0],
+            p[1],
+            p[2] / self.grbl.z_units_per_rad,
+        ))
+    }
+
     fn link_options(&self) -> LinkOptions {
         LinkOptions {
             poll_period: Duration::from_secs_f64(1.0 / self.grbl.poll_hz),

@@ -1,0 +1,235 @@
+//! `ctrvs hw ...`: bench bring-up of the motor controller without the
+//! console. Every subcommand goes through the same factory and safety
+//! decorator as the console, so what works here works there.
+
+use std::process::ExitCode;
+use std::time::Duration;
+
+use serde_json::json;
+
+use super::EXIT_BAD_INPUT;
+use crate::config::{Config, MotorDriver};
+use crate::hw::{GrblMotors, MotorState, MotorStatus, Motors, open_motors};
+use crate::units::{JOINT_NAMES, JointVector};
+
+/// What `ctrvs hw` was asked to do.
+#[derive(Debug, Clone, clap::Subcommand)]
+pub enum HwAction {
+    /// List the serial ports this machine has.
+    Ports,
+    /// Connect, print state and joint position (q1 mm, q2 mm, q3 deg).
+    Status {
+        /// One JSON object: {"state":..,"q":[q1,q2,q3],"raw":"<...>"}.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Move one joint by DELTA joint units (mm for q1/q2, degrees for q3);
+    /// refused if the target lies outside the configured limits.
+    Jog {
+        /// q1, q2 or q3.
+        joint: String,
+        /// Relative move, mm or degrees.
+        #[arg(allow_negative_numbers = true)]
+        delta: f64,
+    },
+    /// Stop any motion now (jog cancel / feed hold), confirm, print status.
+    Stop,
+    /// Clear a controller alarm (GRBL `$X`); the operator vouches for the position.
+    Unlock,
+}
+
+/// Exit code for motor link, alarm or refusal.
+const EXIT_MOTORS: u8 = 1;
+
+pub fn run(config: &Config, action: &HwAction) -> ExitCode {
+    let result = match action {
+        HwAction::Ports => ports(),
+        HwAction::Status { json } => status(config, *json),
+        HwAction::Jog { joint, delta } => jog(config, joint, *delta),
+        HwAction::Stop => stop(config),
+        HwAction::Unlock => unlock(config),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err((code, message)) => {
+            eprintln!("ctrvs hw: {message}");
+            ExitCode::from(code)
+        }
+    }
+}
+
+type Outcome = Result<(), (u8, String)>;
+
+fn motors_err(e: impl std::fmt::Display) -> (u8, String) {
+    (EXIT_MOTORS, format!("{e:#}"))
+}
+
+fn ports() -> Outcome {
+    // serialport's sysfs scan panics when /sys/class/tty is missing
+    // (containers); say so instead.
+    if cfg!(target_os = "linux") && !std::path::Path::new("/sys/class/tty").is_dir() {
+        println!("no serial ports: /sys/class/tty does not exist here");
+        return Ok(());
+    }
+    let ports = serialport::available_ports().map_err(motors_err)?;
+    if ports.is_empty() {
+        println!("no serial ports found (is the controller plugged in? see docs/grbl.md)");
+    }
+    for p in ports {
+        let kind = match p.port_type {
+            serialport::SerialPortType::UsbPort(u) => format!(
+                "usb {:04x}:{:04x} {}",
+                u.vid,
+                u.pid,
+                u.product.unwrap_or_default()
+            ),
+            serialport::SerialPortType::PciPort => "pci".into(),
+            serialport::SerialPortType::BluetoothPort => "bluetooth".into(),
+            serialport::SerialPortType::Unknown => "unknown".into(),
+        };
+        println!("{}\t{kind}", p.port_name);
+    }
+    Ok(())
+}
+
+/// Joint values for display: q1, q2 mm; q3 degrees.
+fn display_q(config: &Config, status: &MotorStatus) -> Option<[f64; 3]> {
+    let q = config.joint_map().joint_from_motor(&status.position_rad?);
+    Some([q[0], q[1], q[2].to_degrees()])
+}
+
+fn state_name(s: &MotorState) -> (&'static str, Option<&str>) {
+    match s {
+        MotorState::Idle => ("idle", None),
+        MotorState::Moving => ("moving", None),
+        MotorState::Hold => ("hold", None),
+        MotorState::Alarm(a) => ("alarm", Some(a.as_str())),
+    }
+}
+
+fn print_status(config: &Config, motors: &dyn Motors, status: &MotorStatus, as_json: bool) {
+    let q = display_q(config, status);
+    let (state, alarm) = state_name(&status.state);
+    let raw = motors.raw_status().map(|r| format!("<{r}>"));
+    if as_json {
+        let v = json!({
+            "driver": motors.describe(),
+            "state": state,
+            "alarm": alarm,
+            "q": q,
+            "raw": raw,
+        });
+        println!("{v}");
+        return;
+    }
+    let position = match q {
+        Some(q) => format!("q1 {:.3} mm  q2 {:.3} mm  q3 {:.2} deg", q[0], q[1], q[2]),
+        None => "position UNKNOWN (re-home, or `ctrvs hw unlock` once verified)".into(),
+    };
+    println!("{}: {state}  {position}", motors.describe());
+    if let Some(a) = alarm {
+        println!("  alarm: {a}");
+    }
+    if let Some(r) = raw {
+        println!("  raw: {r}");
+    }
+}
+
+fn open(config: &Config) -> Result<Box<dyn Motors>, (u8, String)> {
+    let m = open_motors(config, None).map_err(motors_err)?;
+    for n in m.notes() {
+        eprintln!("  {n}");
+    }
+    Ok(m)
+}
+
+fn status(config: &Config, as_json: bool) -> Outcome {
+    let mut m = open(config)?;
+    let s = m.poll().map_err(motors_err)?;
+    print_status(config, &*m, &s, as_json);
+    Ok(())
+}
+
+fn jog(config: &Config, joint: &str, delta: f64) -> Outcome {
+    let Some(index) = JOINT_NAMES.iter().position(|n| *n == joint) else {
+        return Err((
+            EXIT_BAD_INPUT,
+            format!("unknown joint `{joint}`; expected q1, q2 or q3"),
+        ));
+    };
+    if !delta.is_finite() {
+        return Err((EXIT_BAD_INPUT, "DELTA must be a finite number".into()));
+    }
+    let mut m = open(config)?;
+    let start = m.poll().map_err(motors_err)?;
+    let Some(at) = start.position_rad else {
+        return Err((
+            EXIT_MOTORS,
+            "position unknown: re-home, or `ctrvs hw unlock` once verified".into(),
+        ));
+    };
+    let map = config.joint_map();
+    let mut d_joint = JointVector::zeros();
+    d_joint[index] = if index == 2 {
+        delta.to_radians()
+    } else {
+        delta
+    };
+    let target = map.joint_from_motor(&at) + d_joint;
+    let (lo, hi) = (config.motors.q_min[index], config.motors.q_max[index]);
+    let shown = if index == 2 {
+        target[2].to_degrees()
+    } else {
+        target[index]
+    };
+    if shown < lo - 1e-9 || shown > hi + 1e-9 {
+        return Err((
+            EXIT_BAD_INPUT,
+            format!("{joint} target {shown:.3} is outside its limits {lo}..{hi}; nothing sent"),
+        ));
+    }
+    // One move per max step (the decorator clamps each), until done.
+    let mut remaining = map.motor_delta(&d_joint);
+    let poll_every = Duration::from_secs_f64(1.0 / config.motors.grbl.poll_hz);
+    let timeout = Duration::from_secs_f64(config.motors.step_duration_s * 20.0 + 2.0);
+    let mut last = start;
+    while remaining.norm() > 1e-6 {
+        let (commanded, s) = crate::hw::move_and_wait(&mut *m, &remaining, poll_every, timeout)
+            .map_err(motors_err)?;
+        last = s;
+        if commanded.norm() < 1e-9 {
+            break; // clamped to nothing: at a limit
+        }
+        remaining -= commanded;
+    }
+    print_status(config, &*m, &last, false);
+    Ok(())
+}
+
+fn stop(config: &Config) -> Outcome {
+    match config.motors.driver {
+        MotorDriver::Mock => {
+            let mut m = open(config)?;
+            m.stop().map_err(motors_err)?;
+            let s = m.poll().map_err(motors_err)?;
+            print_status(config, &*m, &s, false);
+        }
+        MotorDriver::Grbl => {
+            let (mut m, _sent) = GrblMotors::open_and_stop(config).map_err(motors_err)?;
+            let bound = Duration::from_millis(config.motors.grbl.stop_confirm_ms * 2 + 1000);
+            m.wait_stop_confirmed(bound).map_err(motors_err)?;
+            let s = m.poll().map_err(motors_err)?;
+            println!("stop confirmed");
+            print_status(config, &m, &s, false);
+        }
+    }
+    Ok(())
+}
+
+fn unlock(config: &Config) -> Outcome {
+    let mut m = open(config)?;
+    m.unlock().map_err(motors_err)?;
+    let s = m.poll().map_err(motors_err)?;
+    print_status(config, &*m, &s, false);
+    Ok(())
+}

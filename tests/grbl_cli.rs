@@ -1,0 +1,142 @@
+//! `ctrvs hw ...` as an operator runs it, against the fake controller on a
+//! pty (opened by path, like /dev/ttyUSB0), and with the mock driver.
+
+#![cfg(unix)]
+
+#[path = "support/fake_grbl.rs"]
+mod fake_grbl;
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+use fake_grbl::{FakeGrbl, Knobs};
+use serialport::SerialPort;
+
+fn ctrvs(config: &Path, args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_ctrvs"))
+        .arg("--config")
+        .arg(config)
+        .arg("hw")
+        .args(args)
+        .output()
+        .unwrap_or_else(|e| panic!("{e}"))
+}
+
+fn text(o: &Output) -> String {
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
+fn bench(dir: &Path, port: &str) -> std::path::PathBuf {
+    let path = dir.join("bench.toml");
+    let toml = format!(
+        r#"[motors]
+driver = "grbl"
+port = "{port}"
+
+[motors.grbl]
+z_units_per_rad = 57.29577951308232
+steps_per_unit = [400.0, 400.0, 8.889]
+max_rate_per_min = [6000.0, 6000.0, 600.0]
+poll_hz = 50.0
+banner_timeout_ms = 300
+reply_timeout_ms = 500
+stop_confirm_ms = 200
+
+[safety]
+link_timeout_ms = 300
+"#
+    );
+    std::fs::write(&path, toml).unwrap_or_else(|e| panic!("{e}"));
+    path
+}
+
+#[test]
+fn hw_status_jog_stop_unlock_drive_the_fake_controller_by_path() {
+    let (master, slave) = serialport::TTYPort::pair().unwrap_or_else(|e| panic!("{e}"));
+    let port = slave.name().unwrap_or_else(|| panic!("pty without a name"));
+    drop(slave); // the CLI opens it by path, exclusively
+    let knobs = Knobs {
+        steps: [400.0, 400.0, 8.889],
+        ..Knobs::default()
+    };
+    let fake = FakeGrbl::on(master, knobs, false);
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let config = bench(dir.path(), &port);
+
+    let o = ctrvs(&config, &["status", "--json"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let v: serde_json::Value =
+        serde_json::from_slice(&o.stdout).unwrap_or_else(|e| panic!("{e}: {}", text(&o)));
+    assert_eq!(v["state"], "idle", "{v}");
+    assert_eq!(v["q"], serde_json::json!([50.0, 50.0, 0.0]), "{v}");
+    assert!(
+        v["raw"].as_str().is_some_and(|r| r.starts_with("<Idle|")),
+        "{v}"
+    );
+
+    let o = ctrvs(&config, &["jog", "q1", "2"]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(text(&o).contains("q1 52.000 mm"), "{}", text(&o));
+
+    let o = ctrvs(&config, &["jog", "q3", "-10"]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(text(&o).contains("q3 -10.00 deg"), "{}", text(&o));
+
+    let jogs_before = fake
+        .seen()
+        .lines
+        .iter()
+        .filter(|l| l.starts_with("$J="))
+        .count();
+    let o = ctrvs(&config, &["jog", "q1", "500"]);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert!(text(&o).contains("outside its limits"), "{}", text(&o));
+    let jogs_after = fake
+        .seen()
+        .lines
+        .iter()
+        .filter(|l| l.starts_with("$J="))
+        .count();
+    assert_eq!(jogs_before, jogs_after, "a refused jog must send nothing");
+
+    let o = ctrvs(&config, &["stop"]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(text(&o).contains("stop confirmed"), "{}", text(&o));
+    let rt: Vec<u8> = fake.seen().realtime.iter().map(|r| r.0).collect();
+    assert!(rt.starts_with(&[0x85, b'!']), "{rt:?}");
+
+    let o = ctrvs(&config, &["unlock"]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(fake.seen().lines.iter().any(|l| l == "$X"));
+}
+
+#[test]
+fn hw_commands_fail_readably_when_the_port_is_missing() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let config = bench(dir.path(), "/dev/ctrvs-no-such-port");
+    let o = ctrvs(&config, &["status"]);
+    assert_eq!(o.status.code(), Some(1));
+    let t = text(&o);
+    assert!(t.contains("cannot open /dev/ctrvs-no-such-port"), "{t}");
+    assert_eq!(t.lines().count(), 1, "one readable line: {t}");
+}
+
+#[test]
+fn hw_works_with_the_mock_driver() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let config = dir.path().join("mock.toml");
+    std::fs::write(&config, "[motors]\ndriver = \"mock\"\n").unwrap_or_else(|e| panic!("{e}"));
+    let o = ctrvs(&config, &["jog", "q2", "-3.5"]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(text(&o).contains("q2 46.500 mm"), "{}", text(&o));
+    let o = ctrvs(&config, &["status", "--json"]);
+    let v: serde_json::Value =
+        serde_json::from_slice(&o.stdout).unwrap_or_else(|e| panic!("{e}: {}", text(&o)));
+    assert_eq!(v["driver"], "mock");
+    assert!(ctrvs(&config, &["stop"]).status.success());
+    assert!(ctrvs(&config, &["unlock"]).status.success());
+}
