@@ -1,0 +1,157 @@
+//! The link layer against the fake: character counting keeps GRBL's RX
+//! buffer within 127 bytes, a banner clears the reply queue, any byte
+//! stream is survived, and a reconnect is an explicit, working action.
+
+#![cfg(unix)]
+
+#[path = "support/fake_grbl.rs"]
+mod fake_grbl;
+
+use std::time::Duration;
+
+use ctrvs::config::{Config, MotorDriver};
+use ctrvs::hw::grbl::link::{Link, LinkOptions};
+use ctrvs::hw::grbl::protocol::{RX_BUFFER_BYTES, realtime};
+use ctrvs::hw::{GrblMotors, MotorError, Motors};
+use fake_grbl::{FakeGrbl, Knobs};
+use proptest::prelude::*;
+use serialport::SerialPort;
+
+fn options() -> LinkOptions {
+    LinkOptions {
+        poll_period: Duration::from_millis(20),
+        silence_timeout: Duration::from_millis(300),
+        max_garbage_lines: 3,
+        stop_confirm: Duration::from_millis(200),
+    }
+}
+
+fn link(knobs: Knobs) -> (FakeGrbl, Link) {
+    let (fake, slave) = FakeGrbl::start(knobs);
+    let link = Link::start(
+        Box::new(slave),
+        "pty",
+        options(),
+        Duration::from_millis(100),
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+    // As the driver's handshake does: nothing is sent before the banner.
+    assert!(link.wait_until(Duration::from_secs(2), |s| s.banner.is_some()));
+    (fake, link)
+}
+
+#[test]
+fn character_counting_fills_but_never_overflows_the_rx_buffer() {
+    let knobs = Knobs {
+        ok_delay: Duration::from_millis(3),
+        ..Knobs::default()
+    };
+    let (fake, link) = link(knobs);
+    let ids: Vec<u64> = (0..60)
+        .map(|_| {
+            link.send_line("G4 P0", Duration::from_secs(2))
+                .unwrap_or_else(|e| panic!("{e}"))
+        })
+        .collect();
+    for id in ids {
+        link.wait_line(id, "G4 P0", Duration::from_secs(2))
+            .unwrap_or_else(|e| panic!("{e}"));
+    }
+    let max = fake.seen().max_rx_bytes;
+    assert!(max <= RX_BUFFER_BYTES, "{max} bytes in flight");
+    // It streamed (more than one line in flight), not stop-and-wait.
+    assert!(max > 60, "only {max} bytes ever in flight");
+    assert_eq!(link.state().in_flight_bytes(), 0);
+}
+
+#[test]
+fn lines_over_80_characters_are_refused_before_sending() {
+    let (fake, link) = link(Knobs::default());
+    let long = format!("G1 X{}", "1".repeat(80));
+    assert!(link.send_line(&long, Duration::from_millis(100)).is_err());
+    std::thread::sleep(Duration::from_millis(30));
+    assert!(fake.seen().lines.is_empty());
+}
+
+#[test]
+fn a_banner_fails_pending_lines_and_clears_the_count() {
+    let knobs = Knobs {
+        ok_delay: Duration::from_millis(500),
+        ..Knobs::default()
+    };
+    let (fake, link) = link(knobs);
+    let id = link
+        .send_line("G4 P0", Duration::from_secs(1))
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert!(link.state().in_flight_bytes() > 0);
+    link.send_realtime(&[realtime::SOFT_RESET])
+        .unwrap_or_else(|e| panic!("{e}"));
+    let r = link.wait_line(id, "G4 P0", Duration::from_secs(2));
+    let err = r.err().unwrap_or_default();
+    assert!(err.contains("controller reset before replying"), "{err}");
+    assert_eq!(link.state().in_flight_bytes(), 0);
+    fake.knobs().ok_delay = Duration::ZERO;
+    assert!(link.command("G4 P0", Duration::from_secs(1)).is_ok());
+}
+
+fn grbl_config(port: &str) -> Config {
+    let mut c = Config::default();
+    c.motors.driver = MotorDriver::Grbl;
+    c.motors.port = port.into();
+    c.motors.grbl.poll_hz = 50.0;
+    c.motors.grbl.banner_timeout_ms = 200;
+    c.motors.grbl.reply_timeout_ms = 300;
+    c.safety.link_timeout_ms = 200;
+    c
+}
+
+#[test]
+fn reconnect_after_a_fault_is_explicit_and_works() {
+    let (master, slave) = serialport::TTYPort::pair().unwrap_or_else(|e| panic!("{e}"));
+    let port = slave.name().unwrap_or_default();
+    drop(slave);
+    let fake = FakeGrbl::on(master, Knobs::default(), false);
+    let mut m = GrblMotors::open(&grbl_config(&port)).unwrap_or_else(|e| panic!("{e}"));
+    assert!(m.poll().is_ok());
+    fake.knobs().silent = true;
+    let mut faulted = false;
+    for _ in 0..200 {
+        if matches!(m.poll(), Err(MotorError::Link(_))) {
+            faulted = true;
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    assert!(faulted, "silence never faulted");
+    fake.knobs().silent = false;
+    // Still latched until the operator reconnects.
+    assert!(m.poll().is_err());
+    m.reconnect().unwrap_or_else(|e| panic!("{e}"));
+    assert!(m.poll().is_ok());
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 12, ..ProptestConfig::default() })]
+
+    #[test]
+    fn any_byte_stream_from_the_controller_is_survived(
+        bytes in proptest::collection::vec(any::<u8>(), 0..600)
+    ) {
+        let mut c = grbl_config("pty");
+        c.motors.grbl.banner_timeout_ms = 500;
+        let (fake, slave) = FakeGrbl::start(Knobs::default());
+        let mut m = GrblMotors::from_port(Box::new(slave), "pty", &c)
+            .unwrap_or_else(|e| panic!("{e}"));
+        fake.knobs().inject = bytes;
+        std::thread::sleep(Duration::from_millis(30));
+        // Either still fine or a readable link fault; never a panic or hang.
+        for _ in 0..3 {
+            match m.poll() {
+                Ok(_) | Err(MotorError::Link(_)) => {}
+                Err(e) => prop_assert!(false, "unexpected {e:?}"),
+            }
+        }
+        let _ = m.start_move(&ctrvs::units::JointVector::new(0.01, 0.0, 0.0));
+        prop_assert!(m.stop().is_ok());
+    }
+}
