@@ -301,11 +301,7 @@ fn run(
                 0x85 | b'!' | 0x18 | b'~' => {
                     lock(seen).realtime.push((b, Instant::now()));
                     match b {
-                        0x85 if !k.ignore_stop => {
-                            if m.state == State::Jog {
-                                m.halt();
-                            }
-                        }
+                        0x85 if !k.ignore_stop && m.state == State::Jog => m.halt(),
                         b'!' if !k.ignore_stop => match m.state {
                             State::Jog => m.halt(),
                             State::Idle => m.state = State::Hold,

@@ -217,6 +217,11 @@ impl GrblMotors {
         }
     }
 
+    /// Age of the latest status report (for freshness figures).
+    pub fn status_age(&self) -> Option<Duration> {
+        self.link.state().status.as_ref().map(|s| s.at.elapsed())
+    }
+
     /// Bytes we believe sit unacknowledged in GRBL's RX buffer.
     pub fn in_flight_bytes(&self) -> usize {
         self.link.state().in_flight_bytes()
@@ -227,9 +232,9 @@ impl GrblMotors {
     fn feed_for(&self, d: [f64; 3]) -> f64 {
         let len = d.iter().map(|v| v * v).sum::<f64>().sqrt();
         let mut feed = len / self.step_duration_s * 60.0;
-        for i in 0..3 {
-            if d[i].abs() > 0.0 {
-                feed = feed.min(self.max_rate[i] * len / d[i].abs());
+        for (di, rate) in d.iter().zip(self.max_rate) {
+            if di.abs() > 0.0 {
+                feed = feed.min(rate * len / di.abs());
             }
         }
         feed

@@ -1,0 +1,88 @@
+//! Measured, not asserted: STOP-to-first-byte latency and status freshness
+//! against the fake controller on a pty. Run with `-- --nocapture` to see
+//! the figures (targets: STOP p99 <= 5 ms; fresh position <= 2 poll
+//! periods). The only assertions are functional: every STOP byte arrived.
+
+#![cfg(unix)]
+
+#[path = "support/fake_grbl.rs"]
+mod fake_grbl;
+
+use std::time::{Duration, Instant};
+
+use ctrvs::config::{Config, MotorDriver};
+use ctrvs::hw::{GrblMotors, Motors};
+use fake_grbl::{FakeGrbl, Knobs};
+
+fn percentile(sorted: &[f64], p: f64) -> f64 {
+    let i = ((sorted.len() as f64 - 1.0) * p).round() as usize;
+    sorted.get(i).copied().unwrap_or(f64::NAN)
+}
+
+fn report(name: &str, unit: &str, mut v: Vec<f64>) {
+    v.sort_by(f64::total_cmp);
+    eprintln!(
+        "{name}: n={} p50={:.3}{unit} p99={:.3}{unit} max={:.3}{unit}",
+        v.len(),
+        percentile(&v, 0.5),
+        percentile(&v, 0.99),
+        v.last().copied().unwrap_or(f64::NAN)
+    );
+}
+
+fn config() -> Config {
+    let mut c = Config::default();
+    c.motors.driver = MotorDriver::Grbl;
+    c.motors.grbl.poll_hz = 20.0;
+    c.motors.grbl.banner_timeout_ms = 1000;
+    c
+}
+
+#[test]
+fn stop_to_first_byte_and_status_freshness_figures() {
+    let c = config();
+    let (fake, slave) = FakeGrbl::start(Knobs::default());
+    let mut m = GrblMotors::from_port(Box::new(slave), "pty", &c).unwrap_or_else(|e| panic!("{e}"));
+
+    // STOP call -> 0x85 received by the peer (stricter than "on the wire").
+    let n = 200;
+    let mut to_wire = Vec::new();
+    let mut to_peer = Vec::new();
+    for _ in 0..n {
+        let before = fake.seen().realtime.len();
+        let t0 = Instant::now();
+        m.stop().unwrap_or_else(|e| panic!("{e}"));
+        if let Some(w) = m.last_stop_byte_at() {
+            to_wire.push((w - t0).as_secs_f64() * 1e3);
+        }
+        let end = Instant::now() + Duration::from_secs(1);
+        loop {
+            let seen = fake.seen().realtime;
+            if seen.len() > before {
+                if let Some((b, at)) = seen.get(before) {
+                    assert_eq!(*b, 0x85);
+                    to_peer.push((at.saturating_duration_since(t0)).as_secs_f64() * 1e3);
+                }
+                break;
+            }
+            assert!(Instant::now() < end, "a STOP byte never reached the peer");
+            std::thread::sleep(Duration::from_micros(200));
+        }
+    }
+    assert_eq!(to_peer.len(), n);
+    report("STOP call -> byte written", "ms", to_wire);
+    report("STOP call -> byte read by peer", "ms", to_peer);
+
+    // Age of the position poll() returns, in poll periods, sampled at
+    // arbitrary moments while the background poller runs.
+    let period = 1.0 / c.motors.grbl.poll_hz;
+    let mut ages = Vec::new();
+    for i in 0..60 {
+        assert!(m.poll().is_ok());
+        if let Some(a) = m.status_age() {
+            ages.push(a.as_secs_f64() / period);
+        }
+        std::thread::sleep(Duration::from_millis(7 + (i * 13) % 31));
+    }
+    report("status age at poll()", " periods", ages);
+}
