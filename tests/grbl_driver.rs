@@ -325,3 +325,23 @@ fn no_banner_and_no_answer_is_a_readable_connect_error() {
     let text = e.map(|e| e.to_string()).unwrap_or_default();
     assert!(text.contains("no GRBL banner or status from pty"), "{text}");
 }
+
+#[test]
+fn homing_re_references_an_unknown_position_and_is_refused_when_disabled() {
+    let (fake, mut m) = connect(Knobs::default(), &config());
+    let e = m.home(Duration::from_secs(2));
+    assert!(
+        e.as_ref().is_err_and(|e| e
+            .to_string()
+            .contains("error:5 (homing cycle is not enabled")),
+        "{e:?}"
+    );
+    fake.knobs().homing = true;
+    fake.knobs().inject = b"ALARM:1\r\n".to_vec();
+    let s = poll_until(&mut m, Duration::from_secs(2), |s| s.position_rad.is_none());
+    assert_eq!(s.position_rad, None);
+    m.home(Duration::from_secs(2))
+        .unwrap_or_else(|e| panic!("{e}"));
+    let s = m.poll().unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(s.position_rad, Some(JointVector::zeros()));
+}

@@ -36,6 +36,12 @@ pub enum HwAction {
     Stop,
     /// Clear a controller alarm (GRBL `$X`); the operator vouches for the position.
     Unlock,
+    /// Run the controller's homing cycle (GRBL `$H`, needs `$22=1`).
+    Home {
+        /// Longest the cycle may take, seconds.
+        #[arg(long, default_value_t = 60.0)]
+        timeout_s: f64,
+    },
 }
 
 /// Exit code for motor link, alarm or refusal.
@@ -48,6 +54,7 @@ pub fn run(config: &Config, action: &HwAction) -> ExitCode {
         HwAction::Jog { joint, delta } => jog(config, joint, *delta),
         HwAction::Stop => stop(config),
         HwAction::Unlock => unlock(config),
+        HwAction::Home { timeout_s } => home(config, *timeout_s),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -231,5 +238,24 @@ fn unlock(config: &Config) -> Outcome {
     m.unlock().map_err(motors_err)?;
     let s = m.poll().map_err(motors_err)?;
     print_status(config, &*m, &s, false);
+    Ok(())
+}
+
+fn home(config: &Config, timeout_s: f64) -> Outcome {
+    if config.motors.driver == MotorDriver::Mock {
+        println!("mock: no homing switches; motor zero is the plant start");
+        return Ok(());
+    }
+    if !(timeout_s.is_finite() && timeout_s > 0.0) {
+        return Err((EXIT_BAD_INPUT, "--timeout-s must be positive".into()));
+    }
+    let mut m = GrblMotors::open(config).map_err(motors_err)?;
+    for n in m.notes() {
+        eprintln!("  {n}");
+    }
+    m.home(Duration::from_secs_f64(timeout_s))
+        .map_err(motors_err)?;
+    let s = m.poll().map_err(motors_err)?;
+    print_status(config, &m, &s, false);
     Ok(())
 }

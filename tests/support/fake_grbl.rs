@@ -39,6 +39,8 @@ pub struct Knobs {
     /// `$100..$102`, `$110..$112` reported by `$$`.
     pub steps: [f64; 3],
     pub rates: [f64; 3],
+    /// `$22`: homing enabled (`$H` homes to zero at once), else `error:5`.
+    pub homing: bool,
 }
 
 impl Default for Knobs {
@@ -54,6 +56,7 @@ impl Default for Knobs {
             inject: Vec::new(),
             steps: [400.0, 400.0, 509.3],
             rates: [6000.0, 6000.0, 600.0],
+            homing: false,
         }
     }
 }
@@ -404,6 +407,12 @@ fn answer(text: &str, m: &mut Machine, k: &Knobs) -> String {
             } else {
                 "ok\r\n".into()
             }
+        }
+        "$H" if !k.homing => "error:5\r\n".into(),
+        "$H" => {
+            m.halt();
+            m.pos = [0.0; 3];
+            "ok\r\n".into()
         }
         "G4 P0" | "" => "ok\r\n".into(),
         t if t.starts_with("$J=") => {

@@ -217,6 +217,25 @@ impl GrblMotors {
         }
     }
 
+    /// Runs the homing cycle (`$H`, needs `$22=1`) and waits up to `timeout`
+    /// for its `ok`, which GRBL sends only when the cycle ends. Homing
+    /// re-references the machine position, so it clears "position unknown".
+    pub fn home(&mut self, timeout: Duration) -> Result<(), MotorError> {
+        self.link.command("$H", timeout).map_err(|e| {
+            if self.link.state().fault.is_some() {
+                MotorError::Link(e)
+            } else {
+                MotorError::Refused(e)
+            }
+        })?;
+        let mut s = self.link.state();
+        s.alarm = None;
+        s.position_lost = None;
+        drop(s);
+        self.fresh_after = Instant::now();
+        Ok(())
+    }
+
     /// Age of the latest status report (for freshness figures).
     pub fn status_age(&self) -> Option<Duration> {
         self.link.state().status.as_ref().map(|s| s.at.elapsed())
