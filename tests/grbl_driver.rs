@@ -160,7 +160,16 @@ fn ignored_stop_escalates_to_reset_alarm_3_and_unknown_position() {
     let mut m = LimitedMotors::new(m, StepLimits::from_config(&c.motors));
     m.start_move(&JointVector::new(2.0, 0.0, 0.0))
         .unwrap_or_else(|e| panic!("{e}"));
-    m.stop().unwrap_or_else(|e| panic!("{e}"));
+    // A runtime may repeat STOP every tick; that must not postpone the reset.
+    let until = Instant::now() + Duration::from_millis(c.motors.grbl.stop_confirm_ms * 4);
+    while Instant::now() < until && m.inner_mut().stop_confirmed_at().is_none() {
+        m.stop().unwrap_or_else(|e| panic!("{e}"));
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    assert!(
+        m.inner_mut().stop_confirmed_at().is_some(),
+        "repeated STOPs postponed the escalation"
+    );
     m.inner_mut()
         .wait_stop_confirmed(Duration::from_secs(3))
         .unwrap_or_else(|e| panic!("{e}"));

@@ -214,12 +214,17 @@ impl Link {
         };
         let written = write_raw(&self.shared, bytes);
         let mut s = self.state();
-        s.stop = Some(StopWatch {
-            kind,
-            sent_at: Instant::now(),
-            reset_sent: false,
-        });
-        s.stop_confirmed_at = None;
+        // A runtime that re-sends STOP every tick must not postpone the
+        // escalation forever: an armed, unconfirmed watch keeps its clock.
+        if s.stop.is_none() {
+            s.stop = Some(StopWatch {
+                kind,
+                sent_at: Instant::now(),
+                reset_sent: false,
+            });
+            s.stop_confirmed_at = None;
+        }
+        drop(s);
         written
     }
 
