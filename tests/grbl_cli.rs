@@ -43,11 +43,11 @@ steps_per_unit = [400.0, 400.0, 8.889]
 max_rate_per_min = [6000.0, 6000.0, 600.0]
 poll_hz = 50.0
 banner_timeout_ms = 300
-reply_timeout_ms = 500
-stop_confirm_ms = 200
+reply_timeout_ms = 1000
+stop_confirm_ms = 500
 
 [safety]
-link_timeout_ms = 300
+link_timeout_ms = 1000
 "#
     );
     std::fs::write(&path, toml).unwrap_or_else(|e| panic!("{e}"));

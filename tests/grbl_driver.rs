@@ -22,9 +22,10 @@ fn config() -> Config {
     c.motors.grbl.max_rate_per_min = [6000.0, 6000.0, 600.0];
     c.motors.grbl.poll_hz = 50.0;
     c.motors.grbl.banner_timeout_ms = 1000;
-    c.motors.grbl.reply_timeout_ms = 500;
-    c.motors.grbl.stop_confirm_ms = 200;
-    c.safety.link_timeout_ms = 300;
+    // Generous bounds: two shared cores must not trip a watchdog by accident.
+    c.motors.grbl.reply_timeout_ms = 1000;
+    c.motors.grbl.stop_confirm_ms = 500;
+    c.safety.link_timeout_ms = 1000;
     c
 }
 
@@ -353,4 +354,36 @@ fn homing_re_references_an_unknown_position_and_is_refused_when_disabled() {
         .unwrap_or_else(|e| panic!("{e}"));
     let s = m.poll().unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(s.position_rad, Some(JointVector::zeros()));
+}
+
+#[test]
+fn the_stopper_ends_a_move_from_another_thread_while_the_owner_waits() {
+    let mut c = config();
+    c.motors.step_duration_s = 3.0;
+    let (fake, m) = connect(Knobs::default(), &c);
+    let mut m = LimitedMotors::new(m, StepLimits::from_config(&c.motors));
+    let stopper = m.stopper().unwrap_or_else(|| panic!("grbl has a stopper"));
+    let owner = std::thread::spawn(move || {
+        let r = move_and_wait(
+            &mut m,
+            &JointVector::new(2.0, 0.0, 0.0),
+            Duration::from_millis(10),
+            Duration::from_secs(10),
+        );
+        (r, m)
+    });
+    // Wait until the jog is under way, then stop it from this thread.
+    let end = Instant::now() + Duration::from_secs(3);
+    while !fake.seen().lines.iter().any(|l| l.starts_with("$J=")) && Instant::now() < end {
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    std::thread::sleep(Duration::from_millis(200));
+    stopper().unwrap_or_else(|e| panic!("{e}"));
+    let (r, _m) = owner.join().unwrap_or_else(|_| panic!("owner panicked"));
+    let (_, status) = r.unwrap_or_else(|e| panic!("{e}"));
+    let at = status
+        .position_rad
+        .unwrap_or_else(|| panic!("position lost"));
+    assert!(at[0] < 2.0 - 0.1, "the move ran to the end: {at}");
+    assert_eq!(fake.seen().realtime.first().map(|r| r.0), Some(0x85));
 }

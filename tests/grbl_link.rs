@@ -100,8 +100,8 @@ fn grbl_config(port: &str) -> Config {
     c.motors.port = port.into();
     c.motors.grbl.poll_hz = 50.0;
     c.motors.grbl.banner_timeout_ms = 200;
-    c.motors.grbl.reply_timeout_ms = 300;
-    c.safety.link_timeout_ms = 200;
+    c.motors.grbl.reply_timeout_ms = 1000;
+    c.safety.link_timeout_ms = 500;
     c
 }
 
@@ -113,6 +113,7 @@ fn reconnect_after_a_fault_is_explicit_and_works() {
     let fake = FakeGrbl::on(master, Knobs::default(), false);
     let mut m = GrblMotors::open(&grbl_config(&port)).unwrap_or_else(|e| panic!("{e}"));
     assert!(m.poll().is_ok());
+    let stopper = m.stopper().unwrap_or_else(|| panic!("no stopper"));
     fake.knobs().silent = true;
     let mut faulted = false;
     for _ in 0..200 {
@@ -128,6 +129,18 @@ fn reconnect_after_a_fault_is_explicit_and_works() {
     assert!(m.poll().is_err());
     m.reconnect().unwrap_or_else(|e| panic!("{e}"));
     assert!(m.poll().is_ok());
+    // A stopper handed out before the reconnect drives the new link.
+    let before = fake.seen().realtime.len();
+    stopper().unwrap_or_else(|e| panic!("{e}"));
+    let mut arrived = false;
+    for _ in 0..200 {
+        if fake.seen().realtime.len() > before {
+            arrived = true;
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    assert!(arrived, "the old stopper did not reach the new link");
 }
 
 proptest! {

@@ -9,7 +9,7 @@ pub mod motors;
 pub use camera::{Camera, CameraError, Frame, OpenCvCamera};
 pub use mock::{FaultPlan, MockCamera, MockMotors, MockRig};
 pub use motors::{
-    LimitedMotors, MotorError, MotorState, MotorStatus, Motors, StepLimits, move_and_wait,
+    LimitedMotors, MotorError, MotorState, MotorStatus, Motors, StepLimits, Stopper, move_and_wait,
 };
 
 mod factory;

@@ -1,6 +1,7 @@
 //! The motor interface every driver implements, and the safety decorator
 //! that clamps every step before it leaves the process (invariant 3).
 
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use crate::config::MotorsConfig;
@@ -39,6 +40,10 @@ pub enum MotorError {
     PositionUnknown(String),
 }
 
+/// Ends motion from any thread without `&mut` access to the driver, so a
+/// STOP key never waits for the thread that owns the motors.
+pub type Stopper = Arc<dyn Fn() -> Result<(), MotorError> + Send + Sync>;
+
 /// A motor controller for the three joints, in motor radians.
 ///
 /// `start_move` returns at once; `poll` reports progress; `stop` must work
@@ -73,6 +78,12 @@ pub trait Motors: Send {
     fn notes(&self) -> Vec<String> {
         Vec::new()
     }
+
+    /// A thread-safe STOP for this driver, when it has one; otherwise call
+    /// [`Motors::stop`] on the owning thread.
+    fn stopper(&self) -> Option<Stopper> {
+        None
+    }
 }
 
 impl<M: Motors + ?Sized> Motors for Box<M> {
@@ -99,6 +110,9 @@ impl<M: Motors + ?Sized> Motors for Box<M> {
     }
     fn notes(&self) -> Vec<String> {
         (**self).notes()
+    }
+    fn stopper(&self) -> Option<Stopper> {
+        (**self).stopper()
     }
 }
 
@@ -247,5 +261,9 @@ impl<M: Motors> Motors for LimitedMotors<M> {
 
     fn notes(&self) -> Vec<String> {
         self.inner.notes()
+    }
+
+    fn stopper(&self) -> Option<Stopper> {
+        self.inner.stopper()
     }
 }

@@ -95,6 +95,8 @@ pub struct LinkState {
     stop: Option<StopWatch>,
     /// When motion was confirmed ended after the last STOP.
     pub stop_confirmed_at: Option<Instant>,
+    /// A jog was sent and no Idle report seen since (set by the driver).
+    pub jog_in_flight: bool,
     polling: bool,
     watching: bool,
     shutdown: bool,
@@ -206,26 +208,22 @@ impl Link {
         write_raw(&self.shared, bytes)
     }
 
+    /// A cloneable handle that can STOP from any thread, without access to
+    /// the driver (e.g. straight from the console's key handler).
+    pub fn stop_handle(&self) -> StopHandle {
+        StopHandle {
+            shared: Arc::clone(&self.shared),
+        }
+    }
+
+    /// STOP with the kind chosen from the last known state (see [`StopHandle::stop`]).
+    pub fn stop_auto(&self) -> Result<(), String> {
+        self.stop_handle().stop()
+    }
+
     /// Sends STOP bytes for `kind` and arms the confirmation watch.
     pub fn stop(&self, kind: StopKind) -> Result<(), String> {
-        let bytes: &[u8] = match kind {
-            StopKind::JogCancel => &[realtime::JOG_CANCEL],
-            StopKind::FeedHoldThenReset => &[realtime::FEED_HOLD],
-        };
-        let written = write_raw(&self.shared, bytes);
-        let mut s = self.state();
-        // A runtime that re-sends STOP every tick must not postpone the
-        // escalation forever: an armed, unconfirmed watch keeps its clock.
-        if s.stop.is_none() {
-            s.stop = Some(StopWatch {
-                kind,
-                sent_at: Instant::now(),
-                reset_sent: false,
-            });
-            s.stop_confirmed_at = None;
-        }
-        drop(s);
-        written
+        stop_with(&self.shared, kind)
     }
 
     /// Queues one line under character counting and returns its id; waits up
@@ -366,6 +364,51 @@ impl Drop for Link {
     fn drop(&mut self) {
         self.close();
     }
+}
+
+/// STOP from anywhere: jog cancel, or feed hold (then reset) when the
+/// controller was last seen in a non-jog motion.
+#[derive(Clone)]
+pub struct StopHandle {
+    shared: Arc<Shared>,
+}
+
+impl StopHandle {
+    /// Writes the STOP byte now and arms the confirmation watch.
+    pub fn stop(&self) -> Result<(), String> {
+        let kind = {
+            let s = lock(&self.shared.state);
+            let last = s.status.as_ref().map(|st| st.report.state);
+            match last {
+                Some(GrblState::Run | GrblState::Hold(_) | GrblState::Home) if !s.jog_in_flight => {
+                    StopKind::FeedHoldThenReset
+                }
+                _ => StopKind::JogCancel,
+            }
+        };
+        stop_with(&self.shared, kind)
+    }
+}
+
+fn stop_with(shared: &Shared, kind: StopKind) -> Result<(), String> {
+    let bytes: &[u8] = match kind {
+        StopKind::JogCancel => &[realtime::JOG_CANCEL],
+        StopKind::FeedHoldThenReset => &[realtime::FEED_HOLD],
+    };
+    let written = write_raw(shared, bytes);
+    let mut s = lock(&shared.state);
+    // A runtime that re-sends STOP every tick must not postpone the
+    // escalation forever: an armed, unconfirmed watch keeps its clock.
+    if s.stop.is_none() {
+        s.stop = Some(StopWatch {
+            kind,
+            sent_at: Instant::now(),
+            reset_sent: false,
+        });
+        s.stop_confirmed_at = None;
+    }
+    drop(s);
+    written
 }
 
 fn write_raw(shared: &Shared, bytes: &[u8]) -> Result<(), String> {

@@ -10,13 +10,14 @@ pub mod link;
 pub mod protocol;
 mod settings;
 
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use serialport::SerialPort;
 
-use self::link::{Link, LinkOptions, StopKind};
+use self::link::{Link, LinkOptions, StopHandle, StopKind};
 use self::protocol::{GrblState, StatusReport, jog_axes, jog_line, realtime};
-use super::motors::{MotorError, MotorState, MotorStatus, Motors};
+use super::motors::{MotorError, MotorState, MotorStatus, Motors, Stopper};
 use crate::config::{Config, GrblConfig};
 use crate::units::{JointMap, JointVector};
 
@@ -36,10 +37,11 @@ pub struct GrblMotors {
     max_rate: [f64; 3],
     /// Connect-time notes: settings mismatches, build info.
     notes: Vec<String>,
-    /// A jog was sent and no Idle seen since.
-    jog_in_flight: bool,
     /// Statuses older than this do not describe the last command.
     fresh_after: Instant,
+    /// The current link's STOP handle, swapped on reconnect so that a
+    /// [`Stopper`] handed out earlier keeps working.
+    stop_slot: Arc<Mutex<StopHandle>>,
 }
 
 fn link_err(e: String) -> MotorError {
@@ -97,6 +99,7 @@ impl GrblMotors {
             Duration::from_millis(g.write_timeout_ms),
         )
         .map_err(link_err)?;
+        let stop_slot = Arc::new(Mutex::new(link.stop_handle()));
         let mut me = Self {
             link,
             path: None,
@@ -106,8 +109,8 @@ impl GrblMotors {
             silence,
             max_rate: g.max_rate_per_min,
             notes: Vec::new(),
-            jog_in_flight: false,
             fresh_after: Instant::now(),
+            stop_slot,
         };
         me.handshake()?;
         Ok(me)
@@ -331,13 +334,13 @@ impl Motors for GrblMotors {
         let Some(line) = jog_line(delta, self.feed_for(delta)) else {
             return Ok(JointVector::zeros());
         };
-        self.jog_in_flight = true;
+        self.link.state().jog_in_flight = true;
         let timeout = self.reply_timeout();
         if let Err(e) = self.link.command(&line, timeout) {
             if self.link.state().fault.is_some() {
                 return Err(MotorError::Link(e));
             }
-            self.jog_in_flight = false;
+            self.link.state().jog_in_flight = false;
             return Err(if e.contains("error:9") {
                 MotorError::Alarm(format!("{e}; {}", self.alarm_text()))
             } else {
@@ -357,7 +360,7 @@ impl Motors for GrblMotors {
         };
         let state = motor_state(report.state, || self.alarm_text());
         if state == MotorState::Idle {
-            self.jog_in_flight = false;
+            self.link.state().jog_in_flight = false;
         }
         let position_rad = if lost {
             None
@@ -373,14 +376,7 @@ impl Motors for GrblMotors {
     }
 
     fn stop(&mut self) -> Result<(), MotorError> {
-        let last = self.link.state().status.as_ref().map(|s| s.report.state);
-        let kind = match last {
-            Some(GrblState::Run | GrblState::Hold(_) | GrblState::Home) if !self.jog_in_flight => {
-                StopKind::FeedHoldThenReset
-            }
-            _ => StopKind::JogCancel,
-        };
-        self.link.stop(kind).map_err(link_err)
+        self.link.stop_auto().map_err(link_err)
     }
 
     fn describe(&self) -> String {
@@ -423,8 +419,8 @@ impl Motors for GrblMotors {
             Duration::from_millis(self.grbl.write_timeout_ms),
         )
         .map_err(link_err)?;
+        *self.stop_slot.lock().unwrap_or_else(|p| p.into_inner()) = self.link.stop_handle();
         self.notes.clear();
-        self.jog_in_flight = false;
         self.handshake()
     }
 
@@ -438,6 +434,14 @@ impl Motors for GrblMotors {
 
     fn notes(&self) -> Vec<String> {
         self.notes.clone()
+    }
+
+    fn stopper(&self) -> Option<Stopper> {
+        let slot = Arc::clone(&self.stop_slot);
+        Some(Arc::new(move || {
+            let handle = slot.lock().unwrap_or_else(|p| p.into_inner()).clone();
+            handle.stop().map_err(MotorError::Link)
+        }))
     }
 }
 
@@ -464,7 +468,7 @@ impl GrblMotors {
 impl Drop for GrblMotors {
     fn drop(&mut self) {
         // A dropped driver must not leave a jog running.
-        if self.jog_in_flight {
+        if self.link.state().jog_in_flight {
             let _ = self.link.send_realtime(&[realtime::JOG_CANCEL]);
         }
     }
