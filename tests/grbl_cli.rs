@@ -103,11 +103,37 @@ fn hw_status_jog_stop_unlock_drive_the_fake_controller_by_path() {
         .count();
     assert_eq!(jogs_before, jogs_after, "a refused jog must send nothing");
 
+    let before = fake.realtime_len();
+    let t0 = std::time::Instant::now();
     let o = ctrvs(&config, &["stop"]);
     assert!(o.status.success(), "{}", text(&o));
     assert!(text(&o).contains("stop confirmed"), "{}", text(&o));
     let rt: Vec<u8> = fake.seen().realtime.iter().map(|r| r.0).collect();
     assert!(rt.starts_with(&[0x85, b'!']), "{rt:?}");
+    // Measured, not asserted: includes process start, config load, port open.
+    if let Some((_, at)) = fake.realtime_at(before) {
+        eprintln!(
+            "`ctrvs hw stop` spawn -> first byte at the peer: {:.2} ms",
+            at.saturating_duration_since(t0).as_secs_f64() * 1e3
+        );
+    }
+
+    // The lean stop binary: same effect, a fraction of the start-up time.
+    let before = fake.realtime_len();
+    let t0 = std::time::Instant::now();
+    let o = Command::new(env!("CARGO_BIN_EXE_ctrvs-stop"))
+        .arg("--config")
+        .arg(&config)
+        .output()
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(text(&o).contains("stop confirmed"), "{}", text(&o));
+    if let Some((_, at)) = fake.realtime_at(before) {
+        eprintln!(
+            "`ctrvs-stop` spawn -> first byte at the peer: {:.2} ms",
+            at.saturating_duration_since(t0).as_secs_f64() * 1e3
+        );
+    }
 
     let o = ctrvs(&config, &["unlock"]);
     assert!(o.status.success(), "{}", text(&o));

@@ -49,7 +49,7 @@ fn stop_to_first_byte_and_status_freshness_figures() {
     let mut to_wire = Vec::new();
     let mut to_peer = Vec::new();
     for _ in 0..n {
-        let before = fake.seen().realtime.len();
+        let before = fake.realtime_len();
         let t0 = Instant::now();
         m.stop().unwrap_or_else(|e| panic!("{e}"));
         if let Some(w) = m.last_stop_byte_at() {
@@ -57,12 +57,9 @@ fn stop_to_first_byte_and_status_freshness_figures() {
         }
         let end = Instant::now() + Duration::from_secs(1);
         loop {
-            let seen = fake.seen().realtime;
-            if seen.len() > before {
-                if let Some((b, at)) = seen.get(before) {
-                    assert_eq!(*b, 0x85);
-                    to_peer.push((at.saturating_duration_since(t0)).as_secs_f64() * 1e3);
-                }
+            if let Some((b, at)) = fake.realtime_at(before) {
+                assert_eq!(b, 0x85);
+                to_peer.push((at.saturating_duration_since(t0)).as_secs_f64() * 1e3);
                 break;
             }
             assert!(Instant::now() < end, "a STOP byte never reached the peer");
@@ -85,4 +82,36 @@ fn stop_to_first_byte_and_status_freshness_figures() {
         std::thread::sleep(Duration::from_millis(7 + (i * 13) % 31));
     }
     report("status age at poll()", " periods", ages);
+}
+
+#[test]
+fn ctrvs_stop_process_spawn_to_first_byte_figures() {
+    use serialport::SerialPort;
+    let (master, slave) = serialport::TTYPort::pair().unwrap_or_else(|e| panic!("{e}"));
+    let port = slave.name().unwrap_or_default();
+    drop(slave);
+    let fake = FakeGrbl::on(master, Knobs::default(), false);
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let config = dir.path().join("bench.toml");
+    let toml = format!(
+        "[motors]\ndriver = \"grbl\"\nport = \"{port}\"\n\n[motors.grbl]\nbanner_timeout_ms = 100\n"
+    );
+    std::fs::write(&config, toml).unwrap_or_else(|e| panic!("{e}"));
+    let mut figures = Vec::new();
+    for _ in 0..15 {
+        let before = fake.realtime_len();
+        let t0 = Instant::now();
+        let o = std::process::Command::new(env!("CARGO_BIN_EXE_ctrvs-stop"))
+            .arg("--config")
+            .arg(&config)
+            .output()
+            .unwrap_or_else(|e| panic!("{e}"));
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let (b, at) = fake
+            .realtime_at(before)
+            .unwrap_or_else(|| panic!("ctrvs-stop sent no real-time byte"));
+        assert_eq!(b, 0x85);
+        figures.push(at.saturating_duration_since(t0).as_secs_f64() * 1e3);
+    }
+    report("`ctrvs-stop` spawn -> byte read by peer", "ms", figures);
 }

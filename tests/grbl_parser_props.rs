@@ -54,7 +54,7 @@ proptest! {
 
     #[test]
     fn jog_lines_fit_grbl_and_round_trip(
-        x in -50.0f64..50.0, y in -50.0f64..50.0, z in -7.0f64..7.0, f in 1.0f64..20000.0,
+        x in -50.0f64..50.0, y in -50.0f64..50.0, z in -7.0f64..7.0, f in 0.0001f64..20000.0,
     ) {
         if let Some(line) = jog_line([x, y, z], f) {
             prop_assert!(line.len() < 80, "{}", line);
@@ -62,7 +62,8 @@ proptest! {
             for (got, want) in d.iter().zip([x, y, z]) {
                 prop_assert!((got - want).abs() <= 5e-5 + 1e-12, "{} vs {}", got, want);
             }
-            prop_assert!((feed - f).abs() <= 0.05 + 1e-9);
+            prop_assert!((feed - f.max(0.1)).abs() <= 0.05 + 1e-9);
+            prop_assert!(feed > 0.0);
         } else {
             prop_assert!(x.abs() < 5e-5 && y.abs() < 5e-5 && z.abs() < 5e-5);
         }

@@ -181,6 +181,16 @@ impl FakeGrbl {
     pub fn seen(&self) -> Seen {
         lock(&self.seen).clone()
     }
+
+    /// Real-time bytes received so far (cheap, for tight loops).
+    pub fn realtime_len(&self) -> usize {
+        lock(&self.seen).realtime.len()
+    }
+
+    /// The `i`-th real-time byte received and when.
+    pub fn realtime_at(&self, i: usize) -> Option<(u8, Instant)> {
+        lock(&self.seen).realtime.get(i).copied()
+    }
 }
 
 impl Drop for FakeGrbl {

@@ -343,7 +343,8 @@ pub fn jog_line(delta: [f64; 3], feed: f64) -> Option<String> {
     if !any {
         return None;
     }
-    line.push_str(&format!(" F{feed:.1}"));
+    // Never `F0.0` (GRBL rejects a zero feed): tiny moves get 0.1 units/min.
+    line.push_str(&format!(" F{:.1}", feed.max(0.1)));
     (line.len() < MAX_LINE_CHARS).then_some(line)
 }
 
