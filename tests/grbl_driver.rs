@@ -387,3 +387,64 @@ fn the_stopper_ends_a_move_from_another_thread_while_the_owner_waits() {
     assert!(at[0] < 2.0 - 0.1, "the move ran to the end: {at}");
     assert_eq!(fake.seen().realtime.first().map(|r| r.0), Some(0x85));
 }
+
+#[test]
+fn an_unexpected_restart_marks_the_position_unknown() {
+    let (fake, mut m) = connect(Knobs::default(), &config());
+    assert!(
+        m.poll()
+            .unwrap_or_else(|e| panic!("{e}"))
+            .position_rad
+            .is_some()
+    );
+    // A banner we did not cause (power glitch, hardware reset).
+    fake.knobs().inject = format!("\r\n{}\r\n", fake_grbl::BANNER).into_bytes();
+    let s = poll_until(&mut m, Duration::from_secs(2), |s| s.position_rad.is_none());
+    assert_eq!(s.position_rad, None);
+    let e = m.start_move(&JointVector::new(0.1, 0.0, 0.0));
+    assert!(
+        matches!(&e, Err(MotorError::PositionUnknown(t)) if t.contains("restarted unexpectedly")),
+        "{e:?}"
+    );
+}
+
+#[test]
+fn our_own_soft_reset_out_of_hold_keeps_the_position() {
+    let (fake, mut m) = connect(Knobs::default(), &config());
+    let dq = JointVector::new(0.5, 0.0, 0.0);
+    move_and_wait(
+        &mut m,
+        &dq,
+        Duration::from_millis(10),
+        Duration::from_secs(5),
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+    // Someone pressed feed hold on the board: Hold:0, not a jog. The stop
+    // path for a non-jog state is feed hold, then a reset once Hold:0.
+    fake_hold(&fake);
+    let s = poll_until(&mut m, Duration::from_secs(2), |s| {
+        s.state == MotorState::Hold
+    });
+    assert_eq!(s.state, MotorState::Hold);
+    m.stop().unwrap_or_else(|e| panic!("{e}"));
+    m.wait_stop_confirmed(Duration::from_secs(3))
+        .unwrap_or_else(|e| panic!("{e}"));
+    let s = poll_until(&mut m, Duration::from_secs(2), |s| {
+        s.state == MotorState::Idle
+    });
+    assert_eq!(s.state, MotorState::Idle);
+    let at = s
+        .position_rad
+        .unwrap_or_else(|| panic!("our own reset lost the position"));
+    assert!((at - dq).norm() < 2e-3, "{at}");
+    let rt: Vec<u8> = fake.seen().realtime.iter().map(|r| r.0).collect();
+    assert!(
+        rt.ends_with(&[b'!', 0x18]) || rt.ends_with(&[0x85, 0x18]),
+        "{rt:?}"
+    );
+}
+
+/// Puts the fake into Hold:0 the way the board's hold button would.
+fn fake_hold(fake: &FakeGrbl) {
+    fake.knobs().hold_now = true;
+}

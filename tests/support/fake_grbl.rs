@@ -41,6 +41,8 @@ pub struct Knobs {
     pub rates: [f64; 3],
     /// `$22`: homing enabled (`$H` homes to zero at once), else `error:5`.
     pub homing: bool,
+    /// Enter Hold:0 now, as the board's feed-hold button would.
+    pub hold_now: bool,
 }
 
 impl Default for Knobs {
@@ -57,6 +59,7 @@ impl Default for Knobs {
             steps: [400.0, 400.0, 509.3],
             rates: [6000.0, 6000.0, 600.0],
             homing: false,
+            hold_now: false,
         }
     }
 }
@@ -290,6 +293,11 @@ fn run(
         let now = Instant::now();
         m.update(now);
         let k = lock(knobs).clone();
+        if k.hold_now {
+            lock(knobs).hold_now = false;
+            m.halt();
+            m.state = State::Hold;
+        }
         if !k.inject.is_empty() {
             out.extend_from_slice(&k.inject);
             lock(knobs).inject.clear();

@@ -9,6 +9,7 @@
 
 use std::collections::{BTreeMap, HashMap, VecDeque};
 use std::io::{ErrorKind, Write};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Condvar, Mutex, MutexGuard};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
@@ -133,6 +134,9 @@ struct Shared {
     /// When the last STOP-class real-time byte left (its own lock: it is
     /// written while the state lock may be held).
     last_realtime_at: Mutex<Option<Instant>>,
+    /// We sent a soft reset, so the next banner is expected (an atomic:
+    /// it is set while the state lock may be held).
+    expect_banner: AtomicBool,
 }
 
 fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
@@ -168,6 +172,7 @@ impl Link {
             writer: Mutex::new(Some(port)),
             port_name: port_name.to_string(),
             last_realtime_at: Mutex::new(None),
+            expect_banner: AtomicBool::new(false),
         });
         let thread_shared = Arc::clone(&shared);
         let thread = std::thread::Builder::new()
@@ -420,6 +425,9 @@ fn write_raw(shared: &Shared, bytes: &[u8]) -> Result<(), String> {
     drop(w);
     match sent {
         Ok(()) => {
+            if bytes.contains(&realtime::SOFT_RESET) {
+                shared.expect_banner.store(true, Ordering::SeqCst);
+            }
             if bytes.iter().any(|b| {
                 matches!(
                     *b,
@@ -568,6 +576,15 @@ fn handle_line(shared: &Shared, bytes: &[u8], options: &LinkOptions) {
                 );
             }
             s.in_flight_bytes = 0;
+            // A restart we did not ask for may be a power glitch or a
+            // hardware reset, after which MPos reads 0 wherever the robot
+            // stands: the position can no longer be trusted.
+            let expected = shared.expect_banner.swap(false, Ordering::SeqCst);
+            if s.watching && !expected {
+                s.position_lost = Some(format!(
+                    "controller restarted unexpectedly (`{text}` without a reset from ctrvs); home, or verify and unlock"
+                ));
+            }
             s.banner = Some(text);
             s.banner_seq += 1;
         }

@@ -166,6 +166,13 @@ impl GrblMotors {
             Err(e) => self.notes.push(format!("$$: {e}")),
         }
         let settings = self.link.state().settings.clone();
+        if got_banner && settings.get(&22).is_some_and(|v| *v == 0.0) {
+            // An Uno resets when the port opens; without homing its MPos
+            // restarts at 0 wherever the robot stands.
+            self.notes.push(
+                "controller restarted on connect and homing is off ($22=0): MPos 0 = the current pose, taken as motors.joint_at_zero".into(),
+            );
+        }
         let check = check_settings(&settings, &self.grbl)?;
         self.max_rate = check.max_rate;
         self.notes.extend(check.warnings.iter().cloned());
