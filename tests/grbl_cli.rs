@@ -108,6 +108,8 @@ fn hw_status_jog_stop_unlock_drive_the_fake_controller_by_path() {
     let o = ctrvs(&config, &["stop"]);
     assert!(o.status.success(), "{}", text(&o));
     assert!(text(&o).contains("stop confirmed"), "{}", text(&o));
+    // The handshake ran after the hold was reset away, so `$$` was accepted.
+    assert!(!text(&o).contains("error:8"), "{}", text(&o));
     let rt: Vec<u8> = fake.seen().realtime.iter().map(|r| r.0).collect();
     assert!(rt.starts_with(&[0x85, b'!']), "{rt:?}");
     // Measured, not asserted: includes process start, config load, port open.

@@ -223,6 +223,9 @@ fn stop(config: &Config) -> Outcome {
         }
         MotorDriver::Grbl => {
             let (mut m, _sent) = GrblMotors::open_and_stop(config).map_err(motors_err)?;
+            for n in m.notes() {
+                eprintln!("  {n}");
+            }
             let bound = Duration::from_millis(config.motors.grbl.stop_confirm_ms * 2 + 1000);
             m.wait_stop_confirmed(bound).map_err(motors_err)?;
             let s = m.poll().map_err(motors_err)?;

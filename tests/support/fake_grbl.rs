@@ -397,6 +397,8 @@ fn answer(text: &str, m: &mut Machine, k: &Knobs) -> String {
     }
     match text {
         "$I" => "[VER:1.1h.20190825:]\r\n[OPT:V,15,128]\r\nok\r\n".into(),
+        // GRBL blocks `$$` during a cycle or hold ("takes too long to print").
+        "$$" if matches!(m.state, State::Jog | State::Hold) => "error:8\r\n".into(),
         "$$" => {
             let mut s = String::new();
             for (n, v) in [

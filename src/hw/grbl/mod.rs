@@ -59,8 +59,10 @@ impl GrblMotors {
     }
 
     /// Like [`GrblMotors::open`], but writes jog cancel and feed hold the
-    /// moment the port is open (before the handshake), then confirms the
-    /// stop: the fastest STOP a separate process (`ctrvs hw stop`) can give.
+    /// moment the port is open (before the handshake), confirms that motion
+    /// ended (resetting out of `Hold:0`, which keeps the position), and only
+    /// then runs the handshake (GRBL refuses `$$` while in a hold): the
+    /// fastest STOP a separate process (`ctrvs hw stop`) can give.
     pub fn open_and_stop(config: &Config) -> Result<(Self, Instant), MotorError> {
         let m = &config.motors;
         let mut port = open_port(&m.port, m.baud, &m.grbl)?;
@@ -68,12 +70,29 @@ impl GrblMotors {
             .and_then(|()| port.flush())
             .map_err(|e| MotorError::Link(format!("write to {} failed: {e}", m.port)))?;
         let sent = Instant::now();
-        let mut me = Self::from_port(port, &m.port, config)?;
+        let mut me = Self::start(port, &m.port, config)?;
         me.path = Some((m.port.clone(), m.baud));
-        // A feed hold in Idle leaves Hold:0; the confirmation resets it.
         me.link
             .stop(StopKind::FeedHoldThenReset)
             .map_err(link_err)?;
+        // Polling is not on yet: ask for the reports the confirmation needs.
+        let g = &config.motors.grbl;
+        let bound = Duration::from_millis(g.banner_timeout_ms + 2 * g.stop_confirm_ms);
+        let deadline = Instant::now() + bound;
+        while Instant::now() < deadline {
+            let s = me.link.state();
+            if s.stop_confirmed_at.is_some() || s.fault.is_some() {
+                break;
+            }
+            drop(s);
+            me.link
+                .send_realtime(&[realtime::STATUS])
+                .map_err(link_err)?;
+            me.link.wait_until(Duration::from_millis(50), |s| {
+                s.stop_confirmed_at.is_some() || s.fault.is_some()
+            });
+        }
+        me.handshake()?;
         Ok((me, sent))
     }
 
@@ -83,6 +102,13 @@ impl GrblMotors {
         name: &str,
         config: &Config,
     ) -> Result<Self, MotorError> {
+        let mut me = Self::start(port, name, config)?;
+        me.handshake()?;
+        Ok(me)
+    }
+
+    /// Starts the link thread on an open port, without any handshake.
+    fn start(port: Box<dyn SerialPort>, name: &str, config: &Config) -> Result<Self, MotorError> {
         let m = &config.motors;
         let g = &m.grbl;
         let silence = Duration::from_millis(config.safety.link_timeout_ms);
@@ -100,7 +126,7 @@ impl GrblMotors {
         )
         .map_err(link_err)?;
         let stop_slot = Arc::new(Mutex::new(link.stop_handle()));
-        let mut me = Self {
+        Ok(Self {
             link,
             path: None,
             grbl: g.clone(),
@@ -111,9 +137,7 @@ impl GrblMotors {
             notes: Vec::new(),
             fresh_after: Instant::now(),
             stop_slot,
-        };
-        me.handshake()?;
-        Ok(me)
+        })
     }
 
     fn reply_timeout(&self) -> Duration {
