@@ -168,3 +168,43 @@ fn hw_works_with_the_mock_driver() {
     assert!(ctrvs(&config, &["stop"]).status.success());
     assert!(ctrvs(&config, &["unlock"]).status.success());
 }
+
+#[test]
+fn ctrl_c_during_hw_jog_sends_stop() {
+    let (master, slave) = serialport::TTYPort::pair().unwrap_or_else(|e| panic!("{e}"));
+    let port = slave.name().unwrap_or_default();
+    drop(slave);
+    let fake = FakeGrbl::on(master, Knobs::default(), false);
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let config = bench(dir.path(), &port);
+    let mut text_cfg = std::fs::read_to_string(&config).unwrap_or_default();
+    // One slow step: 2 mm over 5 s.
+    text_cfg = text_cfg.replace("port = ", "step_duration_s = 5.0\nport = ");
+    std::fs::write(&config, text_cfg).unwrap_or_else(|e| panic!("{e}"));
+    let mut child = Command::new(env!("CARGO_BIN_EXE_ctrvs"))
+        .arg("--config")
+        .arg(&config)
+        .args(["hw", "jog", "q1", "2"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap_or_else(|e| panic!("{e}"));
+    let end = std::time::Instant::now() + std::time::Duration::from_secs(10);
+    while !fake.seen().lines.iter().any(|l| l.starts_with("$J=")) {
+        assert!(std::time::Instant::now() < end, "the jog never started");
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    let before = fake.realtime_len();
+    let killed = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert!(killed.success());
+    let out = child.wait_with_output().unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(out.status.code(), Some(130), "{}", text(&out));
+    assert_eq!(
+        fake.realtime_at(before).map(|r| r.0),
+        Some(0x85),
+        "no jog cancel"
+    );
+}

@@ -3,6 +3,7 @@
 //! decorator as the console, so what works here works there.
 
 use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use serde_json::json;
@@ -46,6 +47,13 @@ pub enum HwAction {
 
 /// Exit code for motor link, alarm or refusal.
 const EXIT_MOTORS: u8 = 1;
+
+/// Exit code after Ctrl-C (128 + SIGINT).
+const EXIT_INTERRUPTED: u8 = 130;
+
+/// Set by the Ctrl-C watcher, so a jog that ends because of the STOP is not
+/// reported as a success.
+static INTERRUPTED: AtomicBool = AtomicBool::new(false);
 
 pub fn run(config: &Config, action: &HwAction) -> ExitCode {
     let result = match action {
@@ -168,6 +176,7 @@ fn jog(config: &Config, joint: &str, delta: f64) -> Outcome {
         return Err((EXIT_BAD_INPUT, "DELTA must be a finite number".into()));
     }
     let mut m = open(config)?;
+    stop_on_interrupt(&*m);
     let start = m.poll().map_err(motors_err)?;
     let Some(at) = start.position_rad else {
         return Err((
@@ -208,6 +217,12 @@ fn jog(config: &Config, joint: &str, delta: f64) -> Outcome {
             break; // clamped to nothing: at a limit
         }
         remaining -= commanded;
+        if INTERRUPTED.load(Ordering::SeqCst) {
+            break;
+        }
+    }
+    if INTERRUPTED.load(Ordering::SeqCst) {
+        return Err((EXIT_INTERRUPTED, "interrupted; STOP sent".into()));
     }
     print_status(config, &*m, &last, false);
     Ok(())
@@ -261,4 +276,32 @@ fn home(config: &Config, timeout_s: f64) -> Outcome {
     let s = m.poll().map_err(motors_err)?;
     print_status(config, &m, &s, false);
     Ok(())
+}
+
+/// Ctrl-C during a jog must not leave the current step running: a watcher
+/// thread fires the driver's thread-safe STOP, then exits with 130.
+fn stop_on_interrupt(m: &dyn Motors) {
+    let Some(stopper) = m.stopper() else { return };
+    let spawned = std::thread::Builder::new()
+        .name("hw-sigint".into())
+        .spawn(move || {
+            let Ok(rt) = tokio::runtime::Builder::new_current_thread()
+                .enable_all()
+                .build()
+            else {
+                return;
+            };
+            if rt.block_on(tokio::signal::ctrl_c()).is_ok() {
+                INTERRUPTED.store(true, Ordering::SeqCst);
+                match stopper() {
+                    Ok(()) => eprintln!("ctrvs hw: interrupted; STOP sent"),
+                    Err(e) => eprintln!("ctrvs hw: interrupted; STOP failed: {e}"),
+                }
+                // The byte is flushed; closing a tty drains its output.
+                std::process::exit(i32::from(EXIT_INTERRUPTED));
+            }
+        });
+    if let Err(e) = spawned {
+        eprintln!("ctrvs hw: no Ctrl-C handler ({e}); Ctrl-C will not send STOP");
+    }
 }

@@ -346,6 +346,7 @@ fn motor_state(state: GrblState, alarm: impl FnOnce() -> String) -> MotorState {
         GrblState::Alarm => MotorState::Alarm(alarm()),
         GrblState::Check => MotorState::Alarm("check mode ($C) is on: motion is simulated".into()),
         GrblState::Sleep => MotorState::Alarm("controller asleep; soft reset to wake".into()),
+        GrblState::Tool => MotorState::Hold,
     }
 }
 

@@ -44,6 +44,8 @@ pub enum GrblState {
     Check,
     Home,
     Sleep,
+    /// grblHAL tool change: stopped, waiting for the operator.
+    Tool,
 }
 
 impl GrblState {
@@ -63,6 +65,7 @@ impl GrblState {
             ("Check", None) => Self::Check,
             ("Home", None) => Self::Home,
             ("Sleep", None) => Self::Sleep,
+            ("Tool", None) => Self::Tool,
             _ => return None,
         })
     }
