@@ -181,7 +181,7 @@ fn ctrl_c_during_hw_jog_sends_stop() {
     // One slow step: 2 mm over 5 s.
     text_cfg = text_cfg.replace("port = ", "step_duration_s = 5.0\nport = ");
     std::fs::write(&config, text_cfg).unwrap_or_else(|e| panic!("{e}"));
-    let mut child = Command::new(env!("CARGO_BIN_EXE_ctrvs"))
+    let child = Command::new(env!("CARGO_BIN_EXE_ctrvs"))
         .arg("--config")
         .arg(&config)
         .args(["hw", "jog", "q1", "2"])
