@@ -448,3 +448,31 @@ fn our_own_soft_reset_out_of_hold_keeps_the_position() {
 fn fake_hold(fake: &FakeGrbl) {
     fake.knobs().hold_now = true;
 }
+
+#[test]
+fn jog_feed_follows_the_step_duration_capped_by_the_lower_max_rate() {
+    let c = config(); // X cap 6000 mm/min in config
+    let knobs = Knobs {
+        rates: [30.0, 6000.0, 600.0], // the controller's $110 is lower
+        ..Knobs::default()
+    };
+    let (fake, mut m) = connect(knobs, &c);
+    assert!(m.notes().join("\n").contains("$110=30"), "{:?}", m.notes());
+    // q2 alone: 1 rad = 1.273 mm in 0.1 s = 763.9 mm/min, under the cap.
+    m.start_move(&JointVector::new(0.0, 1.0, 0.0))
+        .unwrap_or_else(|e| panic!("{e}"));
+    // q1 alone: would be 763.9 mm/min, capped by $110 to 30.
+    std::thread::sleep(Duration::from_millis(200));
+    let _ = poll_until(&mut m, Duration::from_secs(3), |s| s.state == MotorState::Idle);
+    m.start_move(&JointVector::new(1.0, 0.0, 0.0))
+        .unwrap_or_else(|e| panic!("{e}"));
+    let jogs: Vec<String> = fake
+        .seen()
+        .lines
+        .into_iter()
+        .filter(|l| l.starts_with("$J="))
+        .collect();
+    assert_eq!(jogs.len(), 2, "{jogs:?}");
+    assert!(jogs[0].ends_with(" F763.9"), "{jogs:?}");
+    assert!(jogs[1].ends_with(" F30.0"), "{jogs:?}");
+}
