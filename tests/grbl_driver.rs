@@ -463,7 +463,9 @@ fn jog_feed_follows_the_step_duration_capped_by_the_lower_max_rate() {
         .unwrap_or_else(|e| panic!("{e}"));
     // q1 alone: would be 763.9 mm/min, capped by $110 to 30.
     std::thread::sleep(Duration::from_millis(200));
-    let _ = poll_until(&mut m, Duration::from_secs(3), |s| s.state == MotorState::Idle);
+    let _ = poll_until(&mut m, Duration::from_secs(3), |s| {
+        s.state == MotorState::Idle
+    });
     m.start_move(&JointVector::new(1.0, 0.0, 0.0))
         .unwrap_or_else(|e| panic!("{e}"));
     let jogs: Vec<String> = fake
