@@ -202,6 +202,11 @@ fn ctrl_c_during_hw_jog_sends_stop() {
     assert!(killed.success());
     let out = child.wait_with_output().unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(out.status.code(), Some(130), "{}", text(&out));
+    // The peer reads on its own schedule: give it a bounded moment.
+    let end = std::time::Instant::now() + std::time::Duration::from_secs(2);
+    while fake.realtime_len() == before && std::time::Instant::now() < end {
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
     assert_eq!(
         fake.realtime_at(before).map(|r| r.0),
         Some(0x85),

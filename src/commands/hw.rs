@@ -279,25 +279,50 @@ fn home(config: &Config, timeout_s: f64) -> Outcome {
 }
 
 /// Ctrl-C during a jog must not leave the current step running: a watcher
-/// thread fires the driver's thread-safe STOP, then exits with 130.
+/// thread fires the driver's thread-safe STOP, then exits with 130. The
+/// handler is registered before this returns, so no early Ctrl-C is missed.
 fn stop_on_interrupt(m: &dyn Motors) {
     let Some(stopper) = m.stopper() else { return };
+    let rt = match tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+    {
+        Ok(rt) => rt,
+        Err(e) => {
+            eprintln!("ctrvs hw: no Ctrl-C handler ({e}); Ctrl-C will not send STOP");
+            return;
+        }
+    };
+    #[cfg(unix)]
+    let signal = {
+        let _guard = rt.enter();
+        tokio::signal::unix::signal(tokio::signal::unix::SignalKind::interrupt())
+    };
+    #[cfg(unix)]
+    let mut signal = match signal {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("ctrvs hw: no Ctrl-C handler ({e}); Ctrl-C will not send STOP");
+            return;
+        }
+    };
     let spawned = std::thread::Builder::new()
         .name("hw-sigint".into())
         .spawn(move || {
-            let Ok(rt) = tokio::runtime::Builder::new_current_thread()
-                .enable_all()
-                .build()
-            else {
-                return;
-            };
-            if rt.block_on(tokio::signal::ctrl_c()).is_ok() {
+            #[cfg(unix)]
+            let got = rt.block_on(signal.recv()).is_some();
+            #[cfg(not(unix))]
+            let got = rt.block_on(tokio::signal::ctrl_c()).is_ok();
+            if got {
                 INTERRUPTED.store(true, Ordering::SeqCst);
                 match stopper() {
                     Ok(()) => eprintln!("ctrvs hw: interrupted; STOP sent"),
                     Err(e) => eprintln!("ctrvs hw: interrupted; STOP failed: {e}"),
                 }
-                // The byte is flushed; closing a tty drains its output.
+                // Let the jog loop see the motion end and return 130 itself
+                // (the controller has then provably read the byte); exit
+                // anyway if it is stuck elsewhere.
+                std::thread::sleep(Duration::from_secs(2));
                 std::process::exit(i32::from(EXIT_INTERRUPTED));
             }
         });
