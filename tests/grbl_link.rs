@@ -168,3 +168,42 @@ proptest! {
         prop_assert!(m.stop().is_ok());
     }
 }
+
+#[test]
+fn push_messages_between_a_line_and_its_ok_are_not_replies() {
+    let knobs = Knobs {
+        ok_delay: Duration::from_millis(150),
+        ..Knobs::default()
+    };
+    let (fake, link) = link(knobs);
+    let first = link
+        .send_line("G4 P0", Duration::from_secs(1))
+        .unwrap_or_else(|e| panic!("{e}"));
+    let second = link
+        .send_line("$I", Duration::from_secs(1))
+        .unwrap_or_else(|e| panic!("{e}"));
+    // Status reports, a message and an alarm arrive before either `ok`.
+    for _ in 0..3 {
+        link.send_realtime(&[realtime::STATUS])
+            .unwrap_or_else(|e| panic!("{e}"));
+    }
+    fake.knobs().inject = b"[MSG:Pgm End]\r\nALARM:2\r\n".to_vec();
+    assert!(link.wait_until(Duration::from_secs(1), |s| s.alarm.is_some()));
+    {
+        let s = link.state();
+        assert!(s.status.is_some());
+        assert_eq!(s.in_flight_bytes(), "G4 P0\n".len() + "$I\n".len());
+    }
+    let r1 = link.wait_line(first, "G4 P0", Duration::from_secs(2));
+    assert!(r1.is_ok(), "{r1:?}");
+    let r2 = link
+        .wait_line(second, "$I", Duration::from_secs(2))
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert!(r2.iter().any(|l| l.starts_with("[VER:")), "{r2:?}");
+    assert_eq!(link.state().in_flight_bytes(), 0);
+    let alarm = link.state().alarm.clone().unwrap_or_default();
+    assert!(
+        alarm.contains("ALARM:2 (motion target exceeds machine travel"),
+        "{alarm}"
+    );
+}
