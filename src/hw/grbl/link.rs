@@ -113,7 +113,8 @@ impl LinkState {
         self.messages.push_back(m);
     }
 
-    fn latch(&mut self, reason: String) {
+    /// Latches a link fault (the first reason wins).
+    pub fn latch(&mut self, reason: String) {
         if self.fault.is_none() {
             tracing::warn!("grbl link fault: {reason}");
             self.fault = Some(reason);

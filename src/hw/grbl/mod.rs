@@ -305,17 +305,23 @@ impl GrblMotors {
                 .map_err(link_err)?;
             self.link.wait_until(self.silence, fresh);
         }
-        let s = self.link.state();
+        let mut s = self.link.state();
         if let Some(f) = &s.fault {
             return Err(MotorError::Link(f.clone()));
         }
         match &s.status {
             Some(st) if st.at > after => Ok(st.report.clone()),
-            _ => Err(MotorError::Link(format!(
-                "no status report from {} within {} ms",
-                self.link.port_name(),
-                self.silence.as_millis()
-            ))),
+            _ => {
+                // Latched like any other silence: the runtime must not see
+                // the link come and go.
+                let reason = format!(
+                    "no status report from {} within {} ms",
+                    self.link.port_name(),
+                    self.silence.as_millis()
+                );
+                s.latch(reason.clone());
+                Err(MotorError::Link(reason))
+            }
         }
     }
 
