@@ -20,7 +20,7 @@ pub enum HwAction {
     Ports,
     /// Connect, print state and joint position (q1 mm, q2 mm, q3 deg).
     Status {
-        /// One JSON object: {"state":..,"q":[q1,q2,q3],"raw":"<...>"}.
+        /// One JSON object: `{"state":..,"q":[q1,q2,q3],"raw":"<...>"}`.
         #[arg(long)]
         json: bool,
     },
