@@ -115,3 +115,29 @@ fn ctrvs_stop_process_spawn_to_first_byte_figures() {
     }
     report("`ctrvs-stop` spawn -> byte read by peer", "ms", figures);
 }
+
+#[test]
+fn silence_to_fault_figure() {
+    let mut c = config();
+    c.safety.link_timeout_ms = 300;
+    let (fake, slave) = FakeGrbl::start(Knobs::default());
+    let mut m = GrblMotors::from_port(Box::new(slave), "pty", &c).unwrap_or_else(|e| panic!("{e}"));
+    assert!(m.poll().is_ok());
+    fake.knobs().silent = true;
+    let t0 = Instant::now();
+    let end = t0 + Duration::from_secs(5);
+    let reason = loop {
+        match m.poll() {
+            Err(e) => break e.to_string(),
+            Ok(_) => {
+                assert!(Instant::now() < end, "silence never tripped a fault");
+                std::thread::sleep(Duration::from_millis(1));
+            }
+        }
+    };
+    eprintln!(
+        "silence -> latched fault: {:.0} ms (link_timeout_ms = {}): {reason}",
+        t0.elapsed().as_secs_f64() * 1e3,
+        c.safety.link_timeout_ms
+    );
+}
