@@ -466,6 +466,8 @@ fn reader_loop(shared: &Shared, reader: &mut dyn SerialPort, options: &LinkOptio
             }
         }
         match reader.read(&mut buf) {
+            // End of file on a tty: nothing to read; do not spin on it.
+            Ok(0) => std::thread::sleep(Duration::from_millis(1)),
             Ok(n) => {
                 for &b in buf.get(..n).unwrap_or_default() {
                     if b == b'\n' {
