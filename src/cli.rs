@@ -74,4 +74,9 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Motor controller bring-up: ports, status, jog, stop, unlock.
+    Hw {
+        #[command(subcommand)]
+        action: crate::commands::hw::HwAction,
+    },
 }
