@@ -145,7 +145,9 @@ impl Detector for SaliencyBd {
         let Some(bgr) = to_bgr8(frame)? else {
             return Ok(None);
         };
-        let (_, sp) = segment(&bgr, self.downsample, self.region)?;
+        let Some((_, sp)) = segment(&bgr, self.downsample, self.region)? else {
+            return Ok(None);
+        };
         if sp.len() < 2 {
             return Ok(None);
         }

@@ -106,7 +106,9 @@ impl Detector for SaliencyMr {
         let Some(bgr) = to_bgr8(frame)? else {
             return Ok(None);
         };
-        let (_, sp) = segment(&bgr, self.downsample, self.region)?;
+        let Some((_, sp)) = segment(&bgr, self.downsample, self.region)? else {
+            return Ok(None);
+        };
         if sp.len() < 2 {
             return Ok(None);
         }

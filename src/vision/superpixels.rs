@@ -12,6 +12,8 @@ const ITERATIONS: i32 = 5;
 /// Side of the top-hat kernel on the shrunk frame, pixels: larger than a
 /// marker with its halo, smaller than the tissue's shading and vignette.
 const TOPHAT_PX: i32 = 11;
+/// Smallest SLIC region size used, pixels.
+const MIN_REGION: i32 = 3;
 /// Compactness of SLIC (OpenCV's default); lower follows colour edges more.
 const RULER: f32 = 10.0;
 
@@ -66,9 +68,16 @@ impl Superpixels {
 /// white top-hat per channel: it removes the vignette and the slow tissue
 /// shading, which otherwise make the bright middle of every endoscope frame
 /// the most salient object, and keeps small bright structures.
-pub fn segment(bgr: &Mat, factor: u32, region_size: u32) -> Result<(Mat, Superpixels)> {
+///
+/// `Ok(None)` when the shrunk frame is too small for superpixels (OpenCV's
+/// SLIC crashes on images smaller than about two regions).
+pub fn segment(bgr: &Mat, factor: u32, region_size: u32) -> Result<Option<(Mat, Superpixels)>> {
     let f = factor.max(1) as i32;
     let size = Size::new((bgr.cols() / f).max(1), (bgr.rows() / f).max(1));
+    let region_size = (region_size as i32).min(size.width.min(size.height) / 3);
+    if region_size < MIN_REGION {
+        return Ok(None);
+    }
     let mut small = Mat::default();
     imgproc::resize(bgr, &mut small, size, 0.0, 0.0, imgproc::INTER_AREA)?;
     ensure!(
@@ -93,8 +102,7 @@ pub fn segment(bgr: &Mat, factor: u32, region_size: u32) -> Result<(Mat, Superpi
     )?;
     let mut lab = Mat::default();
     imgproc::cvt_color(&enhanced, &mut lab, imgproc::COLOR_BGR2Lab, 0)?;
-    let mut slic =
-        ximgproc::create_superpixel_slic(&lab, ximgproc::SLIC, region_size as i32, RULER)?;
+    let mut slic = ximgproc::create_superpixel_slic(&lab, ximgproc::SLIC, region_size, RULER)?;
     slic.iterate(ITERATIONS)?;
     slic.enforce_label_connectivity(25)?;
     let n = slic.get_number_of_superpixels()?.max(1) as usize;
@@ -161,7 +169,7 @@ pub fn segment(bgr: &Mat, factor: u32, region_size: u32) -> Result<(Mat, Superpi
             ([s[0] / c, s[1] / c, s[2] / c], [s[3] / c, s[4] / c])
         })
         .unzip();
-    Ok((
+    Ok(Some((
         small,
         Superpixels {
             width: w,
@@ -173,5 +181,5 @@ pub fn segment(bgr: &Mat, factor: u32, region_size: u32) -> Result<(Mat, Superpi
             neighbours,
             sides,
         },
-    ))
+    )))
 }
