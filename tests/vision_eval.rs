@@ -1,0 +1,174 @@
+//! The evaluation of Table 1: judging rule, labelled folders, synthetic set.
+
+use opencv::core::{Point, Rect};
+
+use ctrvs::commands::render::write_frames;
+use ctrvs::config::{Config, DetectorMethod};
+use ctrvs::vision::dataset::{self, Truth};
+use ctrvs::vision::{self, Detector, Marker};
+
+fn marker_at(u: f64, v: f64) -> Marker {
+    Marker {
+        u,
+        v,
+        area: 10.0,
+        bbox: Rect::new(u as i32, v as i32, 2, 2),
+        contour: vec![Point::new(u as i32, v as i32)],
+        score: 1.0,
+    }
+}
+
+#[test]
+fn judge_follows_the_issue_rule() {
+    let t = Truth {
+        pixel: Some((100.0, 100.0)),
+        present: true,
+        radius_px: Some(20.0),
+    };
+    // Tolerance max(5, 0.5 * 20) = 10 px.
+    assert!(t.judge(Some(&marker_at(109.0, 100.0))));
+    assert!(!t.judge(Some(&marker_at(111.0, 100.0))));
+    assert!(!t.judge(None));
+    let small = Truth {
+        radius_px: Some(3.0),
+        ..t
+    };
+    assert!(small.judge(Some(&marker_at(104.9, 100.0))));
+    assert!(!small.judge(Some(&marker_at(105.1, 100.0))));
+    let absent = Truth {
+        pixel: None,
+        present: false,
+        radius_px: None,
+    };
+    assert!(absent.judge(None));
+    assert!(!absent.judge(Some(&marker_at(1.0, 1.0))));
+    // Centre just off-image, spot reaching in: either answer is fine.
+    let edge = Truth {
+        pixel: Some((-2.0, 50.0)),
+        present: false,
+        radius_px: Some(6.0),
+    };
+    assert!(edge.judge(None));
+    assert!(edge.judge(Some(&marker_at(1.0, 50.0))));
+    assert!(!edge.judge(Some(&marker_at(30.0, 50.0))));
+}
+
+fn run(
+    method: DetectorMethod,
+    samples: impl Iterator<Item = anyhow::Result<dataset::Sample>>,
+) -> dataset::MethodResult {
+    let config = Config::default();
+    let mut dets: Vec<Box<dyn Detector + Send>> =
+        vec![vision::detector_for(method, &config.detector, false)];
+    let mut r = dataset::evaluate(samples, &mut dets, |_| Ok(())).expect("evaluate");
+    r.remove(0)
+}
+
+#[test]
+fn rendered_folder_with_labels_evaluates() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let config = Config::default();
+    write_frames(&config, dir.path(), 40, 11).expect("render");
+    let r = run(
+        DetectorMethod::IntensityGradient,
+        dataset::labelled_dir(dir.path()).expect("labels"),
+    );
+    assert_eq!(r.n, 40);
+    assert_eq!(r.errors, 0);
+    assert!(r.success_pct() >= 95.0, "{}", r.success_pct());
+    let (median, p95) = r.median_p95_ms();
+    assert!(median > 0.0 && p95 >= median);
+}
+
+#[test]
+fn bad_labels_are_reported_with_their_line() {
+    let dir = tempfile::tempdir().expect("tmp");
+    std::fs::write(dir.path().join("labels.csv"), "file,u,v\na.png,1.0\n").expect("write");
+    let e = dataset::labelled_dir(dir.path()).err().expect("error");
+    assert!(format!("{e:#}").contains("labels.csv:2"), "{e:#}");
+    std::fs::write(dir.path().join("labels.csv"), "file,u,v\na.png,x,2\n").expect("write");
+    let e = dataset::labelled_dir(dir.path()).err().expect("error");
+    assert!(format!("{e:#}").contains("bad u"), "{e:#}");
+    let missing = dataset::labelled_dir(&dir.path().join("nope"))
+        .err()
+        .expect("error");
+    assert!(format!("{missing:#}").contains("cannot read"));
+}
+
+#[test]
+fn missing_image_in_a_labelled_folder_is_an_error() {
+    let dir = tempfile::tempdir().expect("tmp");
+    std::fs::write(dir.path().join("labels.csv"), "file,u,v\ngone.png,,\n").expect("write");
+    let config = Config::default();
+    let mut dets = vec![vision::detector_for(
+        DetectorMethod::Intensity,
+        &config.detector,
+        false,
+    )];
+    let samples = dataset::labelled_dir(dir.path()).expect("labels");
+    let e = dataset::evaluate(samples, &mut dets, |_| Ok(()))
+        .err()
+        .expect("error");
+    assert!(e.to_string().contains("not a readable image"), "{e}");
+}
+
+#[test]
+fn synthetic_set_is_seeded_and_has_hard_cases() {
+    let config = Config::default();
+    let a: Vec<Truth> = dataset::synthetic(&config, 60, 5)
+        .map(|s| s.expect("sample").truth)
+        .collect();
+    let b: Vec<Truth> = dataset::synthetic(&config, 60, 5)
+        .map(|s| s.expect("sample").truth)
+        .collect();
+    assert_eq!(a, b);
+    let absent = a.iter().filter(|t| !t.present).count();
+    assert!((2..=20).contains(&absent), "{absent} of 60 without a spot");
+    let names: Vec<String> = dataset::synthetic(&config, 6, 5)
+        .map(|s| s.expect("sample").name)
+        .collect();
+    assert!(names.iter().any(|n| n.contains("reddish")));
+    assert!(names.iter().any(|n| n.contains("blur")));
+}
+
+/// The issue's target is >= 99.6% on n >= 2000 (see docs/vision.md for the
+/// measured figure); a 300-frame seeded subset must stay above 99%.
+#[test]
+fn intensity_gradient_succeeds_on_the_synthetic_set() {
+    let config = Config::default();
+    let r = run(
+        DetectorMethod::IntensityGradient,
+        dataset::synthetic(&config, 300, 2),
+    );
+    assert!(r.success_pct() >= 99.0, "{}", r.success_pct());
+}
+
+#[test]
+fn intensity_only_is_fooled_by_highlights() {
+    let config = Config::default();
+    let ig = run(
+        DetectorMethod::IntensityGradient,
+        dataset::synthetic(&config, 120, 3),
+    );
+    let i = run(
+        DetectorMethod::Intensity,
+        dataset::synthetic(&config, 120, 3),
+    );
+    assert!(
+        i.success_pct() + 10.0 < ig.success_pct(),
+        "{} vs {}",
+        i.success_pct(),
+        ig.success_pct()
+    );
+}
+
+#[test]
+fn saliency_methods_run_on_the_synthetic_set() {
+    let config = Config::default();
+    for m in [DetectorMethod::Mr, DetectorMethod::Bd] {
+        let r = run(m, dataset::synthetic(&config, 12, 4));
+        assert_eq!((r.n, r.errors), (12, 0));
+        // Better than never finding anything right.
+        assert!(r.successes > 0, "{}", r.method);
+    }
+}
