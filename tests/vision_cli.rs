@@ -1,0 +1,179 @@
+//! `ctrvs detect` as a user runs it.
+
+use std::process::Command;
+
+use ctrvs::commands::render::write_frames;
+use ctrvs::config::Config;
+
+fn ctrvs() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_ctrvs"));
+    c.current_dir(env!("CARGO_MANIFEST_DIR"));
+    c
+}
+
+#[test]
+fn detects_on_a_folder_with_json_lines_and_overlays() {
+    let dir = tempfile::tempdir().expect("tmp");
+    write_frames(&Config::default(), dir.path(), 5, 21).expect("render");
+    let overlays = dir.path().join("overlays");
+    let out = ctrvs()
+        .arg("detect")
+        .arg(dir.path())
+        .arg("--overlay")
+        .arg(&overlays)
+        .output()
+        .expect("run");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    let lines: Vec<serde_json::Value> = text
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("json line"))
+        .collect();
+    assert_eq!(lines.len(), 5);
+    for l in &lines {
+        assert!(l["frame"].as_str().expect("frame").ends_with(".png"));
+        assert!(l["found"].is_boolean());
+        assert!(l["ms"].as_f64().expect("ms") >= 0.0);
+        if l["found"] == true {
+            assert!(l["u"].is_f64() && l["v"].is_f64());
+        } else {
+            assert!(l["u"].is_null());
+        }
+    }
+    assert_eq!(std::fs::read_dir(&overlays).expect("overlays").count(), 5);
+}
+
+#[test]
+fn eval_synthetic_json_gives_one_line_per_method() {
+    let out = ctrvs()
+        .args([
+            "detect",
+            "--eval",
+            "synthetic",
+            "--n",
+            "6",
+            "--seed",
+            "3",
+            "--method",
+            "all",
+            "--json",
+        ])
+        .output()
+        .expect("run");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    let methods: Vec<String> = text
+        .lines()
+        .map(|l| {
+            let v: serde_json::Value = serde_json::from_str(l).expect("json");
+            assert_eq!(v["n"], 6);
+            assert!(v["success_pct"].is_f64() && v["median_ms"].is_f64() && v["p95_ms"].is_f64());
+            v["method"].as_str().expect("method").to_string()
+        })
+        .collect();
+    assert_eq!(methods, ["intensity", "mr", "bd", "intensity-gradient"]);
+}
+
+#[test]
+fn eval_table_shows_the_paper_beside_ours() {
+    let out = ctrvs()
+        .args(["detect", "--eval", "synthetic", "--n", "4"])
+        .output()
+        .expect("run");
+    assert!(out.status.success());
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("paper success"), "{text}");
+    assert!(text.contains("99.61%"), "{text}");
+}
+
+fn one_line_error(args: &[&str], needle: &str) {
+    let out = ctrvs().args(args).output().expect("run");
+    assert_eq!(out.status.code(), Some(2), "{args:?}");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains(needle), "{args:?}: {err}");
+}
+
+#[test]
+fn bad_input_is_a_one_line_error_with_exit_code_2() {
+    one_line_error(&["detect", "/no/such/file.png"], "no such file or folder");
+    one_line_error(&["detect"], "give image files");
+    one_line_error(
+        &["detect", "--method", "sobel", "x.png"],
+        "invalid value 'sobel'",
+    );
+    one_line_error(
+        &["detect", "--method", "all", "Cargo.toml"],
+        "--method all needs --eval",
+    );
+    one_line_error(&["detect", "--eval", "/no/such/dir"], "not a folder");
+    one_line_error(
+        &["detect", "--eval", "synthetic", "Cargo.toml"],
+        "--eval takes no PATH",
+    );
+    one_line_error(
+        &["detect", "--eval", "synthetic", "--n", "0"],
+        "--n must be at least 1",
+    );
+}
+
+#[test]
+fn a_file_that_is_neither_image_nor_video_is_an_error() {
+    one_line_error(&["detect", "Cargo.toml"], "not a readable video");
+}
+
+#[test]
+fn detects_on_a_video_file_with_the_tracked_mode() {
+    use opencv::core::Size;
+    use opencv::prelude::*;
+    use opencv::videoio::VideoWriter;
+
+    use ctrvs::sim::{MarkerView, RenderStyle, Renderer};
+
+    let dir = tempfile::tempdir().expect("tmp");
+    let path = dir.path().join("clip.avi");
+    let fourcc = VideoWriter::fourcc('M', 'J', 'P', 'G').expect("fourcc");
+    let mut writer =
+        VideoWriter::new(&path, fourcc, 10.0, Size::new(720, 576), true).expect("writer");
+    assert!(
+        writer.is_opened().expect("opened"),
+        "no MJPG writer in this OpenCV"
+    );
+    let mut r = Renderer::new(720, 576, 4, RenderStyle::default());
+    for k in 0..8u32 {
+        let view = MarkerView {
+            pixel: Some((200.0 + 10.0 * f64::from(k), 300.0)),
+            depth_mm: 120.0,
+            radius_px: 7.0,
+            visible: true,
+        };
+        let (img, _) = r.render(&view, u64::from(k)).expect("render");
+        writer.write(&img).expect("write");
+    }
+    writer.release().expect("release");
+    let out = ctrvs().arg("detect").arg(&path).output().expect("run");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    let lines: Vec<serde_json::Value> = text
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("json"))
+        .collect();
+    assert_eq!(lines.len(), 8);
+    for (k, l) in lines.iter().enumerate() {
+        assert_eq!(l["frame"]["index"], k);
+        assert_eq!(l["found"], true, "{l}");
+        let u = l["u"].as_f64().expect("u");
+        assert!((u - (200.0 + 10.0 * k as f64)).abs() < 2.0, "{l}");
+    }
+}
