@@ -80,18 +80,23 @@ fn rendered_folder_with_labels_evaluates() {
     assert!(median > 0.0 && p95 >= median);
 }
 
+fn labels_error(dir: &std::path::Path) -> anyhow::Error {
+    match dataset::labelled_dir(dir) {
+        Ok(_) => panic!("expected an error for {}", dir.display()),
+        Err(e) => e,
+    }
+}
+
 #[test]
 fn bad_labels_are_reported_with_their_line() {
     let dir = tempfile::tempdir().expect("tmp");
     std::fs::write(dir.path().join("labels.csv"), "file,u,v\na.png,1.0\n").expect("write");
-    let e = dataset::labelled_dir(dir.path()).err().expect("error");
+    let e = labels_error(dir.path());
     assert!(format!("{e:#}").contains("labels.csv:2"), "{e:#}");
     std::fs::write(dir.path().join("labels.csv"), "file,u,v\na.png,x,2\n").expect("write");
-    let e = dataset::labelled_dir(dir.path()).err().expect("error");
+    let e = labels_error(dir.path());
     assert!(format!("{e:#}").contains("bad u"), "{e:#}");
-    let missing = dataset::labelled_dir(&dir.path().join("nope"))
-        .err()
-        .expect("error");
+    let missing = labels_error(&dir.path().join("nope"));
     assert!(format!("{missing:#}").contains("cannot read"));
 }
 
@@ -106,9 +111,7 @@ fn missing_image_in_a_labelled_folder_is_an_error() {
         false,
     )];
     let samples = dataset::labelled_dir(dir.path()).expect("labels");
-    let e = dataset::evaluate(samples, &mut dets, |_| Ok(()))
-        .err()
-        .expect("error");
+    let e = dataset::evaluate(samples, &mut dets, |_| Ok(())).expect_err("error");
     assert!(e.to_string().contains("not a readable image"), "{e}");
 }
 

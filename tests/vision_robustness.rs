@@ -18,6 +18,22 @@ fn all_detectors() -> Vec<Box<dyn Detector + Send>> {
     v
 }
 
+/// The detector's answer, panicking with its name on an error.
+fn run(d: &mut Box<dyn Detector + Send>, frame: &Mat) -> Option<vision::Marker> {
+    match d.detect(frame) {
+        Ok(m) => m,
+        Err(e) => panic!("{}: {e:#}", d.name()),
+    }
+}
+
+/// The detector's error, panicking with its name when there is none.
+fn fail(d: &mut Box<dyn Detector + Send>, frame: &Mat) -> anyhow::Error {
+    match d.detect(frame) {
+        Ok(_) => panic!("{}: expected an error", d.name()),
+        Err(e) => e,
+    }
+}
+
 fn spot_frame() -> (Mat, (f64, f64)) {
     let mut r = Renderer::new(720, 576, 3, RenderStyle::default());
     let view = MarkerView {
@@ -47,11 +63,7 @@ fn tiny_frames_have_no_marker() {
     for (w, h) in [(1, 1), (3, 7), (7, 200)] {
         let m = Mat::new_rows_cols_with_default(h, w, CV_8UC3, Scalar::all(255.0)).expect("mat");
         for mut d in all_detectors() {
-            assert!(
-                d.detect(&m).expect(d.name()).is_none(),
-                "{} {w}x{h}",
-                d.name()
-            );
+            assert!(run(&mut d, &m).is_none(), "{} {w}x{h}", d.name());
         }
     }
 }
@@ -71,7 +83,7 @@ fn small_but_usable_frames_do_not_panic() {
         let m = Mat::new_rows_cols_with_default(h, w, CV_8UC3, Scalar::new(60.0, 60.0, 255.0, 0.0))
             .expect("mat");
         for mut d in all_detectors() {
-            let _ = d.detect(&m).expect(d.name());
+            let _ = run(&mut d, &m);
         }
     }
 }
@@ -81,9 +93,9 @@ fn unsupported_depths_and_channels_are_errors() {
     let float = Mat::new_rows_cols_with_default(64, 64, CV_32FC3, Scalar::all(0.5)).expect("mat");
     let two = Mat::new_rows_cols_with_default(64, 64, CV_8UC2, Scalar::all(9.0)).expect("mat");
     for mut d in all_detectors() {
-        let e = d.detect(&float).expect_err(d.name()).to_string();
+        let e = fail(&mut d, &float).to_string();
         assert!(e.contains("32-bit float"), "{}: {e}", d.name());
-        let e = d.detect(&two).expect_err(d.name()).to_string();
+        let e = fail(&mut d, &two).to_string();
         assert!(e.contains("2 channels"), "{}: {e}", d.name());
     }
 }
@@ -97,7 +109,7 @@ fn grayscale_frames_are_accepted() {
     for mut d in all_detectors() {
         // No colour: the halo check of intensity+gradient rejects the spot;
         // what matters is a clean answer.
-        let _ = d.detect(&grey).expect(d.name());
+        let _ = run(&mut d, &grey);
     }
 }
 
@@ -129,10 +141,8 @@ fn cropped_frames_work_in_their_own_coordinates() {
     let roi = roi.try_clone().expect("clone");
     let c = Config::default().detector;
     let mut d = vision::detector_for(DetectorMethod::IntensityGradient, &c, false);
-    for frame in [&roi] {
-        let m = d.detect(frame).expect("detect").expect("spot");
-        assert!((m.u + 200.0 - u).hypot(m.v + 150.0 - v) < 1.5);
-    }
+    let m = d.detect(&roi).expect("detect").expect("spot");
+    assert!((m.u + 200.0 - u).hypot(m.v + 150.0 - v) < 1.5);
 }
 
 #[test]
@@ -152,7 +162,7 @@ fn saturated_and_black_frames_do_not_panic() {
         let m =
             Mat::new_rows_cols_with_default(576, 720, CV_8UC3, Scalar::all(value)).expect("mat");
         for mut d in all_detectors() {
-            let _ = d.detect(&m).expect(d.name());
+            let _ = run(&mut d, &m);
         }
     }
 }
