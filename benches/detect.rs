@@ -1,0 +1,57 @@
+//! Per-frame cost of each detector on 720x576 synthetic frames, OpenCV on
+//! one thread (the issue 3 targets: intensity+gradient <= 1 ms full frame,
+//! <= 0.2 ms tracked, intensity <= 0.5 ms, MR and BD <= 20 ms).
+//!
+//! Run with `cargo bench --bench detect`.
+
+use std::hint::black_box;
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use opencv::core::Mat;
+
+use ctrvs::config::{Config, DetectorMethod};
+use ctrvs::sim::{MarkerView, RenderStyle, Renderer};
+use ctrvs::vision::{self, Detector, Tracked};
+
+/// A default-style frame with the spot off-centre among the highlights.
+fn frame() -> Mat {
+    let mut r = Renderer::new(720, 576, 1, RenderStyle::default());
+    let view = MarkerView {
+        pixel: Some((412.3, 233.7)),
+        depth_mm: 150.0,
+        radius_px: 5.0,
+        visible: true,
+    };
+    match r.render(&view, 0) {
+        Ok((img, _)) => img,
+        Err(e) => panic!("render: {e}"),
+    }
+}
+
+fn bench(c: &mut Criterion) {
+    if let Err(e) = opencv::core::set_num_threads(1) {
+        panic!("set_num_threads: {e}");
+    }
+    let img = frame();
+    let config = Config::default().detector;
+    let mut group = c.benchmark_group("detect_720x576");
+    for (label, method) in [
+        ("intensity-gradient", DetectorMethod::IntensityGradient),
+        ("intensity", DetectorMethod::Intensity),
+        ("mr", DetectorMethod::Mr),
+        ("bd", DetectorMethod::Bd),
+    ] {
+        let mut d = vision::detector_for(method, &config, false);
+        group.bench_function(label, |b| b.iter(|| black_box(d.detect(black_box(&img)))));
+    }
+    let mut tracked = Tracked::new(&config);
+    // One full-frame search to acquire the track; then every call is windowed.
+    let _ = tracked.detect(&img);
+    group.bench_function("intensity-gradient-tracked", |b| {
+        b.iter(|| black_box(tracked.detect(black_box(&img))))
+    });
+    group.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
