@@ -125,8 +125,20 @@ fn synthetic_set_is_seeded_and_has_hard_cases() {
         .map(|s| s.expect("sample").truth)
         .collect();
     assert_eq!(a, b);
-    let absent = a.iter().filter(|t| !t.present).count();
-    assert!((2..=20).contains(&absent), "{absent} of 60 without a spot");
+    let many: Vec<Truth> = dataset::synthetic(&config, 400, 6)
+        .map(|s| s.expect("sample").truth)
+        .collect();
+    let absent = many.iter().filter(|t| !t.present).count();
+    // About 10% without a spot (issue 3).
+    assert!(
+        (24..=60).contains(&absent),
+        "{absent} of 400 without a spot"
+    );
+    let partly = many
+        .iter()
+        .filter(|t| !t.present && t.pixel.is_some())
+        .count();
+    assert!(partly > 0, "no spot partly off-image");
     let names: Vec<String> = dataset::synthetic(&config, 6, 5)
         .map(|s| s.expect("sample").name)
         .collect();

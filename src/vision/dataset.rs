@@ -161,12 +161,14 @@ pub fn hard_styles() -> Vec<(&'static str, RenderStyle)> {
     ]
 }
 
-/// Extra fraction of frames whose spot is switched off (on top of the views
-/// where it is out of the image), so that about 10% have no spot at all.
-const NO_SPOT_EXTRA: f64 = 0.05;
+/// Fraction of frames without a spot in the image (issue 3: about 10%).
+const NO_SPOT: f64 = 0.10;
+/// Random views drawn at most to meet the wanted in/out-of-view state.
+const MAX_DRAWS: usize = 64;
 
-/// The seeded synthetic set: random views of the default plant rendered
-/// with the [`hard_styles`] in turn, highlights moved every frame.
+/// The seeded synthetic set: random views of the default plant (90% with the
+/// spot in the image) rendered with the [`hard_styles`] in turn, highlights
+/// moved every frame.
 pub fn synthetic(config: &Config, n: u64, seed: u64) -> impl Iterator<Item = Result<Sample>> {
     let (w, h) = (config.camera.width, config.camera.height);
     let mut renderers: Vec<(&str, Renderer)> = hard_styles()
@@ -182,10 +184,16 @@ pub fn synthetic(config: &Config, n: u64, seed: u64) -> impl Iterator<Item = Res
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let config = config.clone();
     (0..n).map(move |i| {
+        // Random plant views leave the spot out of view about a third of the
+        // time; draw until the view matches the wanted state. Out-of-view
+        // views include spots whose centre is just off-image.
+        let want_spot = !rng.random_bool(NO_SPOT);
         let mut view = random_view(&config, &mut rng);
-        if rng.random_bool(NO_SPOT_EXTRA) {
-            view.pixel = None;
-            view.visible = false;
+        for _ in 0..MAX_DRAWS {
+            if view.visible == want_spot {
+                break;
+            }
+            view = random_view(&config, &mut rng);
         }
         let k = (i as usize) % renderers.len();
         let (style, renderer) = &mut renderers[k];
