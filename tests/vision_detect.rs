@@ -43,3 +43,71 @@ fn tracked_matches_full_frame_on_default_frames() {
     let rate = success_rate(DetectorMethod::IntensityGradient, true, 60);
     assert!(rate >= 0.95, "success rate {rate}");
 }
+
+fn no_spot_frame() -> opencv::core::Mat {
+    let style = RenderStyle {
+        highlights: 12,
+        ..RenderStyle::default()
+    };
+    let mut renderer = Renderer::new(720, 576, 5, style);
+    let view = ctrvs::sim::MarkerView {
+        pixel: None,
+        depth_mm: 0.0,
+        radius_px: 5.0,
+        visible: false,
+    };
+    renderer.render(&view, 0).expect("render").0
+}
+
+#[test]
+fn highlights_alone_are_not_a_marker() {
+    let config = Config::default();
+    let img = no_spot_frame();
+    for method in [DetectorMethod::IntensityGradient] {
+        let mut det = vision::detector_for(method, &config.detector, false);
+        assert!(det.detect(&img).expect("detect").is_none());
+    }
+    // The intensity baseline has no such check and reports a highlight.
+    let mut det = vision::detector_for(DetectorMethod::Intensity, &config.detector, false);
+    assert!(det.detect(&img).expect("detect").is_some());
+}
+
+#[test]
+fn without_the_halo_check_the_papers_rule_picks_a_highlight() {
+    let mut config = Config::default();
+    config.detector.halo_min_fraction = 0.0;
+    let img = no_spot_frame();
+    let mut det = vision::detector_for(DetectorMethod::IntensityGradient, &config.detector, false);
+    let m = det.detect(&img).expect("detect").expect("a highlight");
+    assert!(m.score > 0.0 && m.area >= config.detector.min_area_px);
+}
+
+#[test]
+fn centroid_is_sub_pixel_on_a_clean_spot() {
+    let config = Config::default();
+    let mut renderer = Renderer::new(720, 576, 8, RenderStyle::default());
+    let mut det = vision::detector_for(DetectorMethod::IntensityGradient, &config.detector, false);
+    for (k, (u, v)) in [(100.25, 80.75), (360.5, 288.1), (650.9, 500.3)]
+        .into_iter()
+        .enumerate()
+    {
+        let view = ctrvs::sim::MarkerView {
+            pixel: Some((u, v)),
+            depth_mm: 100.0,
+            radius_px: 8.0,
+            visible: true,
+        };
+        let (img, _) = renderer.render(&view, k as u64).expect("render");
+        let m = det.detect(&img).expect("detect").expect("spot");
+        assert!(
+            (m.u - u).hypot(m.v - v) < 0.5,
+            "{:?} vs {u},{v}",
+            (m.u, m.v)
+        );
+        assert!(
+            m.bbox
+                .contains(opencv::core::Point::new(u as i32, v as i32))
+        );
+        assert!(!m.contour.is_empty());
+    }
+}

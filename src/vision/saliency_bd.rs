@@ -65,8 +65,14 @@ impl Ord for Item {
     }
 }
 
-/// Geodesic distances from `src` to every superpixel.
-fn geodesic(sp: &Superpixels, src: usize, dist: &mut [f64], heap: &mut BinaryHeap<Item>) {
+/// Geodesic distances from `src` to every superpixel over `edges`
+/// (neighbour, Lab distance), precomputed once per frame.
+fn geodesic(
+    edges: &[Vec<(usize, f64)>],
+    src: usize,
+    dist: &mut [f64],
+    heap: &mut BinaryHeap<Item>,
+) {
     dist.fill(f64::INFINITY);
     dist[src] = 0.0;
     heap.clear();
@@ -75,8 +81,8 @@ fn geodesic(sp: &Superpixels, src: usize, dist: &mut [f64], heap: &mut BinaryHea
         if d > dist[i] {
             continue;
         }
-        for &j in &sp.neighbours[i] {
-            let nd = d + sp.colour_distance(i, j);
+        for &(j, w) in &edges[i] {
+            let nd = d + w;
             if nd < dist[j] {
                 dist[j] = nd;
                 heap.push(Item(nd, j));
@@ -92,11 +98,21 @@ pub fn bd_saliency(sp: &Superpixels) -> Vec<f64> {
     for i in sp.boundary() {
         on_boundary[i] = true;
     }
+    let edges: Vec<Vec<(usize, f64)>> = sp
+        .neighbours
+        .iter()
+        .enumerate()
+        .map(|(i, near)| {
+            near.iter()
+                .map(|&j| (j, sp.colour_distance(i, j)))
+                .collect()
+        })
+        .collect();
     let mut dist = vec![0.0; n];
     let mut heap = BinaryHeap::new();
     let mut w_bg = vec![0.0; n];
     for (p, bg) in w_bg.iter_mut().enumerate() {
-        geodesic(sp, p, &mut dist, &mut heap);
+        geodesic(&edges, p, &mut dist, &mut heap);
         let (mut area, mut len) = (0.0, 0.0);
         for (i, d) in dist.iter().enumerate() {
             let s = if d.is_finite() {
