@@ -63,8 +63,9 @@ fn no_spot_frame() -> opencv::core::Mat {
 fn highlights_alone_are_not_a_marker() {
     let config = Config::default();
     let img = no_spot_frame();
-    for method in [DetectorMethod::IntensityGradient] {
-        let mut det = vision::detector_for(method, &config.detector, false);
+    for tracked in [false, true] {
+        let mut det =
+            vision::detector_for(DetectorMethod::IntensityGradient, &config.detector, tracked);
         assert!(det.detect(&img).expect("detect").is_none());
     }
     // The intensity baseline has no such check and reports a highlight.
