@@ -28,6 +28,9 @@ const SIGMA_CLR: f64 = 10.0;
 const SIGMA_BND: f64 = 1.0;
 const SIGMA_SPA: f64 = 0.25;
 const MU: f64 = 0.1;
+/// Geodesic searches stop at this distance: a superpixel farther away adds
+/// less than exp(-6) = 0.25% of a near one to Area and Len_bnd.
+const GEO_CUTOFF: f64 = 3.5 * SIGMA_CLR;
 
 pub struct SaliencyBd {
     downsample: u32,
@@ -65,8 +68,9 @@ impl Ord for Item {
     }
 }
 
-/// Geodesic distances from `src` to every superpixel over `edges`
-/// (neighbour, Lab distance), precomputed once per frame.
+/// Geodesic distances from `src` over `edges` (neighbour, Lab distance),
+/// exact up to [`GEO_CUTOFF`]; farther superpixels may be left at a larger
+/// distance or infinity, where their weight is negligible anyway.
 fn geodesic(
     edges: &[Vec<(usize, f64)>],
     src: usize,
@@ -80,6 +84,9 @@ fn geodesic(
     while let Some(Item(d, i)) = heap.pop() {
         if d > dist[i] {
             continue;
+        }
+        if d > GEO_CUTOFF {
+            break;
         }
         for &(j, w) in &edges[i] {
             let nd = d + w;
