@@ -53,8 +53,9 @@ pub enum Command {
     Detect {
         /// Image files, folders of images, or video files.
         paths: Vec<PathBuf>,
-        /// Detector; `all` only with --eval. Default: [detector].method of the config.
-        #[arg(long, value_parser = ["intensity-gradient", "intensity", "mr", "bd", "all"])]
+        /// intensity-gradient | intensity | mr | bd, or all (with --eval only).
+        /// Default: [detector].method of the config.
+        #[arg(long, value_name = "METHOD")]
         method: Option<String>,
         /// Write annotated PNGs here (with --eval: the failures only).
         #[arg(long, value_name = "DIR")]

@@ -99,6 +99,7 @@ fn one_line_error(args: &[&str], needle: &str) {
     assert_eq!(out.status.code(), Some(2), "{args:?}");
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains(needle), "{args:?}: {err}");
+    assert_eq!(err.trim_end().lines().count(), 1, "{args:?}: {err}");
 }
 
 #[test]
@@ -106,8 +107,12 @@ fn bad_input_is_a_one_line_error_with_exit_code_2() {
     one_line_error(&["detect", "/no/such/file.png"], "no such file or folder");
     one_line_error(&["detect"], "give image files");
     one_line_error(
-        &["detect", "--method", "sobel", "x.png"],
-        "invalid value 'sobel'",
+        &["detect", "--method", "sobel", "Cargo.toml"],
+        "unknown method \"sobel\": expected intensity-gradient, intensity, mr, bd or all",
+    );
+    one_line_error(
+        &["detect", "--eval", "synthetic", "--method", "x"],
+        "unknown method",
     );
     one_line_error(
         &["detect", "--method", "all", "Cargo.toml"],
@@ -126,7 +131,19 @@ fn bad_input_is_a_one_line_error_with_exit_code_2() {
 
 #[test]
 fn a_file_that_is_neither_image_nor_video_is_an_error() {
-    one_line_error(&["detect", "Cargo.toml"], "not a readable video");
+    // GStreamer may print its own complaints before ours (outside OpenCV's
+    // log control); our error is the last line, and one line.
+    let out = ctrvs()
+        .args(["detect", "Cargo.toml"])
+        .output()
+        .expect("run");
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    let last = err.trim_end().lines().last().unwrap_or_default();
+    assert!(
+        last.starts_with("ctrvs detect: ") && last.contains("not a readable video"),
+        "{err}"
+    );
 }
 
 #[test]

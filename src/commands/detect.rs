@@ -44,6 +44,9 @@ const MAX_FAILURE_OVERLAYS: usize = 60;
 const IMAGE_EXTENSIONS: [&str; 7] = ["png", "jpg", "jpeg", "bmp", "tif", "tiff", "webp"];
 
 pub fn run(config: &Config, args: &DetectArgs) -> ExitCode {
+    // OpenCV's own multi-line warnings (GStreamer, decoders) would bury our
+    // one-line errors; every failure it reports reaches us as a Result.
+    let _ = opencv::core::set_log_level(opencv::core::LogLevel::LOG_LEVEL_SILENT);
     let result = match (&args.eval, args.paths.is_empty()) {
         (Some(_), false) => Err(BadInput(
             "--eval takes no PATH arguments (give DIR or `synthetic` to --eval)".into(),
