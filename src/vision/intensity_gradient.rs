@@ -86,6 +86,11 @@ impl IntensityGradient {
         for blob in self.coarse.find(data, width, roi, &p.weights) {
             let size = blob.rect.width.max(blob.rect.height);
             let window = grow(blob.rect, ring_width(size) + 4, width, height);
+            // A white highlight has no laser-red pixel anywhere near it: skip
+            // the morphology and contours (most blobs in a frame are these).
+            if p.halo_min_fraction > 0.0 && !any_laser_red(data, width, window, p) {
+                continue;
+            }
             let found =
                 candidates::window_regions(data, width, window, &p.weights, kernel, p.min_area_px)?;
             for region in found.regions {
@@ -133,6 +138,21 @@ fn ring_width(size: i32) -> i32 {
     (size / 2).clamp(2, 10)
 }
 
+fn is_laser_red(px: &[u8], p: &Params) -> bool {
+    let (b, g, r) = (i32::from(px[0]), i32::from(px[1]), i32::from(px[2]));
+    r >= p.red_min && r - g.max(b) >= p.red_excess
+}
+
+/// Whether any pixel of `window` is laser-red.
+fn any_laser_red(data: &[u8], width: i32, window: Rect, p: &Params) -> bool {
+    (window.y..window.y + window.height).any(|y| {
+        let start = ((y * width + window.x) * 3) as usize;
+        data[start..start + (window.width * 3) as usize]
+            .chunks_exact(3)
+            .any(|px| is_laser_red(px, p))
+    })
+}
+
 /// Fraction of the ring around `rect` whose pixels are laser-red.
 fn halo_fraction(data: &[u8], width: i32, height: i32, rect: Rect, p: &Params) -> f64 {
     let outer = grow(rect, ring_width(rect.width.max(rect.height)), width, height);
@@ -143,10 +163,8 @@ fn halo_fraction(data: &[u8], width: i32, height: i32, rect: Rect, p: &Params) -
             if rect.contains(opencv::core::Point::new(x, y)) {
                 continue;
             }
-            let px = &row[(x * 3) as usize..][..3];
-            let (b, g, r) = (i32::from(px[0]), i32::from(px[1]), i32::from(px[2]));
             total += 1;
-            if r >= p.red_min && r - g.max(b) >= p.red_excess {
+            if is_laser_red(&row[(x * 3) as usize..][..3], p) {
                 red += 1;
             }
         }
