@@ -10,6 +10,10 @@ use opencv::prelude::*;
 use super::Marker;
 use super::superpixels::Superpixels;
 
+/// Relative residual at which conjugate gradients stop: the solutions are
+/// normalised to 0..1 and thresholded at tenths, so 1e-5 is ample.
+const TOLERANCE: f64 = 1e-5;
+
 /// A symmetric matrix as a diagonal plus off-diagonal entries per row.
 #[derive(Debug, Clone)]
 pub struct SparseSym {
@@ -59,7 +63,7 @@ impl SparseSym {
                 x[i] += alpha * p[i];
                 r[i] -= alpha * ap[i];
             }
-            if r.iter().map(|v| v * v).sum::<f64>().sqrt() < 1e-8 * norm_b {
+            if r.iter().map(|v| v * v).sum::<f64>().sqrt() < TOLERANCE * norm_b {
                 break;
             }
             for i in 0..n {
