@@ -48,4 +48,10 @@ pub enum Command {
         #[arg(long, default_value_t = 1)]
         seed: u64,
     },
+    /// Print the effective key bindings of the console.
+    Keys {
+        /// As JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
 }

@@ -31,6 +31,7 @@ pub struct Config {
     pub servo: ServoConfig,
     pub safety: SafetyConfig,
     pub record: RecordConfig,
+    pub console: ConsoleConfig,
 }
 
 impl Config {
@@ -432,6 +433,36 @@ impl Default for RecordConfig {
         Self {
             enabled: true,
             dir: PathBuf::from("runs"),
+        }
+    }
+}
+
+/// `[console]`: the operator console's keymap and display.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ConsoleConfig {
+    /// A keymap merged over keymaps/default.toml; empty = the default alone.
+    pub keymap: String,
+    /// Upper bound of the redraw rate, Hz (redraws happen only on change).
+    pub redraw_hz: f64,
+    /// Show the camera view panel at start.
+    pub camera_view: bool,
+    /// Jog steps per motor, motor radians: fine and coarse.
+    pub jog_fine_rad: [f64; 3],
+    pub jog_coarse_rad: [f64; 3],
+    /// Pixels the target moves per arrow key.
+    pub target_step_px: f64,
+}
+
+impl Default for ConsoleConfig {
+    fn default() -> Self {
+        Self {
+            keymap: String::new(),
+            redraw_hz: 15.0,
+            camera_view: true,
+            jog_fine_rad: [0.2, 0.2, 0.02],
+            jog_coarse_rad: [1.0, 1.0, 0.1],
+            target_step_px: 10.0,
         }
     }
 }

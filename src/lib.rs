@@ -12,6 +12,7 @@ pub mod cli;
 pub mod commands;
 pub mod config;
 pub mod hw;
+pub mod keymap;
 pub mod sim;
 pub mod trace;
 pub mod units;

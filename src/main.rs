@@ -17,6 +17,10 @@ fn main() -> ExitCode {
             Ok(config) => commands::render::run(&config, &out, n, seed),
             Err(code) => code,
         },
+        Some(Command::Keys { json }) => match config_or_exit(cli.config.as_deref()) {
+            Ok(config) => commands::keys::run(&config, json),
+            Err(code) => code,
+        },
         None => {
             println!(
                 "ctrvs: the operator console is not built yet; see `ctrvs --help` for what runs today."

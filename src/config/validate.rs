@@ -49,7 +49,8 @@ pub fn validate(c: &Config) -> Check {
     motors(c)?;
     detector(c)?;
     servo(c)?;
-    safety(c)
+    safety(c)?;
+    console(c)
 }
 
 fn camera(c: &Config) -> Check {
@@ -308,4 +309,25 @@ fn safety(c: &Config) -> Check {
         return fail("safety.cond_hard_limit", "must be a number above 1");
     }
     Ok(())
+}
+
+fn console(c: &Config) -> Check {
+    let k = &c.console;
+    within("console.redraw_hz", k.redraw_hz, 1.0, 60.0)?;
+    for i in 0..3 {
+        positive("console.jog_fine_rad", k.jog_fine_rad[i])?;
+        positive("console.jog_coarse_rad", k.jog_coarse_rad[i])?;
+        if k.jog_fine_rad[i] > c.motors.max_step_rad[i]
+            || k.jog_coarse_rad[i] > c.motors.max_step_rad[i]
+        {
+            return fail(
+                "console.jog_coarse_rad",
+                format!(
+                    "jog steps must not exceed motors.max_step_rad ({:?})",
+                    c.motors.max_step_rad
+                ),
+            );
+        }
+    }
+    positive("console.target_step_px", k.target_step_px)
 }

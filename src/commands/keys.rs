@@ -1,0 +1,61 @@
+//! `ctrvs keys [--json]`: print the effective key bindings (the default
+//! keymap with `[console] keymap` merged over it).
+
+use std::io::Write;
+use std::path::Path;
+use std::process::ExitCode;
+
+use super::EXIT_BAD_INPUT;
+use crate::config::Config;
+use crate::keymap::{Keymap, KeymapError};
+
+/// Loads the keymap the console would use with this config.
+pub fn keymap_for(config: &Config) -> Result<Keymap, KeymapError> {
+    if config.console.keymap.is_empty() {
+        Keymap::default_keymap()
+    } else {
+        Keymap::load(Path::new(&config.console.keymap))
+    }
+}
+
+pub fn run(config: &Config, json: bool) -> ExitCode {
+    let keymap = match keymap_for(config) {
+        Ok(k) => k,
+        Err(e) => {
+            eprintln!("ctrvs: keymap: {e}");
+            return ExitCode::from(EXIT_BAD_INPUT);
+        }
+    };
+    let bindings = keymap.bindings();
+    // Write errors (a closed pipe, `ctrvs keys | head`) end the listing quietly.
+    let mut out = std::io::stdout().lock();
+    if json {
+        match serde_json::to_string_pretty(&bindings) {
+            Ok(text) => {
+                let _ = writeln!(out, "{text}");
+            }
+            Err(e) => {
+                eprintln!("ctrvs: {e}");
+                return ExitCode::FAILURE;
+            }
+        }
+    } else {
+        let _ = writeln!(
+            out,
+            "{:<9} {:<10} {:<18} description",
+            "mode", "key", "action"
+        );
+        for b in bindings {
+            if writeln!(
+                out,
+                "{:<9} {:<10} {:<18} {}",
+                b.scope, b.key, b.action, b.desc
+            )
+            .is_err()
+            {
+                break;
+            }
+        }
+    }
+    ExitCode::SUCCESS
+}
