@@ -15,4 +15,5 @@ pub mod hw;
 pub mod keymap;
 pub mod sim;
 pub mod trace;
+pub mod tui;
 pub mod units;

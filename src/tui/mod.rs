@@ -1,0 +1,4 @@
+//! The ratatui front end: a pure [`app::App`] state machine, the terminal
+//! event loop ([`event`]) and one file per panel ([`ui`]).
+
+pub mod app;
