@@ -13,6 +13,7 @@ pub mod commands;
 pub mod config;
 pub mod hw;
 pub mod keymap;
+pub mod servo;
 pub mod sim;
 pub mod trace;
 pub mod tui;
