@@ -18,3 +18,4 @@ pub mod sim;
 pub mod trace;
 pub mod tui;
 pub mod units;
+pub mod vision;
