@@ -13,6 +13,8 @@ pub mod commands;
 pub mod config;
 pub mod hw;
 pub mod keymap;
+pub mod record;
+pub mod runtime;
 pub mod servo;
 pub mod sim;
 pub mod trace;

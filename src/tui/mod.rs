@@ -2,3 +2,4 @@
 //! event loop ([`event`]) and one file per panel ([`ui`]).
 
 pub mod app;
+pub mod ui;

@@ -1,0 +1,285 @@
+//! The run log: one CSV row per control step (the [`StepRecord`] fields plus
+//! mode and law) and one row per event (STOP and its reason, arm, init
+//! result), each flushed as it is written so that a crash, a pulled cable or
+//! a SIGHUP loses nothing recorded so far (invariant 4).
+
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+
+use crate::trace::StepRecord;
+
+/// The step columns, in file order (after kind, mode, law, event).
+pub const STEP_COLUMNS: [&str; 25] = [
+    "step",
+    "t_s",
+    "u",
+    "v",
+    "target_u",
+    "target_v",
+    "ref_u",
+    "ref_v",
+    "error_px",
+    "dq1",
+    "dq2",
+    "dq3",
+    "q1",
+    "q2",
+    "q3",
+    "j11",
+    "j12",
+    "j13",
+    "j21",
+    "j22",
+    "j23",
+    "cond",
+    "kappa",
+    "pso_iterations",
+    "detect_ms",
+];
+
+fn step_values(r: &StepRecord) -> [String; 25] {
+    let f = |v: f64| format!("{v:.6}");
+    [
+        r.step.to_string(),
+        f(r.t_s),
+        f(r.u),
+        f(r.v),
+        f(r.target_u),
+        f(r.target_v),
+        f(r.ref_u),
+        f(r.ref_v),
+        f(r.error_px),
+        f(r.dq1),
+        f(r.dq2),
+        f(r.dq3),
+        f(r.q1),
+        f(r.q2),
+        f(r.q3),
+        f(r.j11),
+        f(r.j12),
+        f(r.j13),
+        f(r.j21),
+        f(r.j22),
+        f(r.j23),
+        f(r.cond),
+        f(r.kappa),
+        r.pso_iterations.to_string(),
+        f(r.detect_ms),
+    ]
+}
+
+/// Text fields may not contain the separator or a line break.
+fn clean(s: &str) -> String {
+    s.replace([',', '\n', '\r'], ";")
+}
+
+/// A run log being written.
+pub struct RunLog {
+    out: BufWriter<File>,
+    path: PathBuf,
+    pub enabled: bool,
+}
+
+impl RunLog {
+    /// Creates `dir/run-<stamp>.csv` and writes the header.
+    pub fn create(dir: &Path, stamp: &str) -> Result<RunLog> {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        let path = dir.join(format!("run-{stamp}.csv"));
+        let file = File::create(&path).with_context(|| format!("creating {}", path.display()))?;
+        let mut log = RunLog {
+            out: BufWriter::new(file),
+            path,
+            enabled: true,
+        };
+        let header = format!("kind,mode,law,event,{}", STEP_COLUMNS.join(","));
+        log.line(&header)?;
+        Ok(log)
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    fn line(&mut self, text: &str) -> Result<()> {
+        writeln!(self.out, "{text}")?;
+        self.out.flush()?;
+        Ok(())
+    }
+
+    /// One control step (skipped while recording is off).
+    pub fn step(&mut self, mode: &str, law: &str, r: &StepRecord) -> Result<()> {
+        if !self.enabled {
+            return Ok(());
+        }
+        let text = format!(
+            "step,{},{},,{}",
+            clean(mode),
+            clean(law),
+            step_values(r).join(",")
+        );
+        self.line(&text)
+    }
+
+    /// An event; always written, even with recording off, because STOPs and
+    /// their reasons are safety records.
+    pub fn event(&mut self, t_s: f64, mode: &str, text: &str) -> Result<()> {
+        let empty = vec![String::new(); STEP_COLUMNS.len() - 2];
+        let line = format!(
+            "event,{},,{},,{t_s:.6},{}",
+            clean(mode),
+            clean(text),
+            empty.join(",")
+        );
+        self.line(&line)
+    }
+}
+
+/// A run log read back.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct RunFile {
+    pub steps: Vec<StepRecord>,
+    /// (mode, law) of each step row.
+    pub step_modes: Vec<(String, String)>,
+    /// (t_s, mode, text).
+    pub events: Vec<(f64, String, String)>,
+}
+
+/// Reads a run log; a malformed row is an error with its line number.
+pub fn read_run(path: &Path) -> Result<RunFile> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap_or_default().split(',').collect();
+    if header.first() != Some(&"kind") || header.len() != 4 + STEP_COLUMNS.len() {
+        bail!(
+            "{}: not a ctrvs run log (header must start with kind,mode,law,event)",
+            path.display()
+        );
+    }
+    let mut run = RunFile::default();
+    for (i, line) in lines.enumerate() {
+        let n = i + 2;
+        let cells: Vec<&str> = line.split(',').collect();
+        if cells.len() != header.len() {
+            bail!(
+                "{}:{n}: expected {} columns, found {}",
+                path.display(),
+                header.len(),
+                cells.len()
+            );
+        }
+        let num = |k: usize| -> Result<f64> {
+            let c = cells[4 + k];
+            c.parse::<f64>().with_context(|| {
+                format!(
+                    "{}:{n}: {}: not a number: {c:?}",
+                    path.display(),
+                    STEP_COLUMNS[k]
+                )
+            })
+        };
+        match cells[0] {
+            "step" => {
+                let r = StepRecord {
+                    step: num(0)? as usize,
+                    t_s: num(1)?,
+                    u: num(2)?,
+                    v: num(3)?,
+                    target_u: num(4)?,
+                    target_v: num(5)?,
+                    ref_u: num(6)?,
+                    ref_v: num(7)?,
+                    error_px: num(8)?,
+                    dq1: num(9)?,
+                    dq2: num(10)?,
+                    dq3: num(11)?,
+                    q1: num(12)?,
+                    q2: num(13)?,
+                    q3: num(14)?,
+                    j11: num(15)?,
+                    j12: num(16)?,
+                    j13: num(17)?,
+                    j21: num(18)?,
+                    j22: num(19)?,
+                    j23: num(20)?,
+                    cond: num(21)?,
+                    kappa: num(22)?,
+                    pso_iterations: num(23)? as usize,
+                    detect_ms: num(24)?,
+                };
+                run.steps.push(r);
+                run.step_modes
+                    .push((cells[1].to_string(), cells[2].to_string()));
+            }
+            "event" => run
+                .events
+                .push((num(1)?, cells[1].to_string(), cells[3].to_string())),
+            other => bail!("{}:{n}: unknown row kind {other:?}", path.display()),
+        }
+    }
+    Ok(run)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn record(step: usize) -> StepRecord {
+        StepRecord {
+            step,
+            t_s: 0.5,
+            u: 1.0,
+            v: 2.0,
+            target_u: 320.0,
+            target_v: 240.0,
+            ref_u: 3.0,
+            ref_v: 4.0,
+            error_px: 5.0,
+            dq1: 0.1,
+            dq2: -0.1,
+            dq3: 0.01,
+            q1: 50.0,
+            q2: 50.0,
+            q3: 0.0,
+            j11: 1.0,
+            j12: 2.0,
+            j13: 3.0,
+            j21: 4.0,
+            j22: 5.0,
+            j23: 6.0,
+            cond: 7.0,
+            kappa: 0.5,
+            pso_iterations: 3,
+            detect_ms: 1.25,
+        }
+    }
+
+    #[test]
+    fn rows_are_on_disk_as_soon_as_written_and_read_back() {
+        let dir = tempfile::tempdir().expect("tmp");
+        let mut log = RunLog::create(dir.path(), "t").expect("create");
+        log.event(0.0, "STOPPED", "STOP: key, with comma")
+            .expect("event");
+        log.step("SERVO", "jo-cn", &record(1)).expect("step");
+        // No drop, no explicit flush: the file already holds both rows.
+        let run = read_run(log.path()).expect("read");
+        assert_eq!(run.steps, vec![record(1)]);
+        assert_eq!(run.events[0].2, "STOP: key; with comma");
+        assert_eq!(run.step_modes[0], ("SERVO".into(), "jo-cn".into()));
+    }
+
+    #[test]
+    fn recording_off_skips_steps_but_keeps_events() {
+        let dir = tempfile::tempdir().expect("tmp");
+        let mut log = RunLog::create(dir.path(), "t").expect("create");
+        log.enabled = false;
+        log.step("SERVO", "mfvs", &record(1)).expect("step");
+        log.event(1.0, "STOPPED", "STOP").expect("event");
+        let run = read_run(log.path()).expect("read");
+        assert!(run.steps.is_empty());
+        assert_eq!(run.events.len(), 1);
+    }
+}

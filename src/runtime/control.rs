@@ -1,0 +1,390 @@
+//! The control task, on its own thread (a PSO run may take a while and must
+//! not hold anything else up). It turns operator commands into jogs, the
+//! Jacobian initialisation (servo/init.rs) and servo steps (servo::Servo),
+//! one move at a time: command a move, wait for the motor task's reply, then
+//! wait for a frame grabbed after the move finished before the next step.
+//!
+//! It never talks to the motors directly and never reads the plant: moves go
+//! to the motor task, which refuses them unless armed and not stopped.
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{Receiver, RecvTimeoutError, SyncSender, sync_channel};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use tokio::sync::watch;
+
+use crate::config::{Config, LawName};
+use crate::servo::{self, InitResult, Jacobian, JacobianInit, Pixel, Servo, StepStatus};
+use crate::trace::StepRecord;
+use crate::tui::app::RuntimeEvent;
+use crate::units::JointVector;
+
+use super::motors::{MoveCmd, MoveResult};
+use super::safety::StopLatch;
+use super::telemetry::{Activity, ControlTelemetry, MotorTelemetry, Observation, Ring};
+use super::{EventSink, SharedLog};
+
+/// What the control task is asked to do.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ControlCmd {
+    Jog(JointVector),
+    Init,
+    ServoStart(LawName),
+    Pause,
+    SetLaw(LawName),
+    SetTarget([f64; 2]),
+}
+
+enum Job {
+    None,
+    Init {
+        init: JacobianInit,
+        applied: Option<JointVector>,
+        since: Instant,
+    },
+    Servo {
+        servo: Box<Servo>,
+        applied: JointVector,
+        since: Instant,
+        rows: Vec<StepRecord>,
+    },
+}
+
+pub struct ControlTask {
+    pub config: Config,
+    pub cmd_rx: Receiver<ControlCmd>,
+    pub observations: watch::Receiver<Observation>,
+    pub motor_state: watch::Receiver<MotorTelemetry>,
+    pub motor_tx: SyncSender<MoveCmd>,
+    pub latch: StopLatch,
+    pub telemetry: watch::Sender<ControlTelemetry>,
+    pub error_ring: Ring,
+    pub cond_ring: Ring,
+    pub events: EventSink,
+    pub log: SharedLog,
+    pub quit: Arc<AtomicBool>,
+}
+
+impl ControlTask {
+    pub fn spawn(self) -> std::io::Result<JoinHandle<()>> {
+        std::thread::Builder::new()
+            .name("ctrvs-control".into())
+            .spawn(move || self.run())
+    }
+
+    fn run(self) {
+        let mut state = ControlState {
+            job: Job::None,
+            jacobian: None,
+            law: self.config.servo.law,
+            target: Pixel::new(
+                self.config.servo.target_px[0],
+                self.config.servo.target_px[1],
+            ),
+            rng: ChaCha8Rng::seed_from_u64(self.config.plant.seed),
+            step_times: Vec::new(),
+        };
+        self.telemetry.send_modify(|t| {
+            t.law = state.law.key().to_string();
+            t.target = Some(state.target);
+            t.init_progress = (0, 6);
+        });
+        while !self.quit.load(Ordering::Relaxed) {
+            if self.latch.is_stopped() && !matches!(state.job, Job::None) {
+                state.job = Job::None;
+                self.events.log("control: job aborted by STOP".into());
+                self.set_activity(Activity::Idle);
+            }
+            match self.cmd_rx.recv_timeout(Duration::from_millis(2)) {
+                Ok(cmd) => self.on_command(&mut state, cmd),
+                Err(RecvTimeoutError::Timeout) => {}
+                Err(RecvTimeoutError::Disconnected) => return,
+            }
+            self.advance(&mut state);
+        }
+    }
+
+    fn set_activity(&self, a: Activity) {
+        self.telemetry.send_modify(|t| t.activity = a);
+    }
+
+    fn on_command(&self, st: &mut ControlState, cmd: ControlCmd) {
+        match cmd {
+            ControlCmd::Jog(dq) => {
+                st.job = Job::None;
+                self.set_activity(Activity::Jog);
+                match self.move_and_wait(&dq) {
+                    Ok((applied, _)) => {
+                        self.telemetry.send_modify(|t| t.last_dq = applied);
+                        // The estimate no longer describes this configuration
+                        // exactly, but stays usable; Broyden keeps refining it.
+                        self.events.send(RuntimeEvent::JogDone);
+                    }
+                    Err(e) => self.events.log(format!("jog: {e}")),
+                }
+            }
+            ControlCmd::Init => {
+                st.job = Job::Init {
+                    init: JacobianInit::new(&self.config.servo),
+                    applied: None,
+                    since: Instant::now(),
+                };
+                self.log.event("INIT", "Jacobian initialisation started");
+                self.set_activity(Activity::Init);
+            }
+            ControlCmd::ServoStart(law) => {
+                st.law = law;
+                let Some(j) = st.jacobian else {
+                    self.events.send(RuntimeEvent::ServoFailed(
+                        "no Jacobian: initialise first".into(),
+                    ));
+                    return;
+                };
+                let mut s = Servo::new(&self.config, law, j);
+                s.set_target(st.target);
+                self.error_ring.clear();
+                self.cond_ring.clear();
+                st.step_times.clear();
+                st.job = Job::Servo {
+                    servo: Box::new(s),
+                    applied: JointVector::zeros(),
+                    since: Instant::now(),
+                    rows: Vec::new(),
+                };
+                self.log
+                    .event("SERVO", &format!("servo started: {}", law.key()));
+                self.telemetry.send_modify(|t| {
+                    t.activity = Activity::Servo;
+                    t.law = law.key().to_string();
+                    t.step = 0;
+                });
+            }
+            ControlCmd::Pause => {
+                if let Job::Servo { servo, .. } = &st.job {
+                    st.jacobian = Some(*servo.jacobian());
+                }
+                st.job = Job::None;
+                self.log.event("IDLE", "servo paused");
+                self.set_activity(Activity::Idle);
+            }
+            ControlCmd::SetLaw(law) => {
+                st.law = law;
+                if let Job::Servo { servo, .. } = &mut st.job {
+                    let j = *servo.jacobian();
+                    let mut s = Servo::new(&self.config, law, j);
+                    s.set_target(st.target);
+                    **servo = s;
+                }
+                self.telemetry
+                    .send_modify(|t| t.law = law.key().to_string());
+            }
+            ControlCmd::SetTarget([u, v]) => {
+                st.target = Pixel::new(u, v);
+                if let Job::Servo { servo, .. } = &mut st.job {
+                    servo.set_target(st.target);
+                }
+                self.telemetry.send_modify(|t| t.target = Some(st.target));
+            }
+        }
+    }
+
+    /// The latest observation if it was grabbed after `since`.
+    fn fresh(&self, since: Instant) -> Option<Observation> {
+        let o = self.observations.borrow();
+        o.grabbed_at.filter(|t| *t > since).map(|_| o.clone())
+    }
+
+    fn advance(&self, st: &mut ControlState) {
+        match &mut st.job {
+            Job::None => {}
+            Job::Init {
+                init,
+                applied,
+                since,
+            } => {
+                if init.wants_observation() {
+                    let Some(obs) = self.fresh(*since) else {
+                        return;
+                    };
+                    match applied.take() {
+                        Some(a) => init.observe_applied(&a, obs.marker),
+                        None => init.observe(obs.marker),
+                    }
+                }
+                if let Some(dq) = init.next_move() {
+                    match self.move_and_wait(&dq) {
+                        Ok((a, _)) => {
+                            *applied = Some(a);
+                            *since = Instant::now();
+                            let (done, all) = init.progress();
+                            self.telemetry
+                                .send_modify(|t| t.init_progress = (done, all));
+                        }
+                        Err(e) => {
+                            st.job = Job::None;
+                            self.finish_init(Err(e));
+                        }
+                    }
+                    return;
+                }
+                if let Some(result) = init.result() {
+                    st.job = Job::None;
+                    match result {
+                        Ok(r) => {
+                            st.jacobian = Some(r.j0);
+                            self.publish_jacobian(&r);
+                            self.finish_init(Ok(r));
+                        }
+                        Err(e) => self.finish_init(Err(e.to_string())),
+                    }
+                }
+            }
+            Job::Servo {
+                servo,
+                applied,
+                since,
+                rows,
+            } => {
+                let Some(obs) = self.fresh(*since) else {
+                    return;
+                };
+                let motors = self.motor_state.borrow().clone();
+                let Some(pos) = motors.position_rad else {
+                    return;
+                };
+                let out = servo.step(obs.marker, applied, &pos, &mut st.rng);
+                *applied = JointVector::zeros();
+                *since = Instant::now();
+                let mut dq_sent = JointVector::zeros();
+                let mut move_error = None;
+                if out.status == StepStatus::Moving && out.dq.norm() > 0.0 {
+                    match self.move_and_wait(&out.dq) {
+                        Ok((a, _)) => {
+                            *applied = a;
+                            dq_sent = a;
+                            *since = Instant::now();
+                        }
+                        Err(e) => move_error = Some(e),
+                    }
+                }
+                let q_after = self.motor_state.borrow().q.or(motors.q).unwrap_or_default();
+                let mut rec = out.to_record(servo.steps(), self.log.t_s(), &q_after);
+                rec.dq1 = dq_sent[0];
+                rec.dq2 = dq_sent[1];
+                rec.dq3 = dq_sent[2];
+                rec.detect_ms = obs.detect_ms;
+                self.log.step("SERVO", servo.law().key(), &rec);
+                rows.push(rec.clone());
+                st.jacobian = Some(out.jacobian);
+                st.step_times.push(Instant::now());
+                if st.step_times.len() > 20 {
+                    st.step_times.remove(0);
+                }
+                let hz = rate(&st.step_times);
+                self.error_ring.push(out.error_px);
+                self.cond_ring.push(out.cond);
+                let quality = servo::metrics::trajectory_quality(rows);
+                self.telemetry.send_modify(|t| {
+                    t.step = rec.step;
+                    t.reference = Some(out.reference);
+                    t.target = Some(out.target);
+                    t.error_px = out.error_px;
+                    t.jacobian = Some(servo::jacobian::to_row_major(&out.jacobian));
+                    t.cond = out.cond;
+                    t.kappa = out.kappa;
+                    t.pso_iterations = out.pso_iterations;
+                    t.last_dq = dq_sent;
+                    t.quality = quality.is_finite().then_some(quality);
+                    t.steps_per_s = hz;
+                });
+                let finished = match (out.status, move_error) {
+                    (_, Some(e)) => Some(RuntimeEvent::ServoFailed(e)),
+                    (StepStatus::Reached, _) => Some(RuntimeEvent::ServoReached),
+                    (StepStatus::Failed(r), _) => {
+                        Some(RuntimeEvent::ServoFailed(r.key().replace('_', " ")))
+                    }
+                    _ => None,
+                };
+                if let Some(ev) = finished {
+                    let text = match &ev {
+                        RuntimeEvent::ServoReached => {
+                            format!("target reached in {} steps", rec.step)
+                        }
+                        RuntimeEvent::ServoFailed(e) => format!("servo failed: {e}"),
+                        _ => String::new(),
+                    };
+                    let mode = if ev == RuntimeEvent::ServoReached {
+                        "DONE"
+                    } else {
+                        "FAILED"
+                    };
+                    self.log.event(mode, &text);
+                    st.job = Job::None;
+                    self.set_activity(Activity::Idle);
+                    self.events.send(ev);
+                }
+            }
+        }
+    }
+
+    fn publish_jacobian(&self, r: &InitResult) {
+        self.telemetry.send_modify(|t| {
+            t.jacobian = Some(servo::jacobian::to_row_major(&r.j0));
+            t.cond = r.cond;
+        });
+    }
+
+    fn finish_init(&self, result: Result<InitResult, String>) {
+        self.set_activity(Activity::Idle);
+        match result {
+            Ok(r) => {
+                self.log
+                    .event("IDLE", &format!("init ok: cond(J0) = {:.2}", r.cond));
+                self.events.send(RuntimeEvent::InitDone(Ok(())));
+            }
+            Err(e) => {
+                self.log.event("FAILED", &format!("init failed: {e}"));
+                self.events.send(RuntimeEvent::InitDone(Err(e)));
+            }
+        }
+    }
+
+    /// Sends one move to the motor task and waits for its reply.
+    fn move_and_wait(&self, dq: &JointVector) -> MoveResult {
+        let (tx, rx) = sync_channel(1);
+        self.motor_tx
+            .try_send(MoveCmd { dq: *dq, reply: tx })
+            .map_err(|_| "motor queue full: move refused".to_string())?;
+        let wait = Duration::from_millis(self.config.safety.link_timeout_ms.saturating_mul(4))
+            + Duration::from_secs_f64(self.config.motors.step_duration_s.max(0.0) * 4.0);
+        rx.recv_timeout(wait)
+            .map_err(|_| "motor task did not answer".to_string())?
+    }
+}
+
+struct ControlState {
+    job: Job,
+    jacobian: Option<Jacobian>,
+    law: LawName,
+    target: Pixel,
+    rng: ChaCha8Rng,
+    step_times: Vec<Instant>,
+}
+
+fn rate(times: &[Instant]) -> f64 {
+    match (times.first(), times.last()) {
+        (Some(a), Some(b)) if times.len() > 1 => {
+            let dt = b.duration_since(*a).as_secs_f64();
+            if dt > 0.0 {
+                (times.len() - 1) as f64 / dt
+            } else {
+                0.0
+            }
+        }
+        _ => 0.0,
+    }
+}

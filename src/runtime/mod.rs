@@ -1,0 +1,422 @@
+//! The console's runtime: capture, detect, control and motor threads (their
+//! work blocks: OpenCV, PSO, serial) plus the supervisor task on tokio, and
+//! the channels between them.
+//!
+//! Each task publishes its latest value on a `watch` and fills bounded ring
+//! buffers for the charts; commands travel on bounded queues that refuse,
+//! never block, when full. The STOP travels on its own channel
+//! ([`safety::StopLatch`]) straight to the motor thread.
+
+pub mod capture;
+pub mod control;
+pub mod detect;
+pub mod motors;
+pub mod safety;
+pub mod supervisor;
+pub mod telemetry;
+
+use std::path::Path;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::mpsc::{SyncSender, TrySendError, sync_channel};
+use std::sync::{Arc, Mutex};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result};
+use tokio::sync::{mpsc, watch};
+
+use crate::config::Config;
+use crate::hw::{Camera, LimitedMotors, MockRig, Motors, StepLimits};
+use crate::record::RunLog;
+use crate::sim::RenderStyle;
+use crate::tui::app::{Command, RuntimeEvent};
+use crate::vision::Detector;
+
+use control::{ControlCmd, ControlTask};
+use safety::{Heartbeat, StopLatch, lock};
+use telemetry::{
+    CaptureStats, ControlTelemetry, MotorTelemetry, Observation, Ring, Snapshot, Thumbnail,
+};
+
+/// Points kept in the chart ring buffers.
+const HISTORY: usize = 600;
+
+/// Reports to the UI; a full queue drops the report (and counts it) rather
+/// than blocking a task.
+#[derive(Clone)]
+pub struct EventSink {
+    tx: mpsc::Sender<RuntimeEvent>,
+    dropped: Arc<AtomicU64>,
+}
+
+impl EventSink {
+    pub fn send(&self, ev: RuntimeEvent) {
+        if self.tx.try_send(ev).is_err() {
+            self.dropped.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+
+    pub fn log(&self, line: String) {
+        tracing::info!("{line}");
+        self.send(RuntimeEvent::Log(line));
+    }
+}
+
+/// The run log shared by the tasks (absent when recording is disabled in the
+/// config or the file could not be created).
+#[derive(Clone)]
+pub struct SharedLog {
+    log: Arc<Mutex<Option<RunLog>>>,
+    started: Instant,
+}
+
+impl SharedLog {
+    pub fn none() -> Self {
+        Self {
+            log: Arc::new(Mutex::new(None)),
+            started: Instant::now(),
+        }
+    }
+
+    pub fn new(log: Option<RunLog>) -> Self {
+        Self {
+            log: Arc::new(Mutex::new(log)),
+            started: Instant::now(),
+        }
+    }
+
+    /// Seconds since the runtime started.
+    pub fn t_s(&self) -> f64 {
+        self.started.elapsed().as_secs_f64()
+    }
+
+    pub fn event(&self, mode: &str, text: &str) {
+        let t = self.t_s();
+        if let Some(l) = lock(&self.log).as_mut()
+            && let Err(e) = l.event(t, mode, text)
+        {
+            tracing::error!("run log: {e:#}");
+        }
+    }
+
+    pub fn step(&self, mode: &str, law: &str, r: &crate::trace::StepRecord) {
+        if let Some(l) = lock(&self.log).as_mut()
+            && let Err(e) = l.step(mode, law, r)
+        {
+            tracing::error!("run log: {e:#}");
+        }
+    }
+
+    pub fn set_enabled(&self, on: bool) {
+        if let Some(l) = lock(&self.log).as_mut() {
+            l.enabled = on;
+        }
+    }
+
+    pub fn path(&self) -> Option<String> {
+        lock(&self.log)
+            .as_ref()
+            .map(|l| l.path().display().to_string())
+    }
+}
+
+/// The hardware (or mock) the runtime drives, injected so tests run the real
+/// loop on fakes.
+pub struct RigParts {
+    pub camera: Box<dyn Camera>,
+    pub motors: Box<dyn Motors>,
+    pub detector: Option<Box<dyn Detector + Send>>,
+    pub mock: bool,
+}
+
+impl RigParts {
+    /// The mock rig: simulated plant, synthetic endoscope (or geometry only),
+    /// the configured detector on rendered frames.
+    pub fn mock(config: &Config, rig: &MockRig, rendered: bool) -> RigParts {
+        let camera: Box<dyn Camera> = if rendered {
+            Box::new(rig.camera(config, RenderStyle::default()))
+        } else {
+            Box::new(rig.geometry_camera(config))
+        };
+        RigParts {
+            camera,
+            motors: Box::new(rig.motors()),
+            detector: rendered.then(|| crate::vision::detector_from_config(&config.detector)),
+            mock: true,
+        }
+    }
+}
+
+/// The running tasks and the handles the UI needs.
+pub struct Runtime {
+    pub latch: StopLatch,
+    pub heartbeat: Heartbeat,
+    pub events: mpsc::Receiver<RuntimeEvent>,
+    control_tx: SyncSender<ControlCmd>,
+    observations: watch::Receiver<Observation>,
+    motors: watch::Receiver<MotorTelemetry>,
+    control: watch::Receiver<ControlTelemetry>,
+    thumbnail: watch::Receiver<Option<Thumbnail>>,
+    error_ring: Ring,
+    cond_ring: Ring,
+    capture_stats: Arc<CaptureStats>,
+    log: SharedLog,
+    quit: Arc<AtomicBool>,
+    threads: Vec<JoinHandle<()>>,
+    refused: AtomicU64,
+    mock: bool,
+    started: Instant,
+}
+
+impl Runtime {
+    /// Starts every task. Must be called inside a tokio runtime (the
+    /// supervisor is a tokio task). The latch starts set.
+    pub fn start(config: &Config, parts: RigParts, log: SharedLog) -> Result<Runtime> {
+        let (latch, stop_rx) = StopLatch::new();
+        let heartbeat = Heartbeat::new();
+        heartbeat.beat();
+        let quit = Arc::new(AtomicBool::new(false));
+        let (ev_tx, ev_rx) = mpsc::channel(256);
+        let sink = EventSink {
+            tx: ev_tx,
+            dropped: Arc::new(AtomicU64::new(0)),
+        };
+        let (obs_tx, obs_rx) = watch::channel(Observation::default());
+        let (thumb_tx, thumb_rx) = watch::channel(None);
+        let (mot_tx, mot_rx) = watch::channel(MotorTelemetry::default());
+        let (ctl_tx, ctl_rx) = watch::channel(ControlTelemetry::default());
+        let (frame_tx, frame_rx) = sync_channel(1);
+        let (move_tx, move_rx) = sync_channel(4);
+        let (cmd_tx, cmd_rx) = sync_channel(16);
+        let error_ring = Ring::new(HISTORY);
+        let cond_ring = Ring::new(HISTORY);
+        let stats = Arc::new(CaptureStats::default());
+
+        let limits = StepLimits::from_config(&config.motors);
+        let mut threads = vec![
+            motors::MotorTask {
+                motors: LimitedMotors::new(parts.motors, limits),
+                latch: latch.clone(),
+                stop_rx,
+                cmd_rx: move_rx,
+                telemetry: mot_tx,
+                events: sink.clone(),
+                log: log.clone(),
+            }
+            .spawn()
+            .context("starting the motor thread")?,
+        ];
+        threads.push(
+            detect::DetectTask {
+                detector: parts.detector,
+                frames: frame_rx,
+                out: obs_tx,
+                thumbnail: thumb_tx,
+            }
+            .spawn()
+            .context("starting the detect thread")?,
+        );
+        threads.push(
+            capture::CaptureTask {
+                camera: parts.camera,
+                period: Duration::from_secs_f64(1.0 / config.camera.fps),
+                out: frame_tx,
+                stats: stats.clone(),
+                events: sink.clone(),
+                quit: quit.clone(),
+            }
+            .spawn()
+            .context("starting the capture thread")?,
+        );
+        threads.push(
+            ControlTask {
+                config: config.clone(),
+                cmd_rx,
+                observations: obs_rx.clone(),
+                motor_state: mot_rx.clone(),
+                motor_tx: move_tx,
+                latch: latch.clone(),
+                telemetry: ctl_tx,
+                error_ring: error_ring.clone(),
+                cond_ring: cond_ring.clone(),
+                events: sink.clone(),
+                log: log.clone(),
+                quit: quit.clone(),
+            }
+            .spawn()
+            .context("starting the control thread")?,
+        );
+        let sup = supervisor::Supervisor {
+            safety: config.safety.clone(),
+            latch: latch.clone(),
+            heartbeat: heartbeat.clone(),
+            observations: obs_rx.clone(),
+            motors: mot_rx.clone(),
+            control: ctl_rx.clone(),
+        };
+        tokio::spawn(sup.run(quit.clone()));
+        log.event("STOPPED", "console started; STOP latched (safe start)");
+        Ok(Runtime {
+            latch,
+            heartbeat,
+            events: ev_rx,
+            control_tx: cmd_tx,
+            observations: obs_rx,
+            motors: mot_rx,
+            control: ctl_rx,
+            thumbnail: thumb_rx,
+            error_ring,
+            cond_ring,
+            capture_stats: stats,
+            log,
+            quit,
+            threads,
+            refused: AtomicU64::new(0),
+            mock: parts.mock,
+            started: Instant::now(),
+        })
+    }
+
+    /// Trips the STOP (the input path calls this first, before the app).
+    pub fn stop(&self, reason: &str) {
+        self.latch.trip(reason);
+    }
+
+    fn control(&self, cmd: ControlCmd) {
+        match self.control_tx.try_send(cmd) {
+            Ok(()) => {}
+            Err(TrySendError::Full(c)) | Err(TrySendError::Disconnected(c)) => {
+                self.refused.fetch_add(1, Ordering::Relaxed);
+                tracing::warn!("control queue refused {c:?}");
+            }
+        }
+    }
+
+    /// Carries out one app command.
+    pub fn apply(&self, cmd: &Command, mode: &str) {
+        match cmd {
+            Command::Stop(reason) => self.stop(reason),
+            Command::ClearStop => {
+                self.latch.clear_confirmed();
+                self.log.event("DISARMED", "STOP cleared by the operator");
+            }
+            Command::Arm => match self.latch.arm() {
+                Ok(()) => self.log.event("IDLE", "armed"),
+                Err(e) => self.log.event(mode, &e),
+            },
+            Command::Disarm => {
+                self.latch.disarm();
+                self.log.event("DISARMED", "disarmed");
+            }
+            Command::Jog(dq) => self.control(ControlCmd::Jog(*dq)),
+            Command::InitJacobian => self.control(ControlCmd::Init),
+            Command::ServoStart(l) => self.control(ControlCmd::ServoStart(*l)),
+            Command::ServoPause => self.control(ControlCmd::Pause),
+            Command::SetLaw(l) => self.control(ControlCmd::SetLaw(*l)),
+            Command::SetTarget(t) => self.control(ControlCmd::SetTarget(*t)),
+            Command::Record(on) => {
+                self.log.set_enabled(*on);
+                self.log
+                    .event(mode, if *on { "recording on" } else { "recording off" });
+            }
+            Command::Quit => self.log.event(mode, "quit"),
+        }
+    }
+
+    /// Records an event row.
+    pub fn record_event(&self, mode: &str, text: &str) {
+        self.log.event(mode, text);
+    }
+
+    /// Something changed since the last call (for redraw-on-change).
+    pub fn changed(&mut self) -> bool {
+        let a = self.observations.has_changed().unwrap_or(false);
+        let b = self.motors.has_changed().unwrap_or(false);
+        let c = self.control.has_changed().unwrap_or(false);
+        let d = self.thumbnail.has_changed().unwrap_or(false);
+        a || b || c || d
+    }
+
+    /// Copies out everything the UI draws.
+    pub fn snapshot(&mut self) -> Snapshot {
+        let motors = self.motors.borrow_and_update().clone();
+        let frames = self.capture_stats.frames();
+        let elapsed = self.started.elapsed().as_secs_f64();
+        Snapshot {
+            mock: self.mock,
+            observation: self.observations.borrow_and_update().clone(),
+            link_age_ms: motors
+                .last_ok
+                .map(|t| u64::try_from(t.elapsed().as_millis()).unwrap_or(u64::MAX)),
+            motors,
+            control: self.control.borrow_and_update().clone(),
+            thumbnail: self.thumbnail.borrow_and_update().clone(),
+            error_history: self.error_ring.values(),
+            cond_history: self.cond_ring.values(),
+            frames,
+            dropped_frames: self.capture_stats.dropped(),
+            loop_hz: if elapsed > 0.0 {
+                frames as f64 / elapsed
+            } else {
+                0.0
+            },
+            record_path: self.log.path(),
+            refused_commands: self.refused.load(Ordering::Relaxed),
+        }
+    }
+
+    /// Stops the motors and ends every task; waits up to `timeout` for them.
+    pub fn shutdown(mut self, timeout: Duration) {
+        self.latch.trip("console shut down");
+        self.quit.store(true, Ordering::Relaxed);
+        let deadline = Instant::now() + timeout;
+        // Dropping the command senders ends the control and motor loops.
+        let threads = std::mem::take(&mut self.threads);
+        drop(self);
+        for t in threads {
+            while !t.is_finished() && Instant::now() < deadline {
+                std::thread::sleep(Duration::from_millis(2));
+            }
+            if t.is_finished() {
+                let _ = t.join();
+            }
+        }
+    }
+}
+
+/// Opens the run log under the configured directory, when enabled.
+pub fn open_run_log(config: &Config, dir_override: Option<&Path>) -> Result<SharedLog> {
+    if !config.record.enabled {
+        return Ok(SharedLog::none());
+    }
+    let dir = dir_override.unwrap_or(&config.record.dir);
+    let stamp = chrono_free_stamp();
+    Ok(SharedLog::new(Some(RunLog::create(dir, &stamp)?)))
+}
+
+/// A sortable UTC timestamp (YYYYMMDD-HHMMSS) without a date crate.
+fn chrono_free_stamp() -> String {
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs())
+        .unwrap_or(0);
+    let days = (secs / 86_400) as i64;
+    let rem = secs % 86_400;
+    // Civil-from-days (H. Hinnant).
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    format!(
+        "{y:04}{m:02}{d:02}-{:02}{:02}{:02}-{}",
+        rem / 3600,
+        (rem / 60) % 60,
+        rem % 60,
+        std::process::id()
+    )
+}

@@ -1,0 +1,181 @@
+//! The motor task: the only owner of the `Motors` driver, on its own thread
+//! because driver calls block (serial I/O, the mock's injected link delay).
+//!
+//! Each turn of its loop reads the stop channel before the command queue,
+//! and checks the latch again right before a move leaves, so a STOP pre-empts
+//! every queued move. Moves are refused unless armed and not stopped
+//! (invariant 1); a move that would cross a joint limit trips the STOP; and
+//! the `LimitedMotors` decorator clamps whatever remains (invariant 3).
+
+use std::sync::mpsc::{Receiver, RecvTimeoutError, SyncSender};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use tokio::sync::watch;
+
+use crate::hw::{LimitedMotors, Motors, StepLimits};
+use crate::units::{JOINT_NAMES, JointVector};
+
+use super::safety::{StopLatch, StopRequest};
+use super::telemetry::MotorTelemetry;
+use super::{EventSink, SharedLog};
+
+/// How long the loop waits for a command before it looks at the stop channel again.
+const TURN: Duration = Duration::from_millis(1);
+/// How often the link is polled when nothing happens.
+const POLL_EVERY: Duration = Duration::from_millis(50);
+
+/// The result of a move: the increment actually commanded and the motor position after it.
+pub type MoveResult = Result<(JointVector, JointVector), String>;
+
+/// A command for the motor task.
+#[derive(Debug)]
+pub struct MoveCmd {
+    pub dq: JointVector,
+    pub reply: SyncSender<MoveResult>,
+}
+
+pub struct MotorTask {
+    pub motors: LimitedMotors<Box<dyn Motors>>,
+    pub latch: StopLatch,
+    pub stop_rx: Receiver<StopRequest>,
+    pub cmd_rx: Receiver<MoveCmd>,
+    pub telemetry: watch::Sender<MotorTelemetry>,
+    pub events: EventSink,
+    pub log: SharedLog,
+}
+
+impl MotorTask {
+    pub fn spawn(self) -> std::io::Result<JoinHandle<()>> {
+        std::thread::Builder::new()
+            .name("ctrvs-motors".into())
+            .spawn(move || self.run())
+    }
+
+    fn run(mut self) {
+        let mut last_poll = Instant::now() - POLL_EVERY;
+        self.poll();
+        loop {
+            // 1. The stop channel, before anything else.
+            let mut stop: Option<StopRequest> = None;
+            loop {
+                match self.stop_rx.try_recv() {
+                    Ok(r) => stop = Some(r),
+                    Err(std::sync::mpsc::TryRecvError::Empty) => break,
+                    Err(std::sync::mpsc::TryRecvError::Disconnected) => {
+                        // The runtime is gone: stop and leave.
+                        let _ = self.motors.stop();
+                        return;
+                    }
+                }
+            }
+            if let Some(r) = stop {
+                self.stop(&r.reason);
+            }
+            // 2. One command, if any.
+            match self.cmd_rx.recv_timeout(TURN) {
+                Ok(cmd) => {
+                    let result = self.do_move(&cmd.dq);
+                    let _ = cmd.reply.try_send(result);
+                }
+                Err(RecvTimeoutError::Timeout) => {}
+                Err(RecvTimeoutError::Disconnected) => {
+                    let _ = self.motors.stop();
+                    return;
+                }
+            }
+            if last_poll.elapsed() >= POLL_EVERY {
+                last_poll = Instant::now();
+                self.poll();
+            }
+        }
+    }
+
+    fn stop(&mut self, reason: &str) {
+        let result = self.motors.stop();
+        self.telemetry.send_modify(|t| {
+            t.stops += 1;
+            if let Err(e) = &result {
+                t.last_error = Some(e.to_string());
+            } else {
+                t.last_ok = Some(Instant::now());
+            }
+        });
+        self.log.event("STOPPED", &format!("STOP: {reason}"));
+        if let Err(e) = result {
+            self.events
+                .log(format!("motor stop reported an error: {e} (latch holds)"));
+        }
+    }
+
+    fn poll(&mut self) {
+        match self.motors.poll() {
+            Ok(status) => {
+                let map = self.motors.limits().map.clone();
+                self.telemetry.send_modify(|t| {
+                    t.describe = self.motors.describe();
+                    t.position_rad = status.position_rad;
+                    t.q = status.position_rad.map(|p| map.joint_from_motor(&p));
+                    t.last_ok = Some(Instant::now());
+                    t.last_error = None;
+                });
+            }
+            Err(e) => {
+                let msg = e.to_string();
+                let first = self.telemetry.borrow().last_error.is_none();
+                self.telemetry
+                    .send_modify(|t| t.last_error = Some(msg.clone()));
+                if first && self.latch.is_armed() {
+                    self.latch.trip(&format!("motor link: {msg}"));
+                }
+            }
+        }
+    }
+
+    fn do_move(&mut self, dq: &JointVector) -> MoveResult {
+        if !self.latch.may_move() {
+            return Err("move refused: not armed or STOP latched".into());
+        }
+        let status = self.motors.poll().map_err(|e| {
+            self.latch.trip(&format!("motor link: {e}"));
+            e.to_string()
+        })?;
+        let at = status
+            .position_rad
+            .ok_or_else(|| "move refused: motor position unknown".to_string())?;
+        let limits: &StepLimits = self.motors.limits();
+        let target = limits.map.joint_from_motor(&(at + dq));
+        for i in 0..3 {
+            if target[i] < limits.q_min[i] - 1e-9 || target[i] > limits.q_max[i] + 1e-9 {
+                let (lo, hi, unit, k) = if i == 2 {
+                    (
+                        limits.q_min[i].to_degrees(),
+                        limits.q_max[i].to_degrees(),
+                        "deg",
+                        target[i].to_degrees(),
+                    )
+                } else {
+                    (limits.q_min[i], limits.q_max[i], "mm", target[i])
+                };
+                let reason = format!(
+                    "joint limit: {} would reach {k:.2} {unit}, outside [{lo:.1}, {hi:.1}]",
+                    JOINT_NAMES[i]
+                );
+                self.latch.trip(&reason);
+                return Err(reason);
+            }
+        }
+        // Last look at the latch before the move leaves the process.
+        if !self.latch.may_move() {
+            return Err("move refused: STOP latched".into());
+        }
+        let applied = self.motors.start_move(dq).map_err(|e| {
+            self.latch.trip(&format!("motor: {e}"));
+            e.to_string()
+        })?;
+        self.telemetry.send_modify(|t| t.moves += 1);
+        self.poll();
+        let pos = self.telemetry.borrow().position_rad.unwrap_or(at + applied);
+        Ok((applied, pos))
+    }
+}

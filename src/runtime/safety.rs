@@ -1,0 +1,179 @@
+//! The STOP latch and the UI heartbeat: the only code that may clear a stop.
+//!
+//! Tripping sets the latch, disarms, and sends on the stop channel that the
+//! motor thread reads before any queued command, so the stop reaches the
+//! motors even while detection or a PSO run is busy on other threads.
+//! Clearing needs the operator's confirmation (the app asks) and only
+//! permits arming again: it never arms by itself.
+
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::mpsc::{Receiver, Sender, channel};
+use std::sync::{Arc, Mutex};
+use std::time::Instant;
+
+use crate::tui::app::STARTUP_REASON;
+
+/// A request on the stop channel; carries the reason for the motor log.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StopRequest {
+    pub reason: String,
+    pub at: Instant,
+}
+
+struct Inner {
+    stopped: AtomicBool,
+    armed: AtomicBool,
+    reason: Mutex<String>,
+    trips: AtomicU64,
+    stop_tx: Mutex<Sender<StopRequest>>,
+}
+
+/// The STOP latch, shared by every task. Cheap to clone.
+#[derive(Clone)]
+pub struct StopLatch {
+    inner: Arc<Inner>,
+}
+
+impl StopLatch {
+    /// A latch that starts set (invariant 1) and the receiving end of its stop channel.
+    pub fn new() -> (StopLatch, Receiver<StopRequest>) {
+        let (tx, rx) = channel();
+        let latch = StopLatch {
+            inner: Arc::new(Inner {
+                stopped: AtomicBool::new(true),
+                armed: AtomicBool::new(false),
+                reason: Mutex::new(STARTUP_REASON.into()),
+                trips: AtomicU64::new(0),
+                stop_tx: Mutex::new(tx),
+            }),
+        };
+        (latch, rx)
+    }
+
+    /// Sets the latch, disarms, and sends the stop to the motors. Every trip
+    /// is sent, even when already latched: a second STOP must reach the
+    /// motors again. The first reason is kept while latched.
+    pub fn trip(&self, reason: &str) {
+        let was = self.inner.stopped.swap(true, Ordering::SeqCst);
+        self.inner.armed.store(false, Ordering::SeqCst);
+        self.inner.trips.fetch_add(1, Ordering::SeqCst);
+        if !was {
+            *lock(&self.inner.reason) = reason.to_string();
+        }
+        let req = StopRequest {
+            reason: reason.to_string(),
+            at: Instant::now(),
+        };
+        // A closed channel means the motor thread is gone; the latch still holds.
+        let _ = lock(&self.inner.stop_tx).send(req);
+    }
+
+    pub fn is_stopped(&self) -> bool {
+        self.inner.stopped.load(Ordering::SeqCst)
+    }
+
+    pub fn is_armed(&self) -> bool {
+        self.inner.armed.load(Ordering::SeqCst)
+    }
+
+    /// Motion is allowed only armed and not stopped (invariant 1).
+    pub fn may_move(&self) -> bool {
+        !self.is_stopped() && self.is_armed()
+    }
+
+    /// Why the latch is set (empty when clear).
+    pub fn reason(&self) -> String {
+        lock(&self.inner.reason).clone()
+    }
+
+    /// How many times the latch was tripped.
+    pub fn trips(&self) -> u64 {
+        self.inner.trips.load(Ordering::SeqCst)
+    }
+
+    /// Clears the latch after the operator confirmed; stays disarmed.
+    pub fn clear_confirmed(&self) {
+        self.inner.armed.store(false, Ordering::SeqCst);
+        lock(&self.inner.reason).clear();
+        self.inner.stopped.store(false, Ordering::SeqCst);
+    }
+
+    /// Arms; refused while the latch is set.
+    pub fn arm(&self) -> Result<(), String> {
+        if self.is_stopped() {
+            return Err("refused to arm: STOP is latched".into());
+        }
+        self.inner.armed.store(true, Ordering::SeqCst);
+        Ok(())
+    }
+
+    pub fn disarm(&self) {
+        self.inner.armed.store(false, Ordering::SeqCst);
+    }
+}
+
+/// The UI's heartbeat: the UI loop beats it, the supervisor checks its age.
+#[derive(Clone)]
+pub struct Heartbeat {
+    base: Instant,
+    last_us: Arc<AtomicU64>,
+}
+
+impl Default for Heartbeat {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Heartbeat {
+    pub fn new() -> Self {
+        Self {
+            base: Instant::now(),
+            last_us: Arc::new(AtomicU64::new(0)),
+        }
+    }
+
+    pub fn beat(&self) {
+        let us = u64::try_from(self.base.elapsed().as_micros()).unwrap_or(u64::MAX);
+        self.last_us.store(us, Ordering::SeqCst);
+    }
+
+    /// Milliseconds since the last beat (since creation when never beaten).
+    pub fn age_ms(&self) -> u64 {
+        let now = u64::try_from(self.base.elapsed().as_micros()).unwrap_or(u64::MAX);
+        now.saturating_sub(self.last_us.load(Ordering::SeqCst)) / 1000
+    }
+}
+
+pub(crate) fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    // A panicked holder must not disable the STOP path.
+    m.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn starts_latched_and_refuses_to_arm() {
+        let (latch, _rx) = StopLatch::new();
+        assert!(latch.is_stopped());
+        assert!(latch.arm().is_err());
+        assert!(!latch.may_move());
+    }
+
+    #[test]
+    fn trip_sends_every_time_and_keeps_the_first_reason() {
+        let (latch, rx) = StopLatch::new();
+        latch.clear_confirmed();
+        assert!(!latch.is_armed(), "clearing does not arm");
+        latch.arm().expect("arm");
+        assert!(latch.may_move());
+        latch.trip("first");
+        latch.trip("second");
+        assert_eq!(latch.reason(), "first");
+        assert!(!latch.may_move());
+        let got: Vec<String> = rx.try_iter().map(|r| r.reason).collect();
+        assert_eq!(got, vec!["first", "second"]);
+    }
+}

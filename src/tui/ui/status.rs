@@ -1,0 +1,90 @@
+//! The status bar: the mode word in reverse video and its reason, mock or
+//! real, link age, loop rate, dropped frames, recording, and key hints from
+//! the live keymap (so the hints cannot drift from the keys).
+
+use ratatui::Frame;
+use ratatui::layout::Rect;
+use ratatui::text::{Line, Span};
+use ratatui::widgets::Paragraph;
+
+use super::{View, num};
+use crate::keymap::Action;
+use crate::tui::app::Mode;
+
+/// The hints shown per mode, most important first.
+fn hint_actions(mode: Mode) -> &'static [Action] {
+    match mode {
+        Mode::Stopped => &[Action::Stop, Action::ResetStop, Action::Help, Action::Quit],
+        Mode::Disarmed => &[Action::Stop, Action::Arm, Action::Help, Action::Quit],
+        Mode::Idle => &[
+            Action::Stop,
+            Action::InitJacobian,
+            Action::ServoToggle,
+            Action::JogQ1Plus,
+            Action::Help,
+        ],
+        Mode::Jog => &[
+            Action::Stop,
+            Action::JogStepToggle,
+            Action::Cancel,
+            Action::Help,
+        ],
+        Mode::Init => &[Action::Stop, Action::Help],
+        Mode::Servo => &[
+            Action::Stop,
+            Action::ServoToggle,
+            Action::CycleLaw,
+            Action::Help,
+        ],
+        Mode::Done | Mode::Failed => &[Action::Stop, Action::Cancel, Action::Help],
+    }
+}
+
+pub fn draw(f: &mut Frame, area: Rect, v: &View) {
+    let app = v.app;
+    let t = v.theme;
+    let mut spans = vec![Span::styled(
+        format!(" {} ", app.mode.word()),
+        t.mode(app.mode == Mode::Stopped),
+    )];
+    if matches!(app.mode, Mode::Stopped | Mode::Failed) && !app.reason.is_empty() {
+        let max = (area.width as usize / 3).max(12);
+        let reason: String = app.reason.chars().take(max).collect();
+        spans.push(Span::styled(format!(" {reason}"), t.warn()));
+    }
+    let s = v.snap;
+    spans.push(Span::raw(format!(
+        " │ {} │ link {}ms │ {}Hz │ drop {}",
+        if s.mock { "MOCK" } else { "REAL" },
+        num(s.link_age_ms.map(|a| a as f64), 4, 0).trim_start(),
+        num(Some(s.loop_hz), 3, 0).trim_start(),
+        s.dropped_frames
+    )));
+    if app.recording && s.record_path.is_some() {
+        spans.push(Span::styled(" │ REC", t.bad()));
+    }
+    if app.frozen {
+        spans.push(Span::styled(" │ FROZEN", t.warn()));
+    }
+    let used: usize = spans.iter().map(|s| s.content.chars().count()).sum();
+    let mut hints = String::new();
+    for a in hint_actions(app.mode) {
+        if let Some(k) = v.keymap.key_for(app.mode.scope(), *a) {
+            let word = match a {
+                Action::Stop => "STOP".to_string(),
+                Action::ServoToggle if app.mode == Mode::Servo => "pause".to_string(),
+                Action::JogQ1Plus => "jog".to_string(),
+                other => other.name().replace('_', " "),
+            };
+            let h = format!(" {k}:{word}");
+            if used + hints.chars().count() + h.chars().count() + 3 > area.width as usize {
+                break;
+            }
+            hints.push_str(&h);
+        }
+    }
+    if !hints.is_empty() {
+        spans.push(Span::styled(format!(" │{hints}"), t.dim()));
+    }
+    f.render_widget(Paragraph::new(Line::from(spans)), area);
+}
