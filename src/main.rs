@@ -21,11 +21,9 @@ fn main() -> ExitCode {
             Ok(config) => commands::keys::run(&config, json),
             Err(code) => code,
         },
-        None => {
-            println!(
-                "ctrvs: the operator console is not built yet; see `ctrvs --help` for what runs today."
-            );
-            ExitCode::SUCCESS
-        }
+        None => match config_or_exit(cli.config.as_deref()) {
+            Ok(config) => commands::console::run(&config),
+            Err(code) => code,
+        },
     }
 }

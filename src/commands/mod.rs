@@ -1,6 +1,7 @@
 //! One module per subcommand; each returns the process exit code.
 
 pub mod check_config;
+pub mod console;
 pub mod keys;
 pub mod render;
 

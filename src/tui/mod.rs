@@ -2,4 +2,5 @@
 //! event loop ([`event`]) and one file per panel ([`ui`]).
 
 pub mod app;
+pub mod event;
 pub mod ui;

@@ -8,7 +8,8 @@ use super::{View, num, panel};
 
 pub fn draw(f: &mut Frame, area: Rect, v: &View) {
     let c = v.snap.control.cond;
-    let title = format!("cond(J){}", num(c.is_finite().then_some(c), 8, 1));
+    let known = v.snap.control.jacobian.is_some() && c.is_finite();
+    let title = format!("cond(J){}", num(known.then_some(c), 8, 1));
     let block = panel(&title, v.theme);
     let inner = block.inner(area);
     f.render_widget(block, area);

@@ -1,0 +1,236 @@
+//! `ctrvs` (no subcommand): the operator console.
+//!
+//! Sets up logging to a file (never the screen), the terminal (raw mode,
+//! alternate screen, no mouse capture), the runtime on the mock rig or the
+//! configured hardware, signal handlers and a panic hook. Whatever ends the
+//! session (quit, SIGHUP, SIGTERM, SIGINT, a panic, a lost terminal), the
+//! order is the same: stop the motors first, then restore the terminal,
+//! then the run log (already flushed row by row), then a distinct exit code.
+
+use std::io::{self, IsTerminal};
+use std::process::ExitCode;
+use std::sync::OnceLock;
+use std::time::Duration;
+
+use crossterm::event::EventStream;
+use crossterm::terminal::{self, EnterAlternateScreen, LeaveAlternateScreen};
+use ratatui::Terminal;
+use ratatui::backend::CrosstermBackend;
+use tokio::sync::mpsc;
+
+use super::EXIT_BAD_INPUT;
+use crate::config::{CameraSource, Config, MotorDriver};
+use crate::hw::{Camera, MockRig, OpenCvCamera};
+use crate::runtime::safety::StopLatch;
+use crate::runtime::{RigParts, Runtime, open_run_log};
+use crate::tui::event::{Console, Exit, Signal};
+use crate::tui::ui::Theme;
+
+/// Exit codes, one per way a session can end.
+pub const EXIT_QUIT: u8 = 0;
+pub const EXIT_PANIC: u8 = 70;
+pub const EXIT_TERMINAL_LOST: u8 = 74;
+pub const EXIT_SIGHUP: u8 = 129;
+pub const EXIT_SIGINT: u8 = 130;
+pub const EXIT_SIGTERM: u8 = 143;
+/// The runtime could not start (camera, motors, run log).
+pub const EXIT_START_FAILED: u8 = 3;
+
+/// The latch the panic hook trips before anything else.
+static PANIC_LATCH: OnceLock<StopLatch> = OnceLock::new();
+
+/// The exit code for how the loop ended.
+pub fn exit_code(exit: &Exit) -> u8 {
+    match exit {
+        Exit::Quit => EXIT_QUIT,
+        Exit::Signal(Signal::Hup) => EXIT_SIGHUP,
+        Exit::Signal(Signal::Int) => EXIT_SIGINT,
+        Exit::Signal(Signal::Term) => EXIT_SIGTERM,
+        Exit::TerminalLost(_) => EXIT_TERMINAL_LOST,
+    }
+}
+
+fn restore_terminal() {
+    let _ = terminal::disable_raw_mode();
+    let _ = crossterm::execute!(
+        io::stdout(),
+        crossterm::terminal::EndSynchronizedUpdate,
+        LeaveAlternateScreen,
+        crossterm::cursor::Show
+    );
+}
+
+fn install_panic_hook() {
+    let previous = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        // 1. Motors: trip the latch; the motor thread acts within a turn.
+        if let Some(latch) = PANIC_LATCH.get() {
+            latch.trip(&format!("panic: {info}"));
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        // 2. Terminal. 3. The run log is flushed row by row already.
+        restore_terminal();
+        previous(info);
+    }));
+}
+
+/// Builds camera, motors and detector for the config.
+pub fn rig_parts(config: &Config) -> Result<RigParts, String> {
+    if config.motors.driver == MotorDriver::Grbl {
+        return Err(
+            "motors.driver = \"grbl\": the GRBL driver is not wired into the console on this \
+             branch yet; use driver = \"mock\""
+                .into(),
+        );
+    }
+    let rig = MockRig::new(config);
+    match &config.camera.source {
+        CameraSource::Sim => Ok(RigParts::mock(config, &rig, true)),
+        other => {
+            let cam: Box<dyn Camera> = match other {
+                CameraSource::Device(i) => Box::new(
+                    OpenCvCamera::open_device(*i, config.camera.width, config.camera.height)
+                        .map_err(|e| e.to_string())?,
+                ),
+                CameraSource::File(p) => {
+                    Box::new(OpenCvCamera::open_file(p).map_err(|e| e.to_string())?)
+                }
+                CameraSource::Sim => Box::new(rig.geometry_camera(config)),
+            };
+            let mut parts = RigParts::mock(config, &rig, true);
+            parts.camera = cam;
+            Ok(parts)
+        }
+    }
+}
+
+fn init_logging(config: &Config) -> Option<tracing_appender::non_blocking::WorkerGuard> {
+    let dir = &config.record.dir;
+    std::fs::create_dir_all(dir).ok()?;
+    let appender = tracing_appender::rolling::never(dir, "ctrvs-console.log");
+    let (writer, guard) = tracing_appender::non_blocking(appender);
+    tracing_subscriber::fmt()
+        .with_writer(writer)
+        .with_ansi(false)
+        .try_init()
+        .ok()?;
+    Some(guard)
+}
+
+pub fn run(config: &Config) -> ExitCode {
+    let keymap = match super::keys::keymap_for(config) {
+        Ok(k) => k,
+        Err(e) => {
+            eprintln!("ctrvs: keymap: {e}");
+            return ExitCode::from(EXIT_BAD_INPUT);
+        }
+    };
+    if !io::stdout().is_terminal() {
+        eprintln!("ctrvs: the console needs a terminal (stdout is not a tty)");
+        return ExitCode::from(EXIT_BAD_INPUT);
+    }
+    let _log_guard = init_logging(config);
+    let parts = match rig_parts(config) {
+        Ok(p) => p,
+        Err(e) => {
+            eprintln!("ctrvs: {e}");
+            return ExitCode::from(EXIT_START_FAILED);
+        }
+    };
+    let rt = match tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+    {
+        Ok(rt) => rt,
+        Err(e) => {
+            eprintln!("ctrvs: tokio: {e}");
+            return ExitCode::from(EXIT_START_FAILED);
+        }
+    };
+    install_panic_hook();
+    let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        rt.block_on(session(config, keymap, parts))
+    }));
+    match result {
+        Ok(Ok((exit, summary))) => {
+            if !summary.is_empty() {
+                eprintln!("{summary}");
+            }
+            ExitCode::from(exit_code(&exit))
+        }
+        Ok(Err(e)) => {
+            restore_terminal();
+            eprintln!("ctrvs: {e:#}");
+            ExitCode::from(EXIT_START_FAILED)
+        }
+        Err(_) => {
+            restore_terminal();
+            eprintln!("ctrvs: panic: motors were stopped; see the run log");
+            ExitCode::from(EXIT_PANIC)
+        }
+    }
+}
+
+async fn session(
+    config: &Config,
+    keymap: crate::keymap::Keymap,
+    parts: RigParts,
+) -> anyhow::Result<(Exit, String)> {
+    let log = open_run_log(config, None)?;
+    let runtime = Runtime::start(config, parts, log)?;
+    let _ = PANIC_LATCH.set(runtime.latch.clone());
+    let (sig_tx, sig_rx) = mpsc::channel(4);
+    spawn_signal_forwarders(sig_tx)?;
+
+    terminal::enable_raw_mode()?;
+    let mut stdout = io::stdout();
+    crossterm::execute!(stdout, EnterAlternateScreen, crossterm::cursor::Hide)?;
+    let mut terminal = Terminal::new(CrosstermBackend::new(stdout))?;
+    terminal.clear()?;
+
+    let mut console = Console::new(config, keymap, runtime, Theme::from_env());
+    let exit = console.run(&mut terminal, EventStream::new(), sig_rx).await;
+
+    // Motors first (the loop already tripped the latch on every way out).
+    let record = console.runtime.snapshot().record_path;
+    let reason = console.runtime.latch.reason();
+    console.runtime.shutdown(Duration::from_millis(500));
+    drop(terminal);
+    restore_terminal();
+    let mut summary = format!(
+        "ctrvs: {}",
+        match &exit {
+            Exit::Quit => "quit; motors stopped".to_string(),
+            Exit::Signal(s) => format!("{}: motors stopped", s.name()),
+            Exit::TerminalLost(e) => format!("terminal lost ({e}): motors stopped"),
+        }
+    );
+    if !reason.is_empty() && exit != Exit::Quit {
+        summary.push_str(&format!(" ({reason})"));
+    }
+    if let Some(p) = record {
+        summary.push_str(&format!("; run log {p}"));
+    }
+    Ok((exit, summary))
+}
+
+fn spawn_signal_forwarders(tx: mpsc::Sender<Signal>) -> io::Result<()> {
+    use tokio::signal::unix::{SignalKind, signal};
+    for (kind, s) in [
+        (SignalKind::hangup(), Signal::Hup),
+        (SignalKind::terminate(), Signal::Term),
+        (SignalKind::interrupt(), Signal::Int),
+    ] {
+        let mut stream = signal(kind)?;
+        let tx = tx.clone();
+        tokio::spawn(async move {
+            while stream.recv().await.is_some() {
+                if tx.try_send(s).is_err() {
+                    break;
+                }
+            }
+        });
+    }
+    Ok(())
+}

@@ -1,0 +1,244 @@
+//! The console's event loop: terminal input, runtime reports, signals and
+//! the redraw tick, over any ratatui backend and any input stream (tests
+//! inject keys and draw on `TestBackend`; the binary uses crossterm).
+//!
+//! Order of business (safety invariant 2): each key is first checked against
+//! the STOP keys and, if it is one, the latch is tripped right here, before
+//! the app, its popups or the keymap scopes see it. Input is polled first
+//! (`biased` select), so a queue of runtime reports cannot delay a STOP.
+//! Redraws happen at most `redraw_every` and only when something changed.
+
+use std::io;
+use std::time::Duration;
+
+use crossterm::event::{Event, KeyCode, KeyEventKind, KeyModifiers};
+use futures::{Stream, StreamExt};
+use ratatui::Terminal;
+use ratatui::backend::Backend;
+use tokio::sync::mpsc;
+
+use crate::hw::StepLimits;
+use crate::keymap::{Action, Key, Keymap};
+use crate::runtime::Runtime;
+use crate::tui::app::{App, Input, Mode, RuntimeEvent};
+use crate::tui::ui::{self, Theme, View};
+
+/// A process signal, as the loop sees it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Signal {
+    Hup,
+    Term,
+    Int,
+}
+
+impl Signal {
+    pub fn name(self) -> &'static str {
+        match self {
+            Signal::Hup => "SIGHUP (terminal or SSH session gone)",
+            Signal::Term => "SIGTERM",
+            Signal::Int => "SIGINT",
+        }
+    }
+}
+
+/// Why the loop ended.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Exit {
+    /// The operator quit.
+    Quit,
+    Signal(Signal),
+    /// Input or output to the terminal failed.
+    TerminalLost(String),
+}
+
+/// Backends that can bracket a frame with synchronized-output marks
+/// (DEC mode 2026); terminals without it ignore the sequence.
+pub trait SyncOutput {
+    fn begin_frame(&mut self) {}
+    fn end_frame(&mut self) {}
+}
+
+impl SyncOutput for ratatui::backend::TestBackend {}
+
+impl<W: io::Write> SyncOutput for ratatui::backend::CrosstermBackend<W> {
+    fn begin_frame(&mut self) {
+        let _ = crossterm::queue!(self, crossterm::terminal::BeginSynchronizedUpdate);
+    }
+    fn end_frame(&mut self) {
+        let _ = crossterm::execute!(self, crossterm::terminal::EndSynchronizedUpdate);
+    }
+}
+
+/// Everything the loop needs besides the terminal and its inputs.
+pub struct Console {
+    pub app: App,
+    pub keymap: Keymap,
+    pub runtime: Runtime,
+    pub theme: Theme,
+    pub limits: [(f64, f64); 3],
+    pub redraw_every: Duration,
+}
+
+impl Console {
+    pub fn new(
+        config: &crate::config::Config,
+        keymap: Keymap,
+        runtime: Runtime,
+        theme: Theme,
+    ) -> Self {
+        let l = StepLimits::from_config(&config.motors);
+        let limits = [
+            (l.q_min[0], l.q_max[0]),
+            (l.q_min[1], l.q_max[1]),
+            (l.q_min[2].to_degrees(), l.q_max[2].to_degrees()),
+        ];
+        Self {
+            app: App::new(config),
+            keymap,
+            runtime,
+            theme,
+            limits,
+            redraw_every: Duration::from_secs_f64(1.0 / config.console.redraw_hz.clamp(1.0, 60.0)),
+        }
+    }
+
+    fn apply(&mut self, input: Input) {
+        let cmds = self.app.update(input);
+        let mode = self.app.mode.word();
+        for c in &cmds {
+            self.runtime.apply(c, mode);
+        }
+    }
+
+    /// One key press. Returns an exit for ctrl+c when it is not bound.
+    pub fn on_key(&mut self, ev: &crossterm::event::KeyEvent) -> Option<Exit> {
+        self.runtime.heartbeat.beat();
+        let Some(key) = Key::from_event(ev) else {
+            return None;
+        };
+        // STOP before anything else.
+        if self.keymap.is_stop(&key) {
+            self.runtime.stop("operator STOP key");
+            self.apply(Input::Action(Action::Stop));
+            return None;
+        }
+        let action = self.keymap.lookup(self.app.mode.scope(), &key);
+        match action {
+            Some(a) => self.apply(Input::Action(a)),
+            None => {
+                if ev.code == KeyCode::Char('c') && ev.modifiers.contains(KeyModifiers::CONTROL) {
+                    // Raw mode turns ctrl+c into a key; treat it as SIGINT.
+                    self.on_signal(Signal::Int);
+                    return Some(Exit::Signal(Signal::Int));
+                }
+            }
+        }
+        None
+    }
+
+    /// A signal: stop the motors first, then the loop ends.
+    pub fn on_signal(&mut self, s: Signal) {
+        let reason = format!("signal: {}", s.name());
+        self.runtime.stop(&reason);
+        self.apply(Input::Runtime(RuntimeEvent::Stopped(reason)));
+    }
+
+    /// Brings the app in line with the latch (a watchdog may have tripped it).
+    fn sync_latch(&mut self) {
+        if self.runtime.latch.is_stopped() && self.app.mode != Mode::Stopped {
+            let reason = self.runtime.latch.reason();
+            self.apply(Input::Runtime(RuntimeEvent::Stopped(reason)));
+        }
+    }
+
+    /// Draws one frame.
+    pub fn draw<B: Backend + SyncOutput>(&mut self, terminal: &mut Terminal<B>) -> io::Result<()> {
+        let snap = self.runtime.snapshot();
+        let view = View {
+            app: &self.app,
+            snap: &snap,
+            keymap: &self.keymap,
+            theme: self.theme,
+            limits: self.limits,
+        };
+        terminal.backend_mut().begin_frame();
+        let r = terminal.draw(|f| ui::draw(f, &view)).map(|_| ());
+        terminal.backend_mut().end_frame();
+        r.map_err(|e| io::Error::other(e.to_string()))
+    }
+
+    /// Runs until quit, a signal, or the terminal is lost.
+    pub async fn run<B, S>(
+        &mut self,
+        terminal: &mut Terminal<B>,
+        mut input: S,
+        mut signals: mpsc::Receiver<Signal>,
+    ) -> Exit
+    where
+        B: Backend + SyncOutput,
+        S: Stream<Item = io::Result<Event>> + Unpin,
+    {
+        let mut tick = tokio::time::interval(self.redraw_every);
+        tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+        let mut dirty = true;
+        loop {
+            tokio::select! {
+                biased;
+                ev = input.next() => match ev {
+                    Some(Ok(Event::Key(k))) => {
+                        if k.kind == KeyEventKind::Release {
+                            continue;
+                        }
+                        if let Some(exit) = self.on_key(&k) {
+                            return exit;
+                        }
+                        dirty = true;
+                    }
+                    Some(Ok(Event::Resize(_, _))) => {
+                        let _ = terminal.autoresize();
+                        dirty = true;
+                    }
+                    Some(Ok(_)) => {}
+                    Some(Err(e)) => {
+                        self.lost_terminal(&e.to_string());
+                        return Exit::TerminalLost(e.to_string());
+                    }
+                    None => {
+                        self.lost_terminal("input closed");
+                        return Exit::TerminalLost("input closed".into());
+                    }
+                },
+                Some(s) = signals.recv() => {
+                    self.on_signal(s);
+                    return Exit::Signal(s);
+                }
+                Some(ev) = self.runtime.events.recv() => {
+                    self.apply(Input::Runtime(ev));
+                    dirty = true;
+                }
+                _ = tick.tick() => {
+                    self.runtime.heartbeat.beat();
+                    self.sync_latch();
+                    let changed = self.runtime.changed();
+                    if dirty || (changed && !self.app.frozen) {
+                        if let Err(e) = self.draw(terminal) {
+                            self.lost_terminal(&e.to_string());
+                            return Exit::TerminalLost(e.to_string());
+                        }
+                        dirty = false;
+                    }
+                }
+            }
+            if self.app.quit {
+                let _ = self.draw(terminal);
+                return Exit::Quit;
+            }
+        }
+    }
+
+    fn lost_terminal(&mut self, why: &str) {
+        let reason = format!("terminal lost: {why}");
+        self.runtime.stop(&reason);
+        self.apply(Input::Runtime(RuntimeEvent::Stopped(reason)));
+    }
+}
