@@ -113,9 +113,7 @@ impl Console {
     /// One key press. Returns an exit for ctrl+c when it is not bound.
     pub fn on_key(&mut self, ev: &crossterm::event::KeyEvent) -> Option<Exit> {
         self.runtime.heartbeat.beat();
-        let Some(key) = Key::from_event(ev) else {
-            return None;
-        };
+        let key = Key::from_event(ev)?;
         // STOP before anything else.
         if self.keymap.is_stop(&key) {
             self.runtime.stop("operator STOP key");
