@@ -18,7 +18,9 @@ use rand_chacha::ChaCha8Rng;
 use tokio::sync::watch;
 
 use crate::config::{Config, LawName};
-use crate::servo::{self, InitResult, Jacobian, JacobianInit, Pixel, Servo, StepStatus};
+use crate::servo::{
+    self, FailReason, InitResult, Jacobian, JacobianInit, Pixel, Servo, StepStatus,
+};
 use crate::trace::StepRecord;
 use crate::tui::app::RuntimeEvent;
 use crate::units::JointVector;
@@ -305,6 +307,25 @@ impl ControlTask {
                     (_, Some(e)) => Some(RuntimeEvent::ServoFailed(e)),
                     (StepStatus::Reached, _) => Some(RuntimeEvent::ServoReached),
                     (StepStatus::Failed(r), _) => {
+                        // Safety failures latch the STOP (invariant 2); running
+                        // out of steps is just a failed run.
+                        let why = match r {
+                            FailReason::MarkerLost => Some(format!(
+                                "marker lost for {} frames",
+                                self.config.safety.marker_lost_frames
+                            )),
+                            FailReason::CondHardLimit => Some(format!(
+                                "cond(J) = {:.0} above the hard limit {:.0}",
+                                out.cond, self.config.safety.cond_hard_limit
+                            )),
+                            FailReason::JointLimit => {
+                                Some("joint limit: no motion left towards the target".into())
+                            }
+                            FailReason::StepCap => None,
+                        };
+                        if let Some(why) = why {
+                            self.latch.trip(&why);
+                        }
                         Some(RuntimeEvent::ServoFailed(r.key().replace('_', " ")))
                     }
                     _ => None,

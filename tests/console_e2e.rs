@@ -1,0 +1,361 @@
+//! End to end on the mock rig: the real console loop (keys in, TestBackend
+//! out), the real runtime threads, the mock motors' timestamped log.
+//! Waits are for conditions with generous timeouts; nothing asserts on time.
+
+use std::io;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use crossterm::event::Event;
+use ctrvs::commands::console::{EXIT_SIGHUP, exit_code};
+use ctrvs::config::Config;
+use ctrvs::hw::MockRig;
+use ctrvs::hw::mock::MotorEventKind;
+use ctrvs::keymap::{Key, Keymap};
+use ctrvs::record::read_run;
+use ctrvs::runtime::{RigParts, Runtime, open_run_log};
+use ctrvs::tui::app::{Command, Mode};
+use ctrvs::tui::event::{Console, Exit, Signal};
+use ctrvs::tui::ui::Theme;
+use futures::channel::mpsc::{UnboundedSender, unbounded};
+use ratatui::Terminal;
+use ratatui::backend::TestBackend;
+use tokio::sync::mpsc;
+
+const WAIT: Duration = Duration::from_secs(90);
+
+fn fast_config() -> Config {
+    let mut c = Config::default();
+    c.camera.fps = 200.0;
+    c.record.enabled = true;
+    c
+}
+
+struct Session {
+    keys: UnboundedSender<io::Result<Event>>,
+    signals: mpsc::Sender<Signal>,
+    handle: tokio::task::JoinHandle<(Exit, Console)>,
+    rig: MockRig,
+    log: PathBuf,
+    _dir: tempfile::TempDir,
+}
+
+fn start(config: &Config) -> Session {
+    let dir = tempfile::tempdir().expect("tmp");
+    let rig = MockRig::new(config);
+    let log = open_run_log(config, Some(dir.path())).expect("run log");
+    let path = PathBuf::from(log.path().expect("recording"));
+    let runtime = Runtime::start(config, RigParts::mock(config, &rig, false), log).expect("start");
+    let keymap = Keymap::default_keymap().expect("keymap");
+    let mut console = Console::new(config, keymap, runtime, Theme::PLAIN);
+    let (keys, key_rx) = unbounded();
+    let (signals, sig_rx) = mpsc::channel(4);
+    let handle = tokio::spawn(async move {
+        let mut terminal = Terminal::new(TestBackend::new(120, 40)).expect("terminal");
+        let exit = console.run(&mut terminal, key_rx, sig_rx).await;
+        (exit, console)
+    });
+    Session {
+        keys,
+        signals,
+        handle,
+        rig,
+        log: path,
+        _dir: dir,
+    }
+}
+
+impl Session {
+    fn press(&self, key: &str) -> Instant {
+        let ev = Key::parse(key).expect(key).to_event();
+        let at = Instant::now();
+        // After a quit the loop is gone and a key has nowhere to go; that is fine.
+        let _ = self.keys.unbounded_send(Ok(Event::Key(ev)));
+        at
+    }
+
+    fn log_text(&self) -> String {
+        std::fs::read_to_string(&self.log).unwrap_or_default()
+    }
+
+    /// Waits until the run log satisfies `pred`; false on timeout.
+    async fn wait_log(&self, pred: impl Fn(&str) -> bool) -> bool {
+        let deadline = Instant::now() + WAIT;
+        while Instant::now() < deadline {
+            if pred(&self.log_text()) {
+                return true;
+            }
+            tokio::time::sleep(Duration::from_millis(10)).await;
+        }
+        false
+    }
+
+    async fn quit(self) -> (Exit, Console, MockRig, PathBuf, tempfile::TempDir) {
+        self.press("q");
+        self.press("y");
+        let (exit, console) = tokio::time::timeout(WAIT, self.handle)
+            .await
+            .expect("console ended")
+            .expect("console task");
+        (exit, console, self.rig, self.log, self._dir)
+    }
+
+    fn arm(&self) {
+        for k in ["R", "y", "a"] {
+            self.press(k);
+        }
+    }
+}
+
+fn count(text: &str, needle: &str) -> usize {
+    text.matches(needle).count()
+}
+
+/// Moves after the first stop at or after `since`.
+fn moves_after_stop(rig: &MockRig, since: Instant) -> (Option<Instant>, usize) {
+    let ev = rig.events();
+    let stop = ev
+        .iter()
+        .find(|e| e.at >= since && e.kind == MotorEventKind::Stop)
+        .map(|e| e.at);
+    let n = stop.map_or(0, |s| {
+        ev.iter()
+            .filter(|e| e.at > s && matches!(e.kind, MotorEventKind::Move(_)))
+            .count()
+    });
+    (stop, n)
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn arm_init_servo_reaches_the_target_with_each_of_the_four_laws() {
+    let config = fast_config();
+    let s = start(&config);
+    s.arm();
+    s.press("i");
+    assert!(
+        s.wait_log(|t| t.contains("init ok")).await,
+        "{}",
+        s.log_text()
+    );
+    let targets = [
+        [320.0, 240.0],
+        [300.0, 240.0],
+        [300.0, 260.0],
+        [320.0, 260.0],
+    ];
+    for (n, key) in ["", "left left", "down down", "right right"]
+        .iter()
+        .enumerate()
+    {
+        for k in key.split_whitespace() {
+            s.press(k);
+        }
+        if n > 0 {
+            s.press("l"); // next law
+        }
+        s.press("s");
+        assert!(
+            s.wait_log(|t| count(t, "target reached") > n || t.contains("servo failed"))
+                .await,
+            "run {n}: {}",
+            s.log_text()
+        );
+        assert!(!s.log_text().contains("servo failed"), "{}", s.log_text());
+        let pixel = s.rig.plant().view().pixel.expect("marker in view");
+        let [tu, tv] = targets[n];
+        let d = ((pixel.0 - tu).powi(2) + (pixel.1 - tv).powi(2)).sqrt();
+        assert!(
+            d <= config.servo.target_radius_px + 1.0,
+            "run {n}: {d} px from target"
+        );
+    }
+    let (exit, console, _rig, log, _dir) = s.quit().await;
+    assert_eq!(exit, Exit::Quit);
+    assert_eq!(console.app.mode, Mode::Stopped, "quitting stops");
+    let run = read_run(&log).expect("run log parses");
+    let laws: std::collections::BTreeSet<String> =
+        run.step_modes.iter().map(|(_, l)| l.clone()).collect();
+    assert_eq!(laws.len(), 4, "steps recorded for every law: {laws:?}");
+    assert!(run.steps.iter().all(|r| r.cond.is_finite()));
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn invariant_2_stop_during_jog_reaches_the_motors_and_the_latch_holds() {
+    let s = start(&fast_config());
+    s.arm();
+    for _ in 0..10 {
+        s.press("2");
+    }
+    assert!(s.wait_log(|_| s.rig.events().len() >= 5).await);
+    let sent = s.press("space");
+    for _ in 0..10 {
+        s.press("2"); // jog keys after STOP must not move anything
+        s.press("a"); // nor can arming without reset + confirm
+    }
+    assert!(s.wait_log(|t| t.contains("STOP: operator STOP key")).await);
+    let (exit, console, rig, _, _dir) = s.quit().await;
+    assert_eq!(exit, Exit::Quit);
+    let (stop, moves) = moves_after_stop(&rig, sent);
+    let stop = stop.expect("the mock motors got a stop");
+    assert_eq!(moves, 0, "no move after the stop");
+    println!(
+        "jog: key -> motor stop {:.3} ms (debug build)",
+        (stop - sent).as_secs_f64() * 1e3
+    );
+    assert_eq!(console.app.mode, Mode::Stopped);
+    assert!(console.runtime.latch.is_stopped());
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn invariant_2_stop_during_servo_and_key_to_stop_latency() {
+    let mut config = fast_config();
+    // A target the servo cannot reach quickly keeps the loop busy.
+    config.servo.eta_px = 2.0;
+    let s = start(&config);
+    s.arm();
+    s.press("i");
+    assert!(s.wait_log(|t| t.contains("init ok")).await);
+    let mut latencies = Vec::new();
+    for round in 0..12 {
+        let steps_before = count(&s.log_text(), "\nstep,");
+        s.press(if round % 2 == 0 { "left" } else { "right" });
+        s.press(if round % 2 == 0 { "left" } else { "right" });
+        s.press("s");
+        assert!(
+            s.wait_log(|t| count(t, "\nstep,") >= steps_before + 3)
+                .await,
+            "round {round}: servo did not step"
+        );
+        let sent = s.press("space");
+        s.press("s"); // servo after STOP must do nothing
+        assert!(
+            s.wait_log(|_| moves_after_stop(&s.rig, sent).0.is_some())
+                .await
+        );
+        let (stop, moves) = moves_after_stop(&s.rig, sent);
+        assert_eq!(moves, 0, "round {round}: a move after the stop");
+        latencies.push((stop.expect("stop") - sent).as_secs_f64() * 1e3);
+        s.arm();
+    }
+    let (_, console, _, _, _dir) = s.quit().await;
+    assert_eq!(console.app.mode, Mode::Stopped);
+    latencies.sort_by(f64::total_cmp);
+    let p = |q: f64| latencies[((latencies.len() - 1) as f64 * q).round() as usize];
+    println!(
+        "servo busy: key -> motor stop latency over {} STOPs (debug build): p50 {:.3} ms, p99 {:.3} ms, max {:.3} ms",
+        latencies.len(),
+        p(0.5),
+        p(0.99),
+        p(1.0)
+    );
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn invariant_2_heartbeat_loss_stops_the_motors() {
+    let mut config = fast_config();
+    config.safety.heartbeat_timeout_ms = 100;
+    config.record.enabled = false;
+    let rig = MockRig::new(&config);
+    // No UI loop: nobody beats the heartbeat.
+    let rt = Runtime::start(
+        &config,
+        RigParts::mock(&config, &rig, false),
+        ctrvs::runtime::SharedLog::none(),
+    )
+    .expect("start");
+    rt.apply(&Command::ClearStop, "STOPPED");
+    rt.heartbeat.beat();
+    rt.apply(&Command::Arm, "DISARMED");
+    let since = Instant::now();
+    let deadline = since + WAIT;
+    while !rt.latch.is_stopped() && Instant::now() < deadline {
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+    assert!(rt.latch.is_stopped());
+    assert!(
+        rt.latch.reason().contains("heartbeat"),
+        "{}",
+        rt.latch.reason()
+    );
+    while moves_after_stop(&rig, since).0.is_none() && Instant::now() < deadline {
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+    assert!(
+        moves_after_stop(&rig, since).0.is_some(),
+        "motors got the stop"
+    );
+    rt.shutdown(Duration::from_millis(500));
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn invariant_2_simulated_sighup_stops_the_motors_then_ends_with_its_code() {
+    let s = start(&fast_config());
+    s.arm();
+    s.press("2");
+    assert!(s.wait_log(|t| t.contains("armed")).await);
+    let sent = Instant::now();
+    s.signals.send(Signal::Hup).await.expect("signal");
+    let (exit, console) = tokio::time::timeout(WAIT, s.handle)
+        .await
+        .expect("ended")
+        .expect("task");
+    assert_eq!(exit, Exit::Signal(Signal::Hup));
+    assert_eq!(exit_code(&exit), EXIT_SIGHUP);
+    assert!(console.runtime.latch.reason().contains("SIGHUP"));
+    let deadline = Instant::now() + WAIT;
+    while moves_after_stop(&s.rig, sent).0.is_none() && Instant::now() < deadline {
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+    assert!(
+        moves_after_stop(&s.rig, sent).0.is_some(),
+        "motors got the stop"
+    );
+    let log = std::fs::read_to_string(&s.log).expect("log");
+    assert!(
+        log.contains("STOP: signal: SIGHUP"),
+        "recorded with its reason: {log}"
+    );
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn invariant_2_lost_terminal_stops_the_motors() {
+    let s = start(&fast_config());
+    s.arm();
+    assert!(s.wait_log(|t| t.contains("armed")).await);
+    let sent = Instant::now();
+    s.keys.close_channel();
+    let (exit, console) = tokio::time::timeout(WAIT, s.handle)
+        .await
+        .expect("ended")
+        .expect("task");
+    assert!(matches!(exit, Exit::TerminalLost(_)), "{exit:?}");
+    assert!(console.runtime.latch.is_stopped());
+    let deadline = Instant::now() + WAIT;
+    while moves_after_stop(&s.rig, sent).0.is_none() && Instant::now() < deadline {
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+    assert!(moves_after_stop(&s.rig, sent).0.is_some());
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn invariant_2_marker_lost_while_servoing_trips_the_stop() {
+    let mut config = fast_config();
+    config.servo.eta_px = 2.0;
+    let s = start(&config);
+    s.arm();
+    s.press("i");
+    assert!(s.wait_log(|t| t.contains("init ok")).await);
+    for _ in 0..10 {
+        s.press("left");
+    }
+    s.press("s");
+    assert!(s.wait_log(|t| t.contains("\nstep,")).await);
+    s.rig.faults().marker_lost = true;
+    assert!(
+        s.wait_log(|t| t.contains("STOP: marker lost for")).await,
+        "{}",
+        s.log_text()
+    );
+    let (_, console, _, _, _dir) = s.quit().await;
+    assert_eq!(console.app.mode, Mode::Stopped);
+}
