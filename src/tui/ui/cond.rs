@@ -9,7 +9,7 @@ use super::{View, num, panel};
 pub fn draw(f: &mut Frame, area: Rect, v: &View) {
     let c = v.snap.control.cond;
     let known = v.snap.control.jacobian.is_some() && c.is_finite();
-    let title = format!("cond(J){}", num(known.then_some(c), 8, 1));
+    let title = format!("cond {}", num(known.then_some(c), 0, 1));
     let block = panel(&title, v.theme);
     let inner = block.inner(area);
     f.render_widget(block, area);

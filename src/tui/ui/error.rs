@@ -11,7 +11,7 @@ use super::{View, num, panel};
 pub fn draw(f: &mut Frame, area: Rect, v: &View) {
     let e = v.snap.control.error_px;
     let known = v.snap.control.step > 0 && e.is_finite();
-    let title = format!("error px{}", num(known.then_some(e), 7, 1));
+    let title = format!("error {} px", num(known.then_some(e), 0, 1));
     let hist = &v.snap.error_history;
     let block = panel(&title, v.theme);
     if hist.iter().filter(|x| x.is_finite()).count() < 2 {

@@ -43,30 +43,24 @@ fn hint_actions(mode: Mode) -> &'static [Action] {
 pub fn draw(f: &mut Frame, area: Rect, v: &View) {
     let app = v.app;
     let t = v.theme;
-    let mut spans = vec![Span::styled(
-        format!(" {} ", app.mode.word()),
-        t.mode(app.mode == Mode::Stopped),
-    )];
-    if matches!(app.mode, Mode::Stopped | Mode::Failed) && !app.reason.is_empty() {
-        let max = (area.width as usize / 3).max(12);
-        let reason: String = app.reason.chars().take(max).collect();
-        spans.push(Span::styled(format!(" {reason}"), t.warn()));
-    }
+    let width = area.width as usize;
+    let mode = format!(" {} ", app.mode.word());
     let s = v.snap;
-    spans.push(Span::raw(format!(
+    let mut info = format!(
         " │ {} │ link {}ms │ {}Hz │ drop {}",
         if s.mock { "MOCK" } else { "REAL" },
         num(s.link_age_ms.map(|a| a as f64), 4, 0).trim_start(),
         num(Some(s.loop_hz), 3, 0).trim_start(),
         s.dropped_frames
-    )));
+    );
     if app.recording && s.record_path.is_some() {
-        spans.push(Span::styled(" │ REC", t.bad()));
+        info.push_str(" │ REC");
     }
     if app.frozen {
-        spans.push(Span::styled(" │ FROZEN", t.warn()));
+        info.push_str(" │ FROZEN");
     }
-    let used: usize = spans.iter().map(|s| s.content.chars().count()).sum();
+    // Hints come before the reason and the counters: the STOP key must always
+    // be on screen.
     let mut hints = String::new();
     for a in hint_actions(app.mode) {
         if let Some(k) = v.keymap.key_for(app.mode.scope(), *a) {
@@ -77,14 +71,44 @@ pub fn draw(f: &mut Frame, area: Rect, v: &View) {
                 other => other.name().replace('_', " "),
             };
             let h = format!(" {k}:{word}");
-            if used + hints.chars().count() + h.chars().count() + 3 > area.width as usize {
+            if mode.len() + hints.chars().count() + h.chars().count() + 3 > width {
                 break;
             }
             hints.push_str(&h);
         }
     }
-    if !hints.is_empty() {
-        spans.push(Span::styled(format!(" │{hints}"), t.dim()));
+    let hints = if hints.is_empty() {
+        hints
+    } else {
+        format!(" │{hints}")
+    };
+    let mut room = width.saturating_sub(mode.len() + hints.chars().count());
+    let short = format!(
+        " │ {}{}",
+        if s.mock { "MOCK" } else { "REAL" },
+        if app.recording && s.record_path.is_some() {
+            " REC"
+        } else {
+            ""
+        }
+    );
+    let info: String = if info.chars().count() <= room {
+        info
+    } else if short.chars().count() <= room {
+        short
+    } else {
+        String::new()
+    };
+    room = room.saturating_sub(info.chars().count());
+    let mut spans = vec![Span::styled(
+        mode.clone(),
+        t.mode(app.mode == Mode::Stopped),
+    )];
+    if matches!(app.mode, Mode::Stopped | Mode::Failed) && !app.reason.is_empty() && room > 4 {
+        let reason: String = app.reason.chars().take(room - 1).collect();
+        spans.push(Span::styled(format!(" {reason}"), t.warn()));
     }
+    spans.push(Span::raw(info));
+    spans.push(Span::styled(hints, t.dim()));
     f.render_widget(Paragraph::new(Line::from(spans)), area);
 }

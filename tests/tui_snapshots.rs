@@ -1,0 +1,164 @@
+//! Screen snapshots on TestBackend at 80x24 and 120x40 (insta): the layout,
+//! the status bar's mode word and hints, the help popup generated from the
+//! live keymap, the confirm popup, and panels dropping out when small.
+
+use ctrvs::config::Config;
+use ctrvs::keymap::{Action, Keymap};
+use ctrvs::runtime::telemetry::{Activity, Observation, Snapshot, Thumbnail};
+use ctrvs::servo::Pixel;
+use ctrvs::tui::app::{App, Input, RuntimeEvent};
+use ctrvs::tui::ui::{self, Theme, View};
+use ctrvs::units::JointVector;
+use ratatui::Terminal;
+use ratatui::backend::TestBackend;
+
+fn render(app: &App, snap: &Snapshot, w: u16, h: u16) -> String {
+    let keymap = Keymap::default_keymap().expect("keymap");
+    let view = View {
+        app,
+        snap,
+        keymap: &keymap,
+        theme: Theme::PLAIN,
+        limits: [(20.0, 120.0), (0.0, 100.0), (-180.0, 180.0)],
+    };
+    let mut t = Terminal::new(TestBackend::new(w, h)).expect("terminal");
+    t.draw(|f| ui::draw(f, &view)).expect("draw");
+    format!("{}", t.backend())
+}
+
+/// A fixed, plausible mid-servo snapshot (no clocks in it).
+fn servo_snapshot() -> Snapshot {
+    let mut s = Snapshot {
+        mock: true,
+        link_age_ms: Some(12),
+        loop_hz: 30.0,
+        frames: 1234,
+        dropped_frames: 2,
+        record_path: Some("runs/run-x.csv".into()),
+        ..Snapshot::default()
+    };
+    s.observation = Observation {
+        frame: 1234,
+        marker: Some(Pixel::new(402.5, 301.25)),
+        contour: vec![(400, 299), (405, 299), (405, 304), (400, 304)],
+        detect_ms: 3.5,
+        ..Observation::default()
+    };
+    s.motors.describe = "mock".into();
+    s.motors.q = Some(JointVector::new(48.5, 61.25, 0.3));
+    s.motors.position_rad = Some(JointVector::new(-1.0, 9.0, 0.3));
+    let c = &mut s.control;
+    c.activity = Activity::Servo;
+    c.law = "jo-cn".into();
+    c.step = 17;
+    c.target = Some(Pixel::new(320.0, 240.0));
+    c.reference = Some(Pixel::new(394.5, 295.3));
+    c.error_px = 102.4;
+    c.jacobian = Some([-20.0, 35.0, 4.0, 30.0, 10.0, -60.0]);
+    c.cond = 12.5;
+    c.kappa = 0.42;
+    c.pso_iterations = 7;
+    c.quality = Some(0.93);
+    c.steps_per_s = 28.0;
+    c.init_progress = (6, 6);
+    s.error_history = (0..17).map(|i| 250.0 - 8.8 * f64::from(i)).collect();
+    s.cond_history = (0..17).map(|i| 10.0 + f64::from(i) * 0.2).collect();
+    let (w, h) = (48, 38);
+    let rgb = (0..w * h)
+        .flat_map(|i| {
+            let (x, y) = (i % w, i / w);
+            [(120 + x * 2) as u8, (60 + y) as u8, 70]
+        })
+        .collect();
+    s.thumbnail = Some(Thumbnail {
+        width: w,
+        height: h,
+        rgb,
+        source_size: (720.0, 576.0),
+    });
+    s
+}
+
+fn servo_app() -> App {
+    let mut a = App::new(&Config::default());
+    for act in [
+        Action::ResetStop,
+        Action::Confirm,
+        Action::Arm,
+        Action::InitJacobian,
+    ] {
+        a.update(Input::Action(act));
+    }
+    a.update(Input::Runtime(RuntimeEvent::InitDone(Ok(()))));
+    a.update(Input::Action(Action::ServoToggle));
+    a
+}
+
+#[test]
+fn startup_stopped_80x24() {
+    let app = App::new(&Config::default());
+    let snap = Snapshot {
+        mock: true,
+        ..Snapshot::default()
+    };
+    let text = render(&app, &snap, 80, 24);
+    assert!(text.contains(" STOPPED "), "mode word shown");
+    assert!(
+        text.contains("space:STOP"),
+        "STOP hint from the live keymap"
+    );
+    insta::assert_snapshot!("startup_stopped_80x24", text);
+}
+
+#[test]
+fn servo_80x24() {
+    insta::assert_snapshot!(
+        "servo_80x24",
+        render(&servo_app(), &servo_snapshot(), 80, 24)
+    );
+}
+
+#[test]
+fn servo_120x40() {
+    let text = render(&servo_app(), &servo_snapshot(), 120, 40);
+    assert!(text.contains("SRVS-JO-CN"));
+    assert!(text.contains("X"), "centroid drawn on the camera view");
+    insta::assert_snapshot!("servo_120x40", text);
+}
+
+#[test]
+fn camera_off_80x24() {
+    let mut app = servo_app();
+    app.update(Input::Action(Action::ToggleCamera));
+    insta::assert_snapshot!("camera_off_80x24", render(&app, &servo_snapshot(), 80, 24));
+}
+
+#[test]
+fn help_popup_lists_the_live_keymap_80x24() {
+    let mut app = App::new(&Config::default());
+    app.update(Input::Action(Action::Help));
+    let text = render(&app, &Snapshot::default(), 80, 24);
+    assert!(text.contains("clear STOP"), "stopped-mode binding listed");
+    assert!(text.contains("STOP all motion"));
+    insta::assert_snapshot!("help_stopped_80x24", text);
+}
+
+#[test]
+fn confirm_reset_popup_120x40() {
+    let mut app = App::new(&Config::default());
+    app.update(Input::Action(Action::ResetStop));
+    let text = render(&app, &Snapshot::default(), 120, 40);
+    assert!(text.contains("Clear the STOP latch?"));
+    insta::assert_snapshot!("confirm_reset_120x40", text);
+}
+
+#[test]
+fn tiny_terminal_keeps_the_status_bar_and_never_panics() {
+    let app = App::new(&Config::default());
+    for (w, h) in [(20, 3), (40, 8), (60, 12), (1, 1)] {
+        let text = render(&app, &servo_snapshot(), w, h);
+        if w >= 9 {
+            assert!(text.contains("STOPPED"), "{w}x{h}:\n{text}");
+        }
+    }
+}
