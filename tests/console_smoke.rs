@@ -1,0 +1,30 @@
+//! Runs scripts/smoke_tmux.sh against the binary cargo just built: the real
+//! console in a real (tmux) terminal. Skipped, loudly, when tmux is missing;
+//! `.ci/run` installs tmux so CI always runs it.
+
+use std::process::Command;
+
+#[test]
+fn real_binary_in_tmux_starts_stopped_takes_keys_quits_and_restores_the_terminal() {
+    let have_tmux = Command::new("tmux")
+        .arg("-V")
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !have_tmux {
+        eprintln!("SKIPPED: tmux is not installed (CI installs it in .ci/run)");
+        return;
+    }
+    let out = Command::new("bash")
+        .arg("scripts/smoke_tmux.sh")
+        .env("CTRVS_BIN", env!("CARGO_BIN_EXE_ctrvs"))
+        .output()
+        .expect("run the smoke script");
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    println!("{text}");
+    assert!(out.status.success(), "smoke test failed:\n{text}");
+    assert!(text.contains("smoke: PASS"));
+}
