@@ -57,20 +57,8 @@ impl MotorTask {
         self.poll();
         loop {
             // 1. The stop channel, before anything else.
-            let mut stop: Option<StopRequest> = None;
-            loop {
-                match self.stop_rx.try_recv() {
-                    Ok(r) => stop = Some(r),
-                    Err(std::sync::mpsc::TryRecvError::Empty) => break,
-                    Err(std::sync::mpsc::TryRecvError::Disconnected) => {
-                        // The runtime is gone: stop and leave.
-                        let _ = self.motors.stop();
-                        return;
-                    }
-                }
-            }
-            if let Some(r) = stop {
-                self.stop(&r.reason);
+            if !self.drain_stops() {
+                return;
             }
             // 2. One command, if any.
             match self.cmd_rx.recv_timeout(TURN) {
@@ -80,6 +68,8 @@ impl MotorTask {
                 }
                 Err(RecvTimeoutError::Timeout) => {}
                 Err(RecvTimeoutError::Disconnected) => {
+                    // Shutting down: record any stop still queued, then stop.
+                    self.drain_stops();
                     let _ = self.motors.stop();
                     return;
                 }
@@ -91,7 +81,31 @@ impl MotorTask {
         }
     }
 
-    fn stop(&mut self, reason: &str) {
+    /// Handles every queued stop request: one stop command to the motors,
+    /// one log row per reason. False when the runtime is gone.
+    fn drain_stops(&mut self) -> bool {
+        let mut reasons = Vec::new();
+        let mut alive = true;
+        loop {
+            match self.stop_rx.try_recv() {
+                Ok(r) => reasons.push(r.reason),
+                Err(std::sync::mpsc::TryRecvError::Empty) => break,
+                Err(std::sync::mpsc::TryRecvError::Disconnected) => {
+                    alive = false;
+                    break;
+                }
+            }
+        }
+        if !reasons.is_empty() {
+            self.stop(&reasons);
+        }
+        if !alive {
+            let _ = self.motors.stop();
+        }
+        alive
+    }
+
+    fn stop(&mut self, reasons: &[String]) {
         let result = self.motors.stop();
         self.telemetry.send_modify(|t| {
             t.stops += 1;
@@ -101,7 +115,9 @@ impl MotorTask {
                 t.last_ok = Some(Instant::now());
             }
         });
-        self.log.event("STOPPED", &format!("STOP: {reason}"));
+        for reason in reasons {
+            self.log.event("STOPPED", &format!("STOP: {reason}"));
+        }
         if let Err(e) = result {
             self.events
                 .log(format!("motor stop reported an error: {e} (latch holds)"));
