@@ -21,6 +21,33 @@ fn main() -> ExitCode {
             Ok(config) => commands::keys::run(&config, json),
             Err(code) => code,
         },
+        Some(Command::Sim(args)) => match config_or_exit(cli.config.as_deref()) {
+            Ok(config) => commands::sim::run(&config, &args),
+            Err(code) => code,
+        },
+        Some(Command::Detect {
+            paths,
+            method,
+            overlay,
+            eval,
+            n,
+            seed,
+            json,
+        }) => match config_or_exit(cli.config.as_deref()) {
+            Ok(config) => {
+                let args = commands::detect::DetectArgs {
+                    paths,
+                    method,
+                    overlay,
+                    eval,
+                    n,
+                    seed,
+                    json,
+                };
+                commands::detect::run(&config, &args)
+            }
+            Err(code) => code,
+        },
         None => match config_or_exit(cli.config.as_deref()) {
             Ok(config) => commands::console::run(&config),
             Err(code) => code,

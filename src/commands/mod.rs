@@ -4,6 +4,7 @@ pub mod check_config;
 pub mod console;
 pub mod keys;
 pub mod render;
+pub mod sim;
 
 use std::path::Path;
 use std::process::ExitCode;
@@ -29,3 +30,4 @@ pub fn config_or_exit(path: Option<&Path>) -> Result<Config, ExitCode> {
         }),
     }
 }
+pub mod detect;

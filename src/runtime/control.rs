@@ -321,7 +321,7 @@ impl ControlTask {
                             FailReason::JointLimit => {
                                 Some("joint limit: no motion left towards the target".into())
                             }
-                            FailReason::StepCap => None,
+                            FailReason::StepCap | FailReason::InitRefused => None,
                         };
                         if let Some(why) = why {
                             self.latch.trip(&why);
