@@ -80,4 +80,13 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Plot a console run log: trajectory with Jacobian ellipses, cond,
+    /// feature error and motor increments per servo run (PNG and SVG).
+    Report {
+        /// The run log (runs/run-*.csv).
+        run: PathBuf,
+        /// Output directory (created if missing).
+        #[arg(long)]
+        out: PathBuf,
+    },
 }

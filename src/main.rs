@@ -48,6 +48,10 @@ fn main() -> ExitCode {
             }
             Err(code) => code,
         },
+        Some(Command::Report { run, out }) => match config_or_exit(cli.config.as_deref()) {
+            Ok(config) => commands::report::run(&config, &run, &out),
+            Err(code) => code,
+        },
         None => match config_or_exit(cli.config.as_deref()) {
             Ok(config) => commands::console::run(&config),
             Err(code) => code,

@@ -4,6 +4,7 @@ pub mod check_config;
 pub mod console;
 pub mod keys;
 pub mod render;
+pub mod report;
 pub mod sim;
 
 use std::path::Path;
