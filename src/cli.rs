@@ -89,4 +89,9 @@ pub enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Motor controller bring-up: ports, status, jog, stop, unlock.
+    Hw {
+        #[command(subcommand)]
+        action: crate::commands::hw::HwAction,
+    },
 }

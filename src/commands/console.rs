@@ -20,9 +20,10 @@ use tokio::sync::mpsc;
 
 use super::EXIT_BAD_INPUT;
 use crate::config::{CameraSource, Config, MotorDriver};
-use crate::hw::{Camera, MockRig, OpenCvCamera};
+use crate::hw::{Camera, MockRig, OpenCvCamera, open_motors};
 use crate::runtime::safety::StopLatch;
 use crate::runtime::{RigParts, Runtime, open_run_log};
+use crate::sim::RenderStyle;
 use crate::tui::event::{Console, Exit, Signal};
 use crate::tui::ui::Theme;
 
@@ -74,34 +75,32 @@ fn install_panic_hook() {
     }));
 }
 
-/// Builds camera, motors and detector for the config.
+/// Builds camera, motors and detector for the config. Motors come from
+/// `hw::open_motors` (always behind `LimitedMotors`; the motor task clamps
+/// once more, which is idempotent).
 pub fn rig_parts(config: &Config) -> Result<RigParts, String> {
-    if config.motors.driver == MotorDriver::Grbl {
-        return Err(
-            "motors.driver = \"grbl\": the GRBL driver is not wired into the console on this \
-             branch yet; use driver = \"mock\""
-                .into(),
-        );
-    }
     let rig = MockRig::new(config);
-    match &config.camera.source {
-        CameraSource::Sim => Ok(RigParts::mock(config, &rig, true)),
-        other => {
-            let cam: Box<dyn Camera> = match other {
-                CameraSource::Device(i) => Box::new(
-                    OpenCvCamera::open_device(*i, config.camera.width, config.camera.height)
-                        .map_err(|e| e.to_string())?,
-                ),
-                CameraSource::File(p) => {
-                    Box::new(OpenCvCamera::open_file(p).map_err(|e| e.to_string())?)
-                }
-                CameraSource::Sim => Box::new(rig.geometry_camera(config)),
-            };
-            let mut parts = RigParts::mock(config, &rig, true);
-            parts.camera = cam;
-            Ok(parts)
+    let real = config.motors.driver == MotorDriver::Grbl;
+    let camera: Box<dyn Camera> = match &config.camera.source {
+        CameraSource::Sim if real => {
+            return Err("camera.source = \"sim\" renders the simulated plant; with \
+                        motors.driver = \"grbl\" use a capture device or a video file"
+                .into());
         }
-    }
+        CameraSource::Sim => Box::new(rig.camera(config, RenderStyle::default())),
+        CameraSource::Device(i) => Box::new(
+            OpenCvCamera::open_device(*i, config.camera.width, config.camera.height)
+                .map_err(|e| e.to_string())?,
+        ),
+        CameraSource::File(p) => Box::new(OpenCvCamera::open_file(p).map_err(|e| e.to_string())?),
+    };
+    let motors = open_motors(config, Some(&rig)).map_err(|e| format!("{e:#}"))?;
+    Ok(RigParts {
+        camera,
+        motors,
+        detector: Some(crate::vision::detector_from_config(&config.detector)),
+        mock: !real,
+    })
 }
 
 fn init_logging(config: &Config) -> Option<tracing_appender::non_blocking::WorkerGuard> {

@@ -2,6 +2,7 @@
 
 pub mod check_config;
 pub mod console;
+pub mod hw;
 pub mod keys;
 pub mod render;
 pub mod report;

@@ -1,6 +1,7 @@
 //! The motor interface every driver implements, and the safety decorator
 //! that clamps every step before it leaves the process (invariant 3).
 
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use crate::config::MotorsConfig;
@@ -39,6 +40,10 @@ pub enum MotorError {
     PositionUnknown(String),
 }
 
+/// Ends motion from any thread without `&mut` access to the driver, so a
+/// STOP key never waits for the thread that owns the motors.
+pub type Stopper = Arc<dyn Fn() -> Result<(), MotorError> + Send + Sync>;
+
 /// A motor controller for the three joints, in motor radians.
 ///
 /// `start_move` returns at once; `poll` reports progress; `stop` must work
@@ -52,6 +57,33 @@ pub trait Motors: Send {
     fn stop(&mut self) -> Result<(), MotorError>;
     /// A short human name ("mock", "grbl /dev/ttyUSB0").
     fn describe(&self) -> String;
+
+    /// Clears a controller alarm (GRBL `$X`) and trusts the position again:
+    /// an explicit operator action, never automatic.
+    fn unlock(&mut self) -> Result<(), MotorError> {
+        Ok(())
+    }
+
+    /// Reopens the link after a fault: an explicit operator action.
+    fn reconnect(&mut self) -> Result<(), MotorError> {
+        Ok(())
+    }
+
+    /// The controller's last raw status line, when it has one.
+    fn raw_status(&self) -> Option<String> {
+        None
+    }
+
+    /// Connect-time notes for the operator (banner, settings mismatches).
+    fn notes(&self) -> Vec<String> {
+        Vec::new()
+    }
+
+    /// A thread-safe STOP for this driver, when it has one; otherwise call
+    /// [`Motors::stop`] on the owning thread.
+    fn stopper(&self) -> Option<Stopper> {
+        None
+    }
 }
 
 impl<M: Motors + ?Sized> Motors for Box<M> {
@@ -66,6 +98,21 @@ impl<M: Motors + ?Sized> Motors for Box<M> {
     }
     fn describe(&self) -> String {
         (**self).describe()
+    }
+    fn unlock(&mut self) -> Result<(), MotorError> {
+        (**self).unlock()
+    }
+    fn reconnect(&mut self) -> Result<(), MotorError> {
+        (**self).reconnect()
+    }
+    fn raw_status(&self) -> Option<String> {
+        (**self).raw_status()
+    }
+    fn notes(&self) -> Vec<String> {
+        (**self).notes()
+    }
+    fn stopper(&self) -> Option<Stopper> {
+        (**self).stopper()
     }
 }
 
@@ -198,5 +245,25 @@ impl<M: Motors> Motors for LimitedMotors<M> {
 
     fn describe(&self) -> String {
         self.inner.describe()
+    }
+
+    fn unlock(&mut self) -> Result<(), MotorError> {
+        self.inner.unlock()
+    }
+
+    fn reconnect(&mut self) -> Result<(), MotorError> {
+        self.inner.reconnect()
+    }
+
+    fn raw_status(&self) -> Option<String> {
+        self.inner.raw_status()
+    }
+
+    fn notes(&self) -> Vec<String> {
+        self.inner.notes()
+    }
+
+    fn stopper(&self) -> Option<Stopper> {
+        self.inner.stopper()
     }
 }
