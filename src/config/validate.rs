@@ -392,7 +392,8 @@ fn safety(c: &Config) -> Check {
 
 fn console(c: &Config) -> Check {
     let k = &c.console;
-    within("console.redraw_hz", k.redraw_hz, 1.0, 60.0)?;
+    // Over SSH more than 15 redraws a second only costs bandwidth.
+    within("console.redraw_hz", k.redraw_hz, 1.0, 15.0)?;
     for i in 0..3 {
         positive("console.jog_fine_rad", k.jog_fine_rad[i])?;
         positive("console.jog_coarse_rad", k.jog_coarse_rad[i])?;

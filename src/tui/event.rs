@@ -77,6 +77,8 @@ pub struct Console {
     pub theme: Theme,
     pub limits: [(f64, f64); 3],
     pub redraw_every: Duration,
+    /// The snapshot on screen when the display was frozen.
+    frozen: Option<crate::runtime::telemetry::Snapshot>,
 }
 
 impl Console {
@@ -98,7 +100,8 @@ impl Console {
             runtime,
             theme,
             limits,
-            redraw_every: Duration::from_secs_f64(1.0 / config.console.redraw_hz.clamp(1.0, 60.0)),
+            redraw_every: Duration::from_secs_f64(1.0 / config.console.redraw_hz.clamp(1.0, 15.0)),
+            frozen: None,
         }
     }
 
@@ -151,7 +154,16 @@ impl Console {
 
     /// Draws one frame.
     pub fn draw<B: Backend + SyncOutput>(&mut self, terminal: &mut Terminal<B>) -> io::Result<()> {
-        let snap = self.runtime.snapshot();
+        // A frozen display keeps showing the snapshot it froze on (the
+        // status bar and popups still follow the keys).
+        let snap = match (&self.frozen, self.app.frozen) {
+            (Some(s), true) => s.clone(),
+            (_, frozen) => {
+                let s = self.runtime.snapshot();
+                self.frozen = frozen.then(|| s.clone());
+                s
+            }
+        };
         let view = View {
             app: &self.app,
             snap: &snap,
