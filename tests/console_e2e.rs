@@ -37,6 +37,7 @@ struct Session {
     handle: tokio::task::JoinHandle<(Exit, Console)>,
     rig: MockRig,
     log: PathBuf,
+    mode: tokio::sync::watch::Receiver<Mode>,
     _dir: tempfile::TempDir,
 }
 
@@ -48,6 +49,7 @@ fn start(config: &Config) -> Session {
     let runtime = Runtime::start(config, RigParts::mock(config, &rig, false), log).expect("start");
     let keymap = Keymap::default_keymap().expect("keymap");
     let mut console = Console::new(config, keymap, runtime, Theme::PLAIN);
+    let mode = console.watch_mode();
     let (keys, key_rx) = unbounded();
     let (signals, sig_rx) = mpsc::channel(4);
     let handle = tokio::spawn(async move {
@@ -61,6 +63,7 @@ fn start(config: &Config) -> Session {
         handle,
         rig,
         log: path,
+        mode,
         _dir: dir,
     }
 }
@@ -72,6 +75,13 @@ impl Session {
         // After a quit the loop is gone and a key has nowhere to go; that is fine.
         let _ = self.keys.unbounded_send(Ok(Event::Key(ev)));
         at
+    }
+
+    /// Waits until the app is in `mode`; false on timeout.
+    async fn wait_mode(&mut self, mode: Mode) -> bool {
+        tokio::time::timeout(WAIT, self.mode.wait_for(|m| *m == mode))
+            .await
+            .is_ok_and(|r| r.is_ok())
     }
 
     fn log_text(&self) -> String {
@@ -129,7 +139,7 @@ fn moves_after_stop(rig: &MockRig, since: Instant) -> (Option<Instant>, usize) {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn arm_init_servo_reaches_the_target_with_each_of_the_four_laws() {
     let config = fast_config();
-    let s = start(&config);
+    let mut s = start(&config);
     s.arm();
     s.press("i");
     assert!(
@@ -161,6 +171,11 @@ async fn arm_init_servo_reaches_the_target_with_each_of_the_four_laws() {
             s.log_text()
         );
         assert!(!s.log_text().contains("servo failed"), "{}", s.log_text());
+        // The app takes the report on its own turn; keys wait for it.
+        assert!(
+            s.wait_mode(Mode::Done).await,
+            "run {n}: app did not reach DONE"
+        );
         let pixel = s.rig.plant().view().pixel.expect("marker in view");
         let [tu, tv] = targets[n];
         let d = ((pixel.0 - tu).powi(2) + (pixel.1 - tv).powi(2)).sqrt();
@@ -211,10 +226,11 @@ async fn invariant_2_stop_during_servo_and_key_to_stop_latency() {
     let mut config = fast_config();
     // A target the servo cannot reach quickly keeps the loop busy.
     config.servo.eta_px = 2.0;
-    let s = start(&config);
+    let mut s = start(&config);
     s.arm();
     s.press("i");
     assert!(s.wait_log(|t| t.contains("init ok")).await);
+    assert!(s.wait_mode(Mode::Idle).await);
     let mut latencies = Vec::new();
     for round in 0..12 {
         let steps_before = count(&s.log_text(), "\nstep,");
@@ -341,10 +357,11 @@ async fn invariant_2_lost_terminal_stops_the_motors() {
 async fn invariant_2_marker_lost_while_servoing_trips_the_stop() {
     let mut config = fast_config();
     config.servo.eta_px = 2.0;
-    let s = start(&config);
+    let mut s = start(&config);
     s.arm();
     s.press("i");
     assert!(s.wait_log(|t| t.contains("init ok")).await);
+    assert!(s.wait_mode(Mode::Idle).await);
     for _ in 0..10 {
         s.press("left");
     }

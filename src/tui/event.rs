@@ -79,6 +79,8 @@ pub struct Console {
     pub redraw_every: Duration,
     /// The snapshot on screen when the display was frozen.
     frozen: Option<crate::runtime::telemetry::Snapshot>,
+    /// The mode after every input, for whoever watches (tests, tools).
+    mode_tx: tokio::sync::watch::Sender<Mode>,
 }
 
 impl Console {
@@ -102,6 +104,7 @@ impl Console {
             limits,
             redraw_every: Duration::from_secs_f64(1.0 / config.console.redraw_hz.clamp(1.0, 15.0)),
             frozen: None,
+            mode_tx: tokio::sync::watch::Sender::new(Mode::Stopped),
         }
     }
 
@@ -111,6 +114,12 @@ impl Console {
         for c in &cmds {
             self.runtime.apply(c, mode);
         }
+        self.mode_tx.send_replace(self.app.mode);
+    }
+
+    /// Follows the app's mode as the loop changes it.
+    pub fn watch_mode(&self) -> tokio::sync::watch::Receiver<Mode> {
+        self.mode_tx.subscribe()
     }
 
     /// One key press. Returns an exit for ctrl+c when it is not bound.
