@@ -3,7 +3,8 @@
 # shows STOPPED, takes keys (help, reset+confirm, arm, STOP), quits cleanly
 # with exit 0 and leaves the terminal usable (cooked mode, echo on). A second
 # session is hung up (SIGHUP, as when SSH drops): the motors stop, the STOP
-# and its reason are in the run log, and the exit code is 129.
+# and its reason are in the run log, and the exit code is 129. A third
+# panics (injected with CTRVS_FAULT) while armed: STOP recorded, exit 70.
 #
 # Usage: scripts/smoke_tmux.sh            (builds the debug binary if needed)
 #        CTRVS_BIN=path/to/ctrvs scripts/smoke_tmux.sh
@@ -20,6 +21,7 @@ S="ctrvs-smoke-$$"
 cleanup() {
   tmux kill-session -t "$S" 2>/dev/null || true
   tmux kill-session -t "$S-hup" 2>/dev/null || true
+  tmux kill-session -t "$S-panic" 2>/dev/null || true
   rm -rf "$WORK"
 }
 trap cleanup EXIT
@@ -103,4 +105,23 @@ log=$(ls "$WORK"/runs/run-*.csv | head -1)
 grep -q "STOP: signal: SIGHUP" "$log" || { echo "smoke: SIGHUP STOP not recorded in $log" >&2; cat "$log" >&2; exit 1; }
 grep -q -- "-icanon" "$WORK/$H.stty" && fail "$H" "terminal left in raw mode after SIGHUP"
 echo "smoke: SIGHUP while armed ok (motors stopped, recorded, exit 129)"
+# 3. A panic while armed (injected): motors stop first, terminal restored, exit 70.
+P="$S-panic"
+rm -rf "$WORK/runs"
+tmux new-session -d -s "$P" -x 100 -y 30 \
+  "CTRVS_FAULT=panic-after-ms:3000 $BIN --config $WORK/config.toml 2>$WORK/$P.err; echo CTRVS_EXIT=\$? > $WORK/$P.exit; stty -a > $WORK/$P.stty; sleep 120"
+wait_for "$P" "STOPPED" 60
+tmux send-keys -t "$P" R
+wait_for "$P" "Clear the STOP latch?"
+tmux send-keys -t "$P" y
+wait_for "$P" "DISARMED"
+tmux send-keys -t "$P" a
+wait_for "$P" " IDLE "
+code=$(wait_exit "$P")
+tmux kill-session -t "$P" 2>/dev/null || true
+[ "$code" = 70 ] || { echo "smoke: panic exited with $code, expected 70" >&2; cat "$WORK/$P.err" >&2; exit 1; }
+log=$(ls "$WORK"/runs/run-*.csv | head -1)
+grep -q "STOP: panic" "$log" || { echo "smoke: panic STOP not recorded in $log" >&2; cat "$log" >&2; exit 1; }
+grep -q -- "-icanon" "$WORK/$P.stty" && { echo "smoke: terminal left in raw mode after the panic" >&2; exit 1; }
+echo "smoke: panic while armed ok (motors stopped, recorded, terminal restored, exit 70)"
 echo "smoke: PASS"

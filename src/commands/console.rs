@@ -189,6 +189,10 @@ async fn session(
     terminal.clear()?;
 
     let mut console = Console::new(config, keymap, runtime, Theme::from_env());
+    console.inject_panic_after = std::env::var("CTRVS_FAULT")
+        .ok()
+        .and_then(|f| f.strip_prefix("panic-after-ms:")?.parse().ok())
+        .map(Duration::from_millis);
     let exit = console.run(&mut terminal, EventStream::new(), sig_rx).await;
 
     // Motors first (the loop already tripped the latch on every way out).

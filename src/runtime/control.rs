@@ -128,6 +128,7 @@ impl ControlTask {
                     }
                     Err(e) => self.events.log(format!("jog: {e}")),
                 }
+                self.set_activity(Activity::Idle);
             }
             ControlCmd::Init => {
                 st.job = Job::Init {

@@ -81,6 +81,10 @@ pub struct Console {
     frozen: Option<crate::runtime::telemetry::Snapshot>,
     /// The mode after every input, for whoever watches (tests, tools).
     mode_tx: tokio::sync::watch::Sender<Mode>,
+    /// Fault injection for the smoke test: panic this long after the loop
+    /// starts (from `CTRVS_FAULT=panic-after-ms:N`), to prove the panic path
+    /// stops the motors, restores the terminal and exits with its code.
+    pub inject_panic_after: Option<Duration>,
 }
 
 impl Console {
@@ -105,6 +109,7 @@ impl Console {
             redraw_every: Duration::from_secs_f64(1.0 / config.console.redraw_hz.clamp(1.0, 15.0)),
             frozen: None,
             mode_tx: tokio::sync::watch::Sender::new(Mode::Stopped),
+            inject_panic_after: None,
         }
     }
 
@@ -200,6 +205,9 @@ impl Console {
         let mut tick = tokio::time::interval(self.redraw_every);
         tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
         let mut dirty = true;
+        let panic_at = self
+            .inject_panic_after
+            .map(|d| std::time::Instant::now() + d);
         loop {
             tokio::select! {
                 biased;
@@ -236,6 +244,9 @@ impl Console {
                     dirty = true;
                 }
                 _ = tick.tick() => {
+                    if panic_at.is_some_and(|t| std::time::Instant::now() >= t) {
+                        panic!("injected panic (CTRVS_FAULT)");
+                    }
                     self.runtime.heartbeat.beat();
                     self.sync_latch();
                     let changed = self.runtime.changed();
