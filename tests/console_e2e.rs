@@ -376,3 +376,41 @@ async fn invariant_2_marker_lost_while_servoing_trips_the_stop() {
     let (_, console, _, _, _dir) = s.quit().await;
     assert_eq!(console.app.mode, Mode::Stopped);
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn invariant_3_a_jog_that_would_cross_a_joint_limit_stops_and_never_crosses() {
+    let config = fast_config();
+    let s = start(&config);
+    s.arm();
+    s.press("tab"); // coarse steps
+    let moves = |rig: &MockRig| {
+        rig.events()
+            .iter()
+            .filter(|e| matches!(e.kind, MotorEventKind::Move(_)))
+            .count()
+    };
+    for _ in 0..60 {
+        // One jog at a time: the command queue refuses when full, by design.
+        let before = moves(&s.rig);
+        s.press("1"); // q1 - towards q_min = 20 mm
+        assert!(
+            s.wait_log(|t| moves(&s.rig) > before || t.contains("STOP: joint limit"))
+                .await
+        );
+        if s.log_text().contains("STOP: joint limit") {
+            break;
+        }
+    }
+    assert!(
+        s.wait_log(|t| t.contains("STOP: joint limit: q1")).await,
+        "{}",
+        s.log_text()
+    );
+    let q1 = s.rig.plant().joints()[0];
+    assert!(
+        q1 >= config.motors.q_min[0] - 1e-9,
+        "q1 = {q1} crossed the limit"
+    );
+    let (_, console, _, _, _dir) = s.quit().await;
+    assert_eq!(console.app.mode, Mode::Stopped);
+}

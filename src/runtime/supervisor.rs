@@ -74,3 +74,105 @@ impl Supervisor {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use std::time::Instant;
+
+    use super::*;
+
+    struct Rig {
+        sup: Supervisor,
+        obs: watch::Sender<Observation>,
+        motors: watch::Sender<MotorTelemetry>,
+        control: watch::Sender<ControlTelemetry>,
+    }
+
+    fn armed() -> Rig {
+        let (latch, _rx) = StopLatch::new();
+        latch.clear_confirmed();
+        latch.arm().expect("arm");
+        let heartbeat = Heartbeat::new();
+        heartbeat.beat();
+        let (obs, obs_rx) = watch::channel(Observation::default());
+        let (motors, mot_rx) = watch::channel(MotorTelemetry {
+            last_ok: Some(Instant::now()),
+            ..MotorTelemetry::default()
+        });
+        let (control, ctl_rx) = watch::channel(ControlTelemetry::default());
+        Rig {
+            sup: Supervisor {
+                safety: SafetyConfig {
+                    heartbeat_timeout_ms: 60_000,
+                    link_timeout_ms: 60_000,
+                    ..SafetyConfig::default()
+                },
+                latch,
+                heartbeat,
+                observations: obs_rx,
+                motors: mot_rx,
+                control: ctl_rx,
+            },
+            obs,
+            motors,
+            control,
+        }
+    }
+
+    #[test]
+    fn quiet_when_all_is_well() {
+        assert_eq!(armed().sup.check(), None);
+    }
+
+    #[test]
+    fn invariant_2_marker_lost_for_n_frames_while_servoing() {
+        let r = armed();
+        r.control.send_modify(|c| c.activity = Activity::Servo);
+        r.obs
+            .send_modify(|o| o.lost_frames = r.sup.safety.marker_lost_frames - 1);
+        assert_eq!(r.sup.check(), None, "one frame short");
+        r.obs.send_modify(|o| o.lost_frames += 1);
+        assert!(r.sup.check().is_some_and(|s| s.contains("marker lost")));
+        // Idle with no marker is not a reason to stop.
+        r.control.send_modify(|c| c.activity = Activity::Idle);
+        assert_eq!(r.sup.check(), None);
+    }
+
+    #[test]
+    fn invariant_2_cond_above_the_hard_limit_while_servoing() {
+        let r = armed();
+        r.control.send_modify(|c| {
+            c.activity = Activity::Servo;
+            c.cond = r.sup.safety.cond_hard_limit * 1.01;
+        });
+        assert!(r.sup.check().is_some_and(|s| s.contains("hard limit")));
+    }
+
+    #[test]
+    fn invariant_2_motor_link_silent_while_armed() {
+        let mut r = armed();
+        r.sup.safety.link_timeout_ms = 10;
+        r.motors.send_modify(|m| {
+            m.last_ok = Instant::now().checked_sub(Duration::from_millis(50));
+        });
+        assert!(
+            r.sup
+                .check()
+                .is_some_and(|s| s.contains("motor link silent"))
+        );
+        r.sup.latch.disarm();
+        assert_eq!(
+            r.sup.check(),
+            None,
+            "a silent link while disarmed is shown, not stopped"
+        );
+    }
+
+    #[test]
+    fn invariant_2_heartbeat_missing() {
+        let mut r = armed();
+        r.sup.safety.heartbeat_timeout_ms = 0;
+        std::thread::sleep(Duration::from_millis(2));
+        assert!(r.sup.check().is_some_and(|s| s.contains("heartbeat")));
+    }
+}
