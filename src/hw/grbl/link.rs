@@ -113,7 +113,8 @@ impl LinkState {
         self.messages.push_back(m);
     }
 
-    fn latch(&mut self, reason: String) {
+    /// Latches a link fault (the first reason wins).
+    pub fn latch(&mut self, reason: String) {
         if self.fault.is_none() {
             tracing::warn!("grbl link fault: {reason}");
             self.fault = Some(reason);
@@ -465,6 +466,8 @@ fn reader_loop(shared: &Shared, reader: &mut dyn SerialPort, options: &LinkOptio
             }
         }
         match reader.read(&mut buf) {
+            // End of file on a tty: nothing to read; do not spin on it.
+            Ok(0) => std::thread::sleep(Duration::from_millis(1)),
             Ok(n) => {
                 for &b in buf.get(..n).unwrap_or_default() {
                     if b == b'\n' {
