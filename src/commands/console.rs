@@ -237,3 +237,26 @@ fn spawn_signal_forwarders(tx: mpsc::Sender<Signal>) -> io::Result<()> {
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_way_out_has_its_own_exit_code() {
+        let exits = [
+            Exit::Quit,
+            Exit::Signal(Signal::Hup),
+            Exit::Signal(Signal::Int),
+            Exit::Signal(Signal::Term),
+            Exit::TerminalLost("x".into()),
+        ];
+        let mut codes: Vec<u8> = exits.iter().map(exit_code).collect();
+        codes.extend([EXIT_PANIC, EXIT_START_FAILED, EXIT_BAD_INPUT]);
+        let n = codes.len();
+        codes.sort_unstable();
+        codes.dedup();
+        assert_eq!(codes.len(), n, "exit codes collide: {codes:?}");
+        assert_eq!(exit_code(&Exit::Quit), 0);
+    }
+}
