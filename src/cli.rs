@@ -75,6 +75,21 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Print the effective key bindings of the console.
+    Keys {
+        /// As JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Plot a console run log: trajectory with Jacobian ellipses, cond,
+    /// feature error and motor increments per servo run (PNG and SVG).
+    Report {
+        /// The run log (runs/run-*.csv).
+        run: PathBuf,
+        /// Output directory (created if missing).
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Motor controller bring-up: ports, status, jog, stop, unlock.
     Hw {
         #[command(subcommand)]

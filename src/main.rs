@@ -17,6 +17,14 @@ fn main() -> ExitCode {
             Ok(config) => commands::render::run(&config, &out, n, seed),
             Err(code) => code,
         },
+        Some(Command::Hw { action }) => match config_or_exit(cli.config.as_deref()) {
+            Ok(config) => commands::hw::run(&config, &action),
+            Err(code) => code,
+        },
+        Some(Command::Keys { json }) => match config_or_exit(cli.config.as_deref()) {
+            Ok(config) => commands::keys::run(&config, json),
+            Err(code) => code,
+        },
         Some(Command::Sim(args)) => match config_or_exit(cli.config.as_deref()) {
             Ok(config) => commands::sim::run(&config, &args),
             Err(code) => code,
@@ -44,15 +52,13 @@ fn main() -> ExitCode {
             }
             Err(code) => code,
         },
-        Some(Command::Hw { action }) => match config_or_exit(cli.config.as_deref()) {
-            Ok(config) => commands::hw::run(&config, &action),
+        Some(Command::Report { run, out }) => match config_or_exit(cli.config.as_deref()) {
+            Ok(config) => commands::report::run(&config, &run, &out),
             Err(code) => code,
         },
-        None => {
-            println!(
-                "ctrvs: the operator console is not built yet; see `ctrvs --help` for what runs today."
-            );
-            ExitCode::SUCCESS
-        }
+        None => match config_or_exit(cli.config.as_deref()) {
+            Ok(config) => commands::console::run(&config),
+            Err(code) => code,
+        },
     }
 }

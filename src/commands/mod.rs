@@ -1,8 +1,11 @@
 //! One module per subcommand; each returns the process exit code.
 
 pub mod check_config;
+pub mod console;
 pub mod hw;
+pub mod keys;
 pub mod render;
+pub mod report;
 pub mod sim;
 
 use std::path::Path;
