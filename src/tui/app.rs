@@ -389,7 +389,7 @@ impl App {
                 if matches!(self.mode, Mode::Idle | Mode::Done | Mode::Failed) {
                     self.mode = Mode::Init;
                     self.jacobian_ready = false;
-                    self.note("initialising the Jacobian (3 moves)");
+                    self.note("initialising the Jacobian (each joint out and back)");
                     vec![Command::InitJacobian]
                 } else {
                     Vec::new()
