@@ -4,6 +4,7 @@ use clap::Parser;
 
 use ctrvs::cli::{Cli, Command};
 use ctrvs::commands::{self, check_config, config_or_exit};
+use ctrvs::config::Config;
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
@@ -12,23 +13,24 @@ fn main() -> ExitCode {
         return ExitCode::SUCCESS;
     }
     match cli.command {
+        // check-config reads the file it is given, not --config.
         Some(Command::CheckConfig { path }) => check_config::run(&path),
-        Some(Command::Render { out, n, seed }) => match config_or_exit(cli.config.as_deref()) {
-            Ok(config) => commands::render::run(&config, &out, n, seed),
+        command => match config_or_exit(cli.config.as_deref()) {
+            Ok(config) => run(&config, command),
             Err(code) => code,
         },
-        Some(Command::Hw { action }) => match config_or_exit(cli.config.as_deref()) {
-            Ok(config) => commands::hw::run(&config, &action),
-            Err(code) => code,
-        },
-        Some(Command::Keys { json }) => match config_or_exit(cli.config.as_deref()) {
-            Ok(config) => commands::keys::run(&config, json),
-            Err(code) => code,
-        },
-        Some(Command::Sim(args)) => match config_or_exit(cli.config.as_deref()) {
-            Ok(config) => commands::sim::run(&config, &args),
-            Err(code) => code,
-        },
+    }
+}
+
+/// Runs a subcommand (or the console, for none) with the loaded config.
+fn run(config: &Config, command: Option<Command>) -> ExitCode {
+    match command {
+        None => commands::console::run(config),
+        Some(Command::CheckConfig { path }) => check_config::run(&path),
+        Some(Command::Render { out, n, seed }) => commands::render::run(config, &out, n, seed),
+        Some(Command::Hw { action }) => commands::hw::run(config, &action),
+        Some(Command::Keys { json }) => commands::keys::run(config, json),
+        Some(Command::Sim(args)) => commands::sim::run(config, &args),
         Some(Command::Detect {
             paths,
             method,
@@ -37,28 +39,18 @@ fn main() -> ExitCode {
             n,
             seed,
             json,
-        }) => match config_or_exit(cli.config.as_deref()) {
-            Ok(config) => {
-                let args = commands::detect::DetectArgs {
-                    paths,
-                    method,
-                    overlay,
-                    eval,
-                    n,
-                    seed,
-                    json,
-                };
-                commands::detect::run(&config, &args)
-            }
-            Err(code) => code,
-        },
-        Some(Command::Report { run, out }) => match config_or_exit(cli.config.as_deref()) {
-            Ok(config) => commands::report::run(&config, &run, &out),
-            Err(code) => code,
-        },
-        None => match config_or_exit(cli.config.as_deref()) {
-            Ok(config) => commands::console::run(&config),
-            Err(code) => code,
-        },
+        }) => {
+            let args = commands::detect::DetectArgs {
+                paths,
+                method,
+                overlay,
+                eval,
+                n,
+                seed,
+                json,
+            };
+            commands::detect::run(config, &args)
+        }
+        Some(Command::Report { run, out }) => commands::report::run(config, &run, &out),
     }
 }
