@@ -26,16 +26,28 @@ pub struct Weights {
     g: u32,
     r: u32,
     threshold: u32,
+    /// The smallest channel value a pixel with P >= threshold can have as its
+    /// maximum channel (P is a weighted mean, so P <= max channel): bytes
+    /// all below this cannot hold a bright pixel, which the coarse pass tests
+    /// on plain bytes, ignoring which channel each byte is.
+    channel_floor: u8,
 }
 
 impl Weights {
     pub fn new(lambda: f64, mu: f64, threshold: f64) -> Self {
         let q = |w: f64| (w * 1024.0).round().max(0.0) as u32;
+        let (b, g, r) = (q(lambda * 0.114), q(lambda * 0.587), q(lambda * 0.299 + mu));
+        let threshold = q(threshold);
+        // P <= (b + g + r) * max channel, so P >= threshold needs
+        // max channel >= ceil(threshold / (b + g + r)).
+        let sum = (b + g + r).max(1);
+        let floor = threshold.div_ceil(sum).min(255) as u8;
         Self {
-            b: q(lambda * 0.114),
-            g: q(lambda * 0.587),
-            r: q(lambda * 0.299 + mu),
-            threshold: q(threshold),
+            b,
+            g,
+            r,
+            threshold,
+            channel_floor: floor,
         }
     }
 
@@ -82,8 +94,16 @@ impl CoarseSearch {
         for y in 0..roi.height as usize {
             let start = (roi.y as usize + y) * stride + roi.x as usize * 3;
             let row = &data[start..start + roi.width as usize * 3];
+            // Most rows of a frame hold no byte bright enough for P to pass:
+            // a byte-wise maximum (vectorised) rules them out at once.
+            if row.iter().copied().max().unwrap_or(0) < w.channel_floor {
+                continue;
+            }
             let cells = &mut self.grid[(y / BLOCK as usize) * gw..][..gw];
             for (cell, chunk) in cells.iter_mut().zip(row.chunks(BLOCK as usize * 3)) {
+                if chunk.iter().copied().max().unwrap_or(0) < w.channel_floor {
+                    continue;
+                }
                 let mut any = false;
                 for px in chunk.chunks_exact(3) {
                     any |= w.above(px);

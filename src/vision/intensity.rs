@@ -49,6 +49,16 @@ impl Detector for Intensity {
         let full = Rect::new(0, 0, width, height);
         let mut best: Option<Region> = None;
         for blob in self.coarse.find(data, width, full, &self.weights) {
+            // Opening keeps a subset of the bright pixels and closing with a
+            // square kernel never leaves their bounding box, so a blob's
+            // region is no larger than its (block-aligned) rectangle: a blob
+            // whose rectangle cannot beat the best area so far is skipped
+            // (most blobs are small highlights; each costs an OpenCV
+            // morphology and contour pass).
+            let bound = f64::from(blob.rect.width) * f64::from(blob.rect.height);
+            if best.as_ref().is_some_and(|b| bound <= b.area) {
+                continue;
+            }
             let window = grow(blob.rect, 4, width, height);
             let found = candidates::window_regions(
                 data,
