@@ -5,7 +5,6 @@ use anyhow::{Result, ensure};
 use opencv::core::{CV_8UC3, Mat, Point, Size};
 use opencv::imgproc;
 use opencv::prelude::*;
-use opencv::ximgproc;
 
 /// SLIC iterations: 5 are enough on a small frame (OpenCV's default is 10).
 const ITERATIONS: i32 = 5;
@@ -16,6 +15,9 @@ const TOPHAT_PX: i32 = 11;
 const MIN_REGION: i32 = 3;
 /// Compactness of SLIC (OpenCV's default); lower follows colour edges more.
 const RULER: f32 = 10.0;
+/// Connected fragments smaller than this percentage of a superpixel's area
+/// are merged into a neighbour (OpenCV's `enforce_label_connectivity(25)`).
+const MIN_FRAGMENT_PCT: usize = 25;
 
 /// Superpixels of a `width` x `height` image and their statistics.
 #[derive(Debug, Clone)]
@@ -102,19 +104,12 @@ pub fn segment(bgr: &Mat, factor: u32, region_size: u32) -> Result<Option<(Mat, 
     )?;
     let mut lab = Mat::default();
     imgproc::cvt_color(&enhanced, &mut lab, imgproc::COLOR_BGR2Lab, 0)?;
-    let mut slic = ximgproc::create_superpixel_slic(&lab, ximgproc::SLIC, region_size, RULER)?;
-    slic.iterate(ITERATIONS)?;
-    slic.enforce_label_connectivity(25)?;
-    let n = slic.get_number_of_superpixels()?.max(1) as usize;
-    let mut label_mat = Mat::default();
-    slic.get_labels(&mut label_mat)?;
     let (w, h) = (size.width as usize, size.height as usize);
-    let raw: &[i32] = label_mat.data_typed()?;
-    let labels: Vec<usize> = raw
-        .iter()
-        .map(|&l| (l.max(0) as usize).min(n - 1))
-        .collect();
     let pixels = lab.data_bytes()?;
+    let mut slic = Slic::default();
+    let (raw, n) = slic.run(pixels, w, h, region_size as usize);
+    let n = n.max(1);
+    let labels: Vec<usize> = raw.iter().map(|&l| (l as usize).min(n - 1)).collect();
     let mut sum = vec![[0.0f64; 5]; n];
     let mut count = vec![0usize; n];
     for (i, &l) in labels.iter().enumerate() {
@@ -182,4 +177,176 @@ pub fn segment(bgr: &Mat, factor: u32, region_size: u32) -> Result<Option<(Mat, 
             sides,
         },
     )))
+}
+
+/// SLIC (Achanta et al., TPAMI 2012) on an 8-bit Lab image, in place of
+/// OpenCV's `ximgproc::SuperpixelSLIC`: the same algorithm (seeds on a grid
+/// of step `step`, `ITERATIONS` rounds of assigning each pixel to the
+/// nearest centre within 2 steps by colour + (RULER / step)^2 x squared
+/// image distance, then moving each centre to its pixels' mean, then
+/// merging fragments below a quarter of a superpixel into a neighbour).
+/// Why our own: OpenCV's took about 25 ms on the 360 x 288 frame (it works in
+/// per-channel float planes with a general distance); this one keeps the
+/// per-pixel distance in a tight row loop and takes a few ms.
+#[derive(Debug, Default)]
+pub struct Slic {
+    /// The image as f32 planes (L, a, b) and the x coordinate of each column:
+    /// the assignment loop then runs on contiguous floats, vectorised.
+    planes: [Vec<f32>; 3],
+    xs: Vec<f32>,
+    dist: Vec<f32>,
+    label: Vec<u32>,
+    out: Vec<u32>,
+    stack: Vec<usize>,
+}
+
+impl Slic {
+    /// Labels (0..count) of every pixel of the `w` x `h` Lab image `lab`
+    /// (3 bytes per pixel, rows contiguous), and the count.
+    pub fn run(&mut self, lab: &[u8], w: usize, h: usize, step: usize) -> (&[u32], usize) {
+        let step = step.max(1);
+        let nx = ((w as f64 / step as f64).round() as usize).max(1);
+        let ny = ((h as f64 / step as f64).round() as usize).max(1);
+        // Centres: L, a, b, x, y.
+        let mut centres: Vec<[f32; 5]> = Vec::with_capacity(nx * ny);
+        for j in 0..ny {
+            for i in 0..nx {
+                let x = ((i as f64 + 0.5) * w as f64 / nx as f64) as usize;
+                let y = ((j as f64 + 0.5) * h as f64 / ny as f64) as usize;
+                let (x, y) = (x.min(w - 1), y.min(h - 1));
+                let p = &lab[(y * w + x) * 3..][..3];
+                centres.push([
+                    f32::from(p[0]),
+                    f32::from(p[1]),
+                    f32::from(p[2]),
+                    x as f32,
+                    y as f32,
+                ]);
+            }
+        }
+        let invwt = (RULER / step as f32).powi(2);
+        let reach = step as f32;
+        for (c, plane) in self.planes.iter_mut().enumerate() {
+            plane.clear();
+            plane.extend(lab.chunks_exact(3).map(|p| f32::from(p[c])));
+        }
+        self.xs.clear();
+        self.xs.extend((0..w).map(|x| x as f32));
+        self.dist.clear();
+        self.dist.resize(w * h, f32::INFINITY);
+        self.label.clear();
+        self.label.resize(w * h, 0);
+        let mut sums = vec![[0.0f64; 6]; centres.len()];
+        for _ in 0..ITERATIONS {
+            self.dist.fill(f32::INFINITY);
+            for (k, c) in centres.iter().enumerate() {
+                let k = k as u32;
+                let x0 = (c[3] - reach).max(0.0) as usize;
+                let x1 = ((c[3] + reach) as usize + 1).min(w);
+                let y0 = (c[4] - reach).max(0.0) as usize;
+                let y1 = ((c[4] + reach) as usize + 1).min(h);
+                for y in y0..y1 {
+                    let dy = y as f32 - c[4];
+                    let dy2 = dy * dy * invwt;
+                    let (a, b) = (y * w + x0, y * w + x1);
+                    let pixels = self.planes[0][a..b]
+                        .iter()
+                        .zip(&self.planes[1][a..b])
+                        .zip(&self.planes[2][a..b])
+                        .zip(&self.xs[x0..x1]);
+                    let out = self.dist[a..b].iter_mut().zip(&mut self.label[a..b]);
+                    // Branch-free so that it vectorises: the comparison is
+                    // close to a coin toss near superpixel borders.
+                    for ((((l, ca), cb), x), (d, lab)) in pixels.zip(out) {
+                        let (dl, da, db, dx) = (l - c[0], ca - c[1], cb - c[2], x - c[3]);
+                        let v = dl * dl + da * da + db * db + dx * dx * invwt + dy2;
+                        let better = v < *d;
+                        *d = if better { v } else { *d };
+                        *lab = if better { k } else { *lab };
+                    }
+                }
+            }
+            for s in sums.iter_mut() {
+                *s = [0.0; 6];
+            }
+            for (i, &l) in self.label.iter().enumerate() {
+                let p = &lab[i * 3..i * 3 + 3];
+                let s = &mut sums[l as usize];
+                s[0] += f64::from(p[0]);
+                s[1] += f64::from(p[1]);
+                s[2] += f64::from(p[2]);
+                s[3] += (i % w) as f64;
+                s[4] += (i / w) as f64;
+                s[5] += 1.0;
+            }
+            for (c, s) in centres.iter_mut().zip(&sums) {
+                if s[5] > 0.0 {
+                    for k in 0..5 {
+                        c[k] = (s[k] / s[5]) as f32;
+                    }
+                }
+            }
+        }
+        let count = self.connect(w, h, (step * step * MIN_FRAGMENT_PCT / 100).max(1));
+        (&self.out, count)
+    }
+
+    /// Relabels 4-connected pieces of equal label 0.. in scan order; a piece
+    /// smaller than `min_size` joins the piece of its first pixel's left or
+    /// upper neighbour (as Achanta et al.'s connectivity step). Returns the
+    /// number of labels.
+    fn connect(&mut self, w: usize, h: usize, min_size: usize) -> usize {
+        const NONE: u32 = u32::MAX;
+        self.out.clear();
+        self.out.resize(w * h, NONE);
+        let mut next = 0u32;
+        let mut piece = Vec::new();
+        for start in 0..w * h {
+            if self.out[start] != NONE {
+                continue;
+            }
+            let (sx, sy) = (start % w, start / w);
+            // An already labelled neighbour to merge a small piece into.
+            let mut adjacent = if next > 0 { next - 1 } else { 0 };
+            if sx > 0 && self.out[start - 1] != NONE {
+                adjacent = self.out[start - 1];
+            } else if sy > 0 && self.out[start - w] != NONE {
+                adjacent = self.out[start - w];
+            }
+            let old = self.label[start];
+            piece.clear();
+            self.out[start] = next;
+            self.stack.push(start);
+            while let Some(i) = self.stack.pop() {
+                piece.push(i);
+                let (x, y) = (i % w, i / w);
+                let visit = |j: usize, out: &mut Vec<u32>, stack: &mut Vec<usize>| {
+                    if out[j] == NONE && self.label[j] == old {
+                        out[j] = next;
+                        stack.push(j);
+                    }
+                };
+                if x > 0 {
+                    visit(i - 1, &mut self.out, &mut self.stack);
+                }
+                if x + 1 < w {
+                    visit(i + 1, &mut self.out, &mut self.stack);
+                }
+                if y > 0 {
+                    visit(i - w, &mut self.out, &mut self.stack);
+                }
+                if y + 1 < h {
+                    visit(i + w, &mut self.out, &mut self.stack);
+                }
+            }
+            if piece.len() < min_size && next > 0 {
+                for &i in &piece {
+                    self.out[i] = adjacent;
+                }
+            } else {
+                next += 1;
+            }
+        }
+        next as usize
+    }
 }
