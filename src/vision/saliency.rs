@@ -14,26 +14,60 @@ use super::superpixels::Superpixels;
 /// normalised to 0..1 and thresholded at tenths, so 1e-5 is ample.
 const TOLERANCE: f64 = 1e-5;
 
-/// A symmetric matrix as a diagonal plus off-diagonal entries per row.
-#[derive(Debug, Clone)]
+/// A symmetric matrix as a diagonal plus the off-diagonal entries of each row
+/// in compressed rows (one flat array: the solver's matrix-vector product is
+/// the inner loop of MR and BD, and a vector per row costs a pointer chase
+/// per row and scatters the entries in memory).
+#[derive(Debug, Clone, Default)]
 pub struct SparseSym {
     pub diag: Vec<f64>,
-    pub off: Vec<Vec<(usize, f64)>>,
+    start: Vec<usize>,
+    col: Vec<u32>,
+    val: Vec<f64>,
 }
 
 impl SparseSym {
-    pub fn new(n: usize) -> Self {
+    /// An empty matrix with room for `n` rows; add them with [`Self::push_row`].
+    pub fn with_rows(n: usize) -> Self {
+        let mut start = Vec::with_capacity(n + 1);
+        start.push(0);
         Self {
-            diag: vec![0.0; n],
-            off: vec![Vec::new(); n],
+            diag: Vec::with_capacity(n),
+            start,
+            col: Vec::new(),
+            val: Vec::new(),
         }
     }
 
-    fn mul(&self, x: &[f64], out: &mut [f64]) {
+    /// Appends the next row: its diagonal and its off-diagonal (column, value)
+    /// entries. The caller keeps the matrix symmetric.
+    pub fn push_row(&mut self, diag: f64, off: impl IntoIterator<Item = (usize, f64)>) {
+        self.diag.push(diag);
+        for (j, v) in off {
+            self.col.push(j as u32);
+            self.val.push(v);
+        }
+        self.start.push(self.col.len());
+    }
+
+    pub fn len(&self) -> usize {
+        self.diag.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.diag.is_empty()
+    }
+
+    /// `out = A x` for K right-hand sides at once.
+    fn mul<const K: usize>(&self, x: &[[f64; K]], out: &mut [[f64; K]]) {
         for (i, o) in out.iter_mut().enumerate() {
-            let mut s = self.diag[i] * x[i];
-            for &(j, w) in &self.off[i] {
-                s += w * x[j];
+            let mut s = x[i].map(|v| self.diag[i] * v);
+            let (a, b) = (self.start[i], self.start[i + 1]);
+            for (&j, &w) in self.col[a..b].iter().zip(&self.val[a..b]) {
+                let xj = &x[j as usize];
+                for k in 0..K {
+                    s[k] += w * xj[k];
+                }
             }
             *o = s;
         }
@@ -43,37 +77,70 @@ impl SparseSym {
     /// gradients with a Jacobi preconditioner (both systems here are
     /// diagonally dominant, so this converges in tens of iterations).
     pub fn solve(&self, b: &[f64]) -> Vec<f64> {
-        let n = b.len();
+        let b: Vec<[f64; 1]> = b.iter().map(|&v| [v]).collect();
+        self.solve_many(&b).into_iter().map(|[v]| v).collect()
+    }
+
+    /// Solves `A x_k = b_k` for K right-hand sides: K independent Jacobi-
+    /// preconditioned conjugate-gradient runs in lockstep, sharing each pass
+    /// over the matrix (MR's four side queries use the same matrix). A run
+    /// that has converged stops updating; the loop ends when all have.
+    pub fn solve_many<const K: usize>(&self, b: &[[f64; K]]) -> Vec<[f64; K]> {
+        let n = b.len().min(self.len());
+        let dot = |u: &[[f64; K]], v: &[[f64; K]]| {
+            let mut s = [0.0; K];
+            for (a, c) in u.iter().zip(v) {
+                for k in 0..K {
+                    s[k] += a[k] * c[k];
+                }
+            }
+            s
+        };
         let inv: Vec<f64> = self.diag.iter().map(|d| 1.0 / d.max(1e-12)).collect();
-        let mut x = vec![0.0; n];
-        let mut r = b.to_vec();
-        let mut z: Vec<f64> = r.iter().zip(&inv).map(|(r, m)| r * m).collect();
+        let mut x = vec![[0.0; K]; n];
+        let mut r = b[..n].to_vec();
+        let mut z: Vec<[f64; K]> = r.iter().zip(&inv).map(|(r, m)| r.map(|v| v * m)).collect();
         let mut p = z.clone();
-        let mut ap = vec![0.0; n];
-        let mut rz: f64 = r.iter().zip(&z).map(|(a, b)| a * b).sum();
-        let norm_b = b.iter().map(|v| v * v).sum::<f64>().sqrt().max(1e-30);
+        let mut ap = vec![[0.0; K]; n];
+        let mut rz = dot(&r, &z);
+        let norm_b = dot(&r, &r).map(|v| v.sqrt().max(1e-30));
+        let mut done = [false; K];
         for _ in 0..(4 * n).max(50) {
             self.mul(&p, &mut ap);
-            let pap: f64 = p.iter().zip(&ap).map(|(a, b)| a * b).sum();
-            if pap.abs() < 1e-300 {
-                break;
-            }
-            let alpha = rz / pap;
-            for i in 0..n {
-                x[i] += alpha * p[i];
-                r[i] -= alpha * ap[i];
-            }
-            if r.iter().map(|v| v * v).sum::<f64>().sqrt() < TOLERANCE * norm_b {
-                break;
+            let pap = dot(&p, &ap);
+            let mut alpha = [0.0; K];
+            for k in 0..K {
+                if pap[k].abs() < 1e-300 {
+                    done[k] = true;
+                }
+                alpha[k] = if done[k] { 0.0 } else { rz[k] / pap[k] };
             }
             for i in 0..n {
-                z[i] = r[i] * inv[i];
+                for k in 0..K {
+                    x[i][k] += alpha[k] * p[i][k];
+                    r[i][k] -= alpha[k] * ap[i][k];
+                }
             }
-            let rz_new: f64 = r.iter().zip(&z).map(|(a, b)| a * b).sum();
-            let beta = rz_new / rz;
+            let rr = dot(&r, &r);
+            for k in 0..K {
+                done[k] |= rr[k].sqrt() < TOLERANCE * norm_b[k];
+            }
+            if done.iter().all(|&d| d) {
+                break;
+            }
+            for i in 0..n {
+                z[i] = r[i].map(|v| v * inv[i]);
+            }
+            let rz_new = dot(&r, &z);
+            let mut beta = [0.0; K];
+            for k in 0..K {
+                beta[k] = if done[k] { 0.0 } else { rz_new[k] / rz[k] };
+            }
             rz = rz_new;
             for i in 0..n {
-                p[i] = z[i] + beta * p[i];
+                for k in 0..K {
+                    p[i][k] = z[i][k] + beta[k] * p[i][k];
+                }
             }
         }
         x

@@ -69,23 +69,29 @@ pub fn mr_saliency(sp: &Superpixels) -> Vec<f64> {
         .flat_map(|(i, e)| e.iter().map(move |&j| (i, j)))
         .map(|(i, j)| sp.colour_distance(i, j))
         .fold(1e-9, f64::max);
-    let mut a = SparseSym::new(n);
+    let mut a = SparseSym::with_rows(n);
     for (i, e) in edges.iter().enumerate() {
-        let mut degree = 0.0;
-        for &j in e {
-            let w = (-(sp.colour_distance(i, j) / dmax) / SIGMA2).exp();
-            degree += w;
-            a.off[i].push((j, -ALPHA * w));
-        }
-        a.diag[i] = degree.max(1e-9);
+        let w: Vec<(usize, f64)> = e
+            .iter()
+            .map(|&j| (j, (-(sp.colour_distance(i, j) / dmax) / SIGMA2).exp()))
+            .collect();
+        let degree: f64 = w.iter().map(|&(_, w)| w).sum();
+        a.push_row(
+            degree.max(1e-9),
+            w.into_iter().map(|(j, w)| (j, -ALPHA * w)),
+        );
     }
-    let mut stage1 = vec![1.0; n];
-    for side in &sp.sides {
-        let mut y = vec![0.0; n];
+    // The four side queries share the matrix: one lockstep solve.
+    let mut y = vec![[0.0; 4]; n];
+    for (k, side) in sp.sides.iter().enumerate() {
         for &i in side {
-            y[i] = 1.0;
+            y[i][k] = 1.0;
         }
-        let mut f = a.solve(&y);
+    }
+    let f4 = a.solve_many(&y);
+    let mut stage1 = vec![1.0; n];
+    for k in 0..4 {
+        let mut f: Vec<f64> = f4.iter().map(|v| v[k]).collect();
         normalise(&mut f);
         for (s, fi) in stage1.iter_mut().zip(&f) {
             *s *= 1.0 - fi;
