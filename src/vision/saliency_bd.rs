@@ -44,15 +44,18 @@ impl SaliencyBd {
     }
 }
 
-/// Geodesic distances are kept in fixed point, this many steps per Lab unit:
-/// an edge's rounding error (at most 1/32 Lab unit) is far below sigma_clr.
-const GEO_SCALE: f64 = 16.0;
+/// Geodesic distances are kept in fixed point, this many steps per Lab unit,
+/// in bytes (up to [`GEO_CAP`]): an edge's rounding error (at most 0.1 Lab
+/// unit) is far below sigma_clr = 10, and byte lanes make the row
+/// relaxation twice as wide as 16-bit ones (with native unsigned byte min
+/// and saturating add on every x86-64).
+const GEO_SCALE: f64 = 5.0;
 /// Beyond this fixed-point distance a superpixel's weight exp(-d^2 /
 /// (2 sigma_clr^2)) is taken as 0 (it is below exp(-12.5) = 4e-6 there).
 const GEO_FAR_Q: usize = (5.0 * SIGMA_CLR * GEO_SCALE) as usize;
 /// Distances are clamped here ("far"): pairs that far apart stop changing
 /// as soon as any path is found, so the sweeps end sooner.
-const GEO_CAP: u16 = GEO_FAR_Q as u16 + 1;
+const GEO_CAP: u8 = GEO_FAR_Q as u8 + 1;
 
 /// Geodesic distances between all pairs of superpixels over the adjacency
 /// graph (edge length = Lab distance), fixed point, clamped at
@@ -66,9 +69,9 @@ const GEO_CAP: u16 = GEO_FAR_Q as u16 + 1;
 /// label order and then in reverse (Gauss-Seidel, a relaxed row is used at
 /// once), until a sweep changes nothing. The fixed point reached is the
 /// exact shortest-path metric (of the rounded weights), as Bellman-Ford's.
-fn all_geodesic(sp: &Superpixels) -> Vec<u16> {
+fn all_geodesic(sp: &Superpixels) -> Vec<u8> {
     let n = sp.len();
-    let edges: Vec<Vec<(usize, u16)>> = sp
+    let edges: Vec<Vec<(usize, u8)>> = sp
         .neighbours
         .iter()
         .enumerate()
@@ -76,7 +79,7 @@ fn all_geodesic(sp: &Superpixels) -> Vec<u16> {
             near.iter()
                 .map(|&j| {
                     let q = (sp.colour_distance(i, j) * GEO_SCALE).round();
-                    (j, q.min(f64::from(GEO_CAP)) as u16)
+                    (j, q.min(f64::from(GEO_CAP)) as u8)
                 })
                 .collect()
         })
@@ -85,9 +88,9 @@ fn all_geodesic(sp: &Superpixels) -> Vec<u16> {
     for i in 0..n {
         d[i * n + i] = 0;
     }
-    let row_sum = |r: &[u16]| r.iter().map(|&v| u64::from(v)).sum::<u64>();
+    let row_sum = |r: &[u8]| r.iter().map(|&v| u64::from(v)).sum::<u64>();
     let mut sums: Vec<u64> = d.chunks_exact(n.max(1)).map(row_sum).collect();
-    let mut row = vec![0u16; n];
+    let mut row = vec![0u8; n];
     // Sweep orders: labels (SLIC numbers superpixels row by row) forwards and
     // backwards, then by column forwards and backwards; a path that runs
     // mostly down or across the image is then relaxed in one sweep.
@@ -127,8 +130,7 @@ fn all_geodesic(sp: &Superpixels) -> Vec<u16> {
             for &(j, w) in &edges[i] {
                 let other = &d[j * n..(j + 1) * n];
                 for (a, &b) in row.iter_mut().zip(other) {
-                    // b, w <= GEO_CAP, so the sum cannot overflow.
-                    *a = (*a).min((b + w).min(GEO_CAP));
+                    *a = (*a).min(b.saturating_add(w).min(GEO_CAP));
                 }
             }
             let sum = row_sum(&row);

@@ -112,14 +112,14 @@ pub fn segment(bgr: &Mat, factor: u32, region_size: u32) -> Result<Option<(Mat, 
     let labels: Vec<usize> = raw.iter().map(|&l| (l as usize).min(n - 1)).collect();
     let mut sum = vec![[0.0f64; 5]; n];
     let mut count = vec![0usize; n];
-    for (i, &l) in labels.iter().enumerate() {
-        let px = &pixels[i * 3..i * 3 + 3];
+    for (i, (&l, px)) in labels.iter().zip(pixels.chunks_exact(3)).enumerate() {
         let s = &mut sum[l];
         s[0] += f64::from(px[0]) * 100.0 / 255.0;
         s[1] += f64::from(px[1]) - 128.0;
         s[2] += f64::from(px[2]) - 128.0;
-        s[3] += (i % w) as f64 / w as f64;
-        s[4] += (i / w) as f64 / h as f64;
+        let (x, y) = (i % w, i / w);
+        s[3] += x as f64 / w as f64;
+        s[4] += y as f64 / h as f64;
         count[l] += 1;
     }
     let mut neighbours = vec![Vec::new(); n];
@@ -269,15 +269,23 @@ impl Slic {
             for s in sums.iter_mut() {
                 *s = [0.0; 6];
             }
-            for (i, &l) in self.label.iter().enumerate() {
-                let p = &lab[i * 3..i * 3 + 3];
-                let s = &mut sums[l as usize];
-                s[0] += f64::from(p[0]);
-                s[1] += f64::from(p[1]);
-                s[2] += f64::from(p[2]);
-                s[3] += (i % w) as f64;
-                s[4] += (i / w) as f64;
-                s[5] += 1.0;
+            // Row by row: a division per pixel for x and y cost as much as
+            // the assignment itself.
+            for (y, (labels, px)) in self
+                .label
+                .chunks_exact(w)
+                .zip(lab.chunks_exact(w * 3))
+                .enumerate()
+            {
+                for (x, (&l, p)) in labels.iter().zip(px.chunks_exact(3)).enumerate() {
+                    let s = &mut sums[l as usize];
+                    s[0] += f64::from(p[0]);
+                    s[1] += f64::from(p[1]);
+                    s[2] += f64::from(p[2]);
+                    s[3] += x as f64;
+                    s[4] += y as f64;
+                    s[5] += 1.0;
+                }
             }
             for (c, s) in centres.iter_mut().zip(&sums) {
                 if s[5] > 0.0 {
