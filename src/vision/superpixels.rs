@@ -1,4 +1,5 @@
-//! SLIC superpixels (OpenCV ximgproc) of a shrunk frame, and the region
+//! SLIC superpixels (our own implementation, [`Slic`]; OpenCV's ximgproc one
+//! was a third of MR's and BD's time) of a shrunk frame, and the region
 //! adjacency graph both saliency methods are built on.
 
 use anyhow::{Result, ensure};
