@@ -8,7 +8,9 @@ use opencv::imgproc;
 use opencv::prelude::*;
 
 use super::Marker;
-use super::superpixels::Superpixels;
+use super::frame::to_bgr8;
+use super::superpixels::{Superpixels, segment};
+use crate::config::DetectorConfig;
 
 /// Relative residual at which conjugate gradients stop: the solutions are
 /// normalised to 0..1 and thresholded at tenths, so 1e-5 is ample.
@@ -249,4 +251,51 @@ pub fn marker_from_saliency(
         ));
     }
     Ok(best.map(|(_, m)| m))
+}
+
+/// The settings and the frame-to-marker pipeline shared by MR and BD; they
+/// differ only in how they score the superpixels.
+pub struct SaliencyPipeline {
+    downsample: u32,
+    region: u32,
+    threshold: f64,
+    min_area_px: f64,
+}
+
+impl SaliencyPipeline {
+    pub fn new(c: &DetectorConfig) -> Self {
+        Self {
+            downsample: c.saliency_downsample,
+            region: c.superpixel_size_px,
+            threshold: c.saliency_threshold,
+            min_area_px: c.min_area_px,
+        }
+    }
+
+    /// Shrink, segment into superpixels, score them with `saliency`, then
+    /// the paper's post-processing ([`marker_from_saliency`]).
+    pub fn detect(
+        &self,
+        frame: &Mat,
+        saliency: impl Fn(&Superpixels) -> Vec<f64>,
+    ) -> Result<Option<Marker>> {
+        let Some(bgr) = to_bgr8(frame)? else {
+            return Ok(None);
+        };
+        let Some((_, sp)) = segment(&bgr, self.downsample, self.region)? else {
+            return Ok(None);
+        };
+        if sp.len() < 2 {
+            return Ok(None);
+        }
+        let s = saliency(&sp);
+        let f2 = f64::from(self.downsample * self.downsample);
+        marker_from_saliency(
+            &sp,
+            &s,
+            self.threshold,
+            self.min_area_px / f2,
+            self.downsample,
+        )
+    }
 }

@@ -15,9 +15,8 @@
 use anyhow::Result;
 use opencv::core::Mat;
 
-use super::frame::to_bgr8;
-use super::saliency::{SparseSym, marker_from_saliency, normalise};
-use super::superpixels::{Superpixels, segment};
+use super::saliency::{SaliencyPipeline, SparseSym, normalise};
+use super::superpixels::Superpixels;
 use super::{Detector, Marker};
 use crate::config::DetectorConfig;
 
@@ -26,21 +25,11 @@ const SIGMA_BND: f64 = 1.0;
 const SIGMA_SPA: f64 = 0.25;
 const MU: f64 = 0.1;
 
-pub struct SaliencyBd {
-    downsample: u32,
-    region: u32,
-    threshold: f64,
-    min_area_px: f64,
-}
+pub struct SaliencyBd(SaliencyPipeline);
 
 impl SaliencyBd {
     pub fn new(c: &DetectorConfig) -> Self {
-        Self {
-            downsample: c.saliency_downsample,
-            region: c.superpixel_size_px,
-            threshold: c.saliency_threshold,
-            min_area_px: c.min_area_px,
-        }
+        Self(SaliencyPipeline::new(c))
     }
 }
 
@@ -235,24 +224,7 @@ pub fn bd_saliency(sp: &Superpixels) -> Vec<f64> {
 
 impl Detector for SaliencyBd {
     fn detect(&mut self, frame: &Mat) -> Result<Option<Marker>> {
-        let Some(bgr) = to_bgr8(frame)? else {
-            return Ok(None);
-        };
-        let Some((_, sp)) = segment(&bgr, self.downsample, self.region)? else {
-            return Ok(None);
-        };
-        if sp.len() < 2 {
-            return Ok(None);
-        }
-        let s = bd_saliency(&sp);
-        let f2 = f64::from(self.downsample * self.downsample);
-        marker_from_saliency(
-            &sp,
-            &s,
-            self.threshold,
-            self.min_area_px / f2,
-            self.downsample,
-        )
+        self.0.detect(frame, bd_saliency)
     }
 
     fn name(&self) -> &'static str {
