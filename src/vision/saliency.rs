@@ -1,4 +1,5 @@
-//! What MR and BD share: a small sparse symmetric solver for their linear
+//! What MR and BD share: the frame-to-marker pipeline ([`SaliencyPipeline`]),
+//! a small sparse symmetric solver for their linear
 //! systems, and the paper's post-processing of a saliency map into a marker
 //! (threshold, remove tiny regions, fill holes, contour, centroid by Eq. 2).
 
