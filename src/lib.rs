@@ -19,6 +19,7 @@ pub mod runtime;
 pub mod servo;
 pub mod sim;
 pub mod study;
+pub mod textfile;
 pub mod trace;
 pub mod tui;
 pub mod units;
