@@ -172,7 +172,11 @@ enum KeyName {
 }
 
 impl Key {
-    /// Parses "ctrl+shift+up", "space", "Q", "?" ...
+    /// Parses "ctrl+shift+up", "space", "Q", "?" ... and normalises the
+    /// result to the one form a terminal reports for that key press
+    /// ("shift+x" is "X"). A key no terminal can deliver (in the legacy
+    /// input mode the console uses) is an error: binding it would show a
+    /// hint for a key that never arrives (safety invariant 6).
     pub fn parse(text: &str) -> Result<Key, String> {
         let mut ctrl = false;
         let mut alt = false;
@@ -211,12 +215,7 @@ impl Key {
             _ => {
                 let mut chars = last.chars();
                 match (chars.next(), chars.next()) {
-                    (Some(c), None) => {
-                        if c.is_ascii_uppercase() {
-                            shift = true;
-                        }
-                        KeyName::Char(c)
-                    }
+                    (Some(c), None) => KeyName::Char(c),
                     _ => match lower.strip_prefix('f').and_then(|n| n.parse::<u8>().ok()) {
                         Some(n) if (1..=12).contains(&n) => KeyName::F(n),
                         _ => return Err(format!("unknown key {text:?}")),
@@ -224,12 +223,88 @@ impl Key {
                 }
             }
         };
-        Ok(Key {
+        Key {
             code,
             ctrl,
             alt,
             shift,
-        })
+        }
+        .deliverable()
+        .map_err(|why| format!("key {text:?} {why}"))
+    }
+
+    /// The form crossterm reports for this key press, or why no terminal
+    /// sends it. Terminals send shifted characters as the character itself
+    /// and control characters as one byte, so e.g. shift+1, shift+space,
+    /// ctrl+shift+x and ctrl+i (= tab) cannot be told apart from other keys.
+    fn deliverable(self) -> Result<Key, String> {
+        let Key {
+            code,
+            ctrl,
+            alt,
+            shift,
+        } = self;
+        let reject = |why: &str| Err(why.to_string());
+        match code {
+            KeyName::Char(c) if c.is_ascii_alphabetic() => {
+                let upper = shift || c.is_ascii_uppercase();
+                if ctrl {
+                    let lower = c.to_ascii_lowercase();
+                    if upper {
+                        return reject(&format!(
+                            "never arrives: terminals send ctrl+shift+{lower} as ctrl+{lower}"
+                        ));
+                    }
+                    match lower {
+                        'c' => {
+                            return reject("is reserved: ctrl+c always stops the motors and quits");
+                        }
+                        'i' => return reject("never arrives: terminals send ctrl+i as tab"),
+                        'm' => return reject("never arrives: terminals send ctrl+m as enter"),
+                        _ => {}
+                    }
+                }
+                let c = if upper {
+                    c.to_ascii_uppercase()
+                } else {
+                    c.to_ascii_lowercase()
+                };
+                Ok(Key {
+                    code: KeyName::Char(c),
+                    ctrl,
+                    alt,
+                    shift: upper,
+                })
+            }
+            KeyName::Char(' ') if shift => {
+                reject("never arrives: terminals send shift+space as space")
+            }
+            KeyName::Char(c) => {
+                if shift {
+                    return reject(&format!(
+                        "never arrives: bind the character shift+{c} types (e.g. \"!\" for shift+1)"
+                    ));
+                }
+                // ctrl+space is NUL; ctrl+4..ctrl+7 are the bytes 0x1c..0x1f.
+                if ctrl && !matches!(c, ' ' | '4'..='7') {
+                    return reject(&format!("never arrives: terminals have no ctrl+{c}"));
+                }
+                Ok(self)
+            }
+            KeyName::Enter | KeyName::Backspace if ctrl || shift => {
+                reject("never arrives: terminals send it without ctrl or shift")
+            }
+            KeyName::Tab if ctrl => reject("never arrives: terminals send ctrl+tab as tab"),
+            KeyName::Esc if ctrl || alt || shift => {
+                reject("never arrives: terminals send esc without modifiers")
+            }
+            _ => Ok(self),
+        }
+    }
+
+    /// ctrl+c: always STOP and quit, whatever the keymap says.
+    pub fn is_ctrl_c(ev: &KeyEvent) -> bool {
+        matches!(ev.code, KeyCode::Char('c' | 'C')) && ev.modifiers.contains(KeyModifiers::CONTROL)
     }
 
     /// The key a terminal event stands for, if it is one we can bind.
@@ -242,7 +317,7 @@ impl Key {
             KeyCode::Right => KeyName::Right,
             KeyCode::Enter => KeyName::Enter,
             KeyCode::Esc => KeyName::Esc,
-            KeyCode::Tab => KeyName::Tab,
+            KeyCode::Tab | KeyCode::BackTab => KeyName::Tab,
             KeyCode::Backspace => KeyName::Backspace,
             KeyCode::Home => KeyName::Home,
             KeyCode::End => KeyName::End,
@@ -251,7 +326,12 @@ impl Key {
             KeyCode::F(n) => KeyName::F(n),
             _ => return None,
         };
-        let m = ev.modifiers;
+        // shift+tab arrives as its own code, BackTab.
+        let m = if ev.code == KeyCode::BackTab {
+            ev.modifiers | KeyModifiers::SHIFT
+        } else {
+            ev.modifiers
+        };
         // Terminals report shifted characters as the character itself, with
         // or without SHIFT; the character is what counts.
         let shift = match code {
@@ -276,6 +356,7 @@ impl Key {
             KeyName::Right => KeyCode::Right,
             KeyName::Enter => KeyCode::Enter,
             KeyName::Esc => KeyCode::Esc,
+            KeyName::Tab if self.shift => KeyCode::BackTab,
             KeyName::Tab => KeyCode::Tab,
             KeyName::Backspace => KeyCode::Backspace,
             KeyName::Home => KeyCode::Home,
@@ -363,6 +444,11 @@ pub enum KeymapError {
         source_name: String,
         scope: &'static str,
     },
+    #[error("{source_name}: no key quits in [{scope}]; bind \"quit\" in [global] or in [{scope}]")]
+    NoQuit {
+        source_name: String,
+        scope: &'static str,
+    },
 }
 
 /// One entry as written in a keymap file.
@@ -438,17 +524,19 @@ impl Keymap {
     /// The default keymap with the file at `path` merged over it.
     pub fn load(path: &Path) -> Result<Keymap, KeymapError> {
         let name = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| KeymapError::Parse {
-            source_name: name.clone(),
-            message: format!("cannot read: {e}"),
-        })?;
+        let text = crate::textfile::read_bounded(path, crate::textfile::CONFIG_MAX_BYTES).map_err(
+            |e| KeymapError::Parse {
+                source_name: name.clone(),
+                message: e.to_string(),
+            },
+        )?;
         Keymap::from_layers(&[("keymaps/default.toml", DEFAULT_KEYMAP), (&name, &text)])
     }
 
     /// Merges layers in order: a later layer's (scope, key) replaces an
     /// earlier one; `action = "none"` removes it. Each layer on its own must
-    /// be free of duplicates; the result must bind STOP in [global] and no
-    /// mode binding may shadow it.
+    /// be free of duplicates; the result must bind STOP in [global], no
+    /// mode binding may shadow it, and every mode must have a quit key.
     pub fn from_layers(layers: &[(&str, &str)]) -> Result<Keymap, KeymapError> {
         let mut map: BTreeMap<(Scope, Key), (Action, String)> = BTreeMap::new();
         let mut last_name = String::new();
@@ -503,6 +591,16 @@ impl Keymap {
                     key: key.to_string(),
                 });
             }
+        }
+        if let Some(scope) = Scope::ALL
+            .into_iter()
+            .filter(|s| *s != Scope::Global)
+            .find(|s| keymap.key_for(*s, Action::Quit).is_none())
+        {
+            return Err(KeymapError::NoQuit {
+                source_name: last_name,
+                scope: scope.name(),
+            });
         }
         Ok(keymap)
     }
@@ -596,7 +694,20 @@ mod tests {
     #[test]
     fn keys_parse_and_print_round_trip() {
         for text in [
-            "space", "q", "?", "shift+up", "ctrl+c", "f1", "Q", "+", "esc",
+            "space",
+            "q",
+            "?",
+            "shift+up",
+            "ctrl+x",
+            "f1",
+            "Q",
+            "+",
+            "esc",
+            "shift+tab",
+            "ctrl+space",
+            "alt+X",
+            "ctrl+alt+k",
+            "ctrl+shift+f5",
         ] {
             let key = Key::parse(text).expect(text);
             let again = Key::parse(&key.to_string()).expect(text);
@@ -610,6 +721,52 @@ mod tests {
         let q = Key::parse("Q").expect("Q");
         let ev = KeyEvent::new(KeyCode::Char('Q'), KeyModifiers::NONE);
         assert_eq!(Key::from_event(&ev), Some(q));
+    }
+
+    #[test]
+    fn shifted_letters_are_the_uppercase_letter_a_terminal_sends() {
+        for (written, canonical) in [
+            ("shift+x", "X"),
+            ("SHIFT+x", "X"),
+            ("shift+X", "X"),
+            ("alt+shift+x", "alt+X"),
+        ] {
+            let key = Key::parse(written).expect(written);
+            assert_eq!(key.to_string(), canonical, "{written}");
+            // What crossterm reports for shift+x: the uppercase char, SHIFT set.
+            let ev = KeyEvent::new(KeyCode::Char('X'), KeyModifiers::SHIFT);
+            let got = Key::from_event(&ev).map(|k| k.to_string());
+            assert_eq!(got.as_deref(), Some("X"), "{written}");
+        }
+    }
+
+    #[test]
+    fn keys_a_terminal_cannot_send_are_refused_with_the_reason() {
+        for (text, why) in [
+            ("ctrl+X", "ctrl+shift+x as ctrl+x"),
+            ("ctrl+shift+x", "ctrl+shift+x as ctrl+x"),
+            ("shift+space", "shift+space as space"),
+            ("shift+1", "character shift+1 types"),
+            ("ctrl+1", "no ctrl+1"),
+            ("ctrl+i", "as tab"),
+            ("ctrl+m", "as enter"),
+            ("shift+enter", "without ctrl or shift"),
+            ("ctrl+backspace", "without ctrl or shift"),
+            ("ctrl+tab", "ctrl+tab as tab"),
+            ("alt+esc", "esc without modifiers"),
+            ("ctrl+c", "reserved"),
+            ("ctrl+C", "ctrl+shift+c"),
+        ] {
+            let err = Key::parse(text).expect_err(text);
+            assert!(err.contains(&format!("{text:?}")), "{text}: {err}");
+            assert!(err.contains(why), "{text}: {err}");
+        }
+    }
+
+    #[test]
+    fn back_tab_is_shift_tab() {
+        let ev = KeyEvent::new(KeyCode::BackTab, KeyModifiers::NONE);
+        assert_eq!(Key::from_event(&ev), Key::parse("shift+tab").ok());
     }
 
     #[test]

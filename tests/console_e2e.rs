@@ -7,15 +7,16 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use crossterm::event::Event;
-use ctrvs::commands::console::{EXIT_SIGHUP, exit_code};
+use ctrvs::commands::console::{EXIT_PANIC, EXIT_SIGHUP, exit_code};
 use ctrvs::config::Config;
 use ctrvs::hw::MockRig;
 use ctrvs::hw::mock::MotorEventKind;
 use ctrvs::keymap::{Key, Keymap};
 use ctrvs::record::read_run;
+use ctrvs::runtime::workers::WorkerFault;
 use ctrvs::runtime::{RigParts, Runtime, open_run_log};
 use ctrvs::tui::app::{Command, Mode};
-use ctrvs::tui::event::{Console, Exit, Signal};
+use ctrvs::tui::event::{CONFIRM_MIN_DELAY, Console, Exit, Signal};
 use ctrvs::tui::ui::Theme;
 use futures::channel::mpsc::{UnboundedSender, unbounded};
 use ratatui::Terminal;
@@ -42,11 +43,20 @@ struct Session {
 }
 
 fn start(config: &Config) -> Session {
+    start_with(config, None)
+}
+
+/// A session whose runtime has `fault` injected into one worker.
+fn start_with(config: &Config, fault: Option<WorkerFault>) -> Session {
     let dir = tempfile::tempdir().expect("tmp");
     let rig = MockRig::new(config);
     let log = open_run_log(config, Some(dir.path())).expect("run log");
     let path = PathBuf::from(log.path().expect("recording"));
-    let runtime = Runtime::start(config, RigParts::mock(config, &rig, false), log).expect("start");
+    let parts = RigParts {
+        fault,
+        ..RigParts::mock(config, &rig, false)
+    };
+    let runtime = Runtime::start(config, parts, log).expect("start");
     let keymap = Keymap::default_keymap().expect("keymap");
     let mut console = Console::new(config, keymap, runtime, Theme::PLAIN);
     let mode = console.watch_mode();
@@ -90,19 +100,22 @@ impl Session {
 
     /// Waits until the run log satisfies `pred`; false on timeout.
     async fn wait_log(&self, pred: impl Fn(&str) -> bool) -> bool {
-        let deadline = Instant::now() + WAIT;
-        while Instant::now() < deadline {
-            if pred(&self.log_text()) {
-                return true;
-            }
-            tokio::time::sleep(Duration::from_millis(10)).await;
-        }
-        false
+        wait_text(&self.log, pred).await
+    }
+
+    /// Waits long enough that a confirmation is not taken for pasted text.
+    fn pause_before_answering(&self) {
+        std::thread::sleep(CONFIRM_MIN_DELAY * 2);
     }
 
     async fn quit(self) -> (Exit, Console, MockRig, PathBuf, tempfile::TempDir) {
         self.press("q");
+        self.pause_before_answering();
         self.press("y");
+        // A STOP that the app took in the meantime closes the question; in
+        // STOPPED, q quits at once. (After a quit the key goes nowhere.)
+        self.pause_before_answering();
+        self.press("q");
         let (exit, console) = tokio::time::timeout(WAIT, self.handle)
             .await
             .expect("console ended")
@@ -111,10 +124,23 @@ impl Session {
     }
 
     fn arm(&self) {
-        for k in ["R", "y", "a"] {
-            self.press(k);
-        }
+        self.press("R");
+        self.pause_before_answering();
+        self.press("y");
+        self.press("a");
     }
+}
+
+/// Waits until the file's text satisfies `pred`; false on timeout.
+async fn wait_text(path: &std::path::Path, pred: impl Fn(&str) -> bool) -> bool {
+    let deadline = Instant::now() + WAIT;
+    while Instant::now() < deadline {
+        if pred(&std::fs::read_to_string(path).unwrap_or_default()) {
+            return true;
+        }
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+    false
 }
 
 fn count(text: &str, needle: &str) -> usize {
@@ -326,10 +352,10 @@ async fn invariant_2_simulated_sighup_stops_the_motors_then_ends_with_its_code()
         moves_after_stop(&s.rig, sent).0.is_some(),
         "motors got the stop"
     );
-    let log = std::fs::read_to_string(&s.log).expect("log");
     assert!(
-        log.contains("STOP: signal: SIGHUP"),
-        "recorded with its reason: {log}"
+        wait_text(&s.log, |t| t.contains("STOP: signal: SIGHUP")).await,
+        "recorded with its reason: {}",
+        std::fs::read_to_string(&s.log).unwrap_or_default()
     );
 }
 
@@ -413,4 +439,106 @@ async fn invariant_3_a_jog_that_would_cross_a_joint_limit_stops_and_never_crosse
     );
     let (_, console, _, _, _dir) = s.quit().await;
     assert_eq!(console.app.mode, Mode::Stopped);
+}
+
+/// Every worker the runtime starts, by the name its failures carry.
+const WORKERS: [&str; 5] = ["capture", "detect", "control", "motors", "watchdog"];
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn invariant_5_a_failing_worker_latches_stop_with_its_name_and_ends_the_console() {
+    for name in WORKERS {
+        for (fault, what) in [
+            (WorkerFault::PanicIn(name.into()), "panicked"),
+            (WorkerFault::ExitIn(name.into()), "exited unexpectedly"),
+        ] {
+            let s = start_with(&fast_config(), Some(fault));
+            let (exit, console) = tokio::time::timeout(WAIT, s.handle)
+                .await
+                .expect("the console ended by itself")
+                .expect("console task");
+            let expected = format!("worker {name} {what}");
+            let Exit::WorkerFailed(reason) = &exit else {
+                panic!("{name}: ended with {exit:?}");
+            };
+            assert!(reason.starts_with(&expected), "{reason}");
+            assert_eq!(exit_code(&exit), EXIT_PANIC);
+            assert!(console.runtime.latch.is_stopped());
+            assert_eq!(console.app.mode, Mode::Stopped);
+            // Even with the motor thread dead, the stop reached the motors.
+            assert!(
+                s.rig
+                    .events()
+                    .iter()
+                    .any(|e| e.kind == MotorEventKind::Stop),
+                "{name}: no stop reached the motors"
+            );
+            let log = std::fs::read_to_string(&s.log).expect("run log");
+            assert!(
+                log.contains(&expected),
+                "{name}: not in the run log:\n{log}"
+            );
+        }
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn invariant_6_pasted_text_and_bursts_of_keys_never_arm_or_move() {
+    let mut s = start(&fast_config());
+    // A bracketed paste is one event: shown, recorded, nothing else.
+    let _ = s.keys.unbounded_send(Ok(Event::Paste("Rya2222".into())));
+    assert!(
+        s.wait_log(|t| t.contains("paste ignored (7 characters)"))
+            .await
+    );
+    // Without bracketed paste the same text arrives as a burst of keys:
+    // the confirmation in it is refused, so nothing after it can arm.
+    for k in ["R", "y", "a", "2", "2", "2", "2"] {
+        s.press(k);
+    }
+    assert!(
+        s.wait_log(|t| t.contains("confirmation ignored")).await,
+        "{}",
+        s.log_text()
+    );
+    assert!(!s.log_text().contains("armed"), "{}", s.log_text());
+    assert!(
+        !s.rig
+            .events()
+            .iter()
+            .any(|e| matches!(e.kind, MotorEventKind::Move(_))),
+        "pasted text moved a motor"
+    );
+    // Typed by a person, the same keys work.
+    s.press("esc");
+    s.arm();
+    assert!(s.wait_mode(Mode::Idle).await, "a typed R, y, a arms");
+    let (_, console, _, _, _dir) = s.quit().await;
+    assert_eq!(console.app.mode, Mode::Stopped);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn invariant_7_stop_reaches_the_motors_while_the_motor_thread_is_blocked() {
+    let mut s = start(&fast_config());
+    s.arm();
+    assert!(s.wait_mode(Mode::Idle).await);
+    // From now on every motor call blocks for a minute: the motor thread
+    // is stuck in its next status poll when the STOP comes.
+    let blocked = Duration::from_secs(60);
+    s.rig.faults().link_delay = blocked;
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    let sent = s.press("space");
+    assert!(
+        s.wait_log(|_| moves_after_stop(&s.rig, sent).0.is_some())
+            .await
+    );
+    let (stop, _) = moves_after_stop(&s.rig, sent);
+    let latency = stop.expect("stop") - sent;
+    assert!(
+        latency < blocked,
+        "the stop waited for the blocked motor thread"
+    );
+    println!(
+        "blocked motor thread: key -> motor stop {:.3} ms (debug build)",
+        latency.as_secs_f64() * 1e3
+    );
 }

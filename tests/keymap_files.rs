@@ -4,6 +4,7 @@
 
 use std::path::Path;
 
+use crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
 use ctrvs::keymap::{Action, Key, Keymap, Scope};
 
 #[test]
@@ -79,4 +80,71 @@ fn invalid_keymaps_fail_with_their_errors() {
         n += 1;
     }
     assert!(n >= 6, "only {n} invalid keymaps");
+}
+
+// Safety invariant 6: a keymap binds only keys a terminal can deliver, and
+// its STOP key stops when pressed as the terminal really reports it.
+// Row 1 of issue #9: `shift+x` as STOP (with space unbound) was accepted,
+// shown as `x:STOP`, and never stopped, because crossterm reports shift+x
+// as the character `X` (with SHIFT), not as `x` with SHIFT.
+
+const SHIFT_X_STOP: &str = r#"
+global = [
+  { key = "space", action = "none" },
+  { key = "shift+x", action = "stop", desc = "STOP" },
+]
+"#;
+
+fn shift_x_keymap() -> Keymap {
+    Keymap::from_layers(&[
+        ("keymaps/default.toml", ctrvs::keymap::DEFAULT_KEYMAP),
+        ("user.toml", SHIFT_X_STOP),
+    ])
+    .expect("shift+x keymap loads")
+}
+
+#[test]
+fn invariant_6_shift_letter_stop_is_shown_and_works_as_the_uppercase_letter() {
+    let km = shift_x_keymap();
+    let stops: Vec<String> = km.stop_keys().iter().map(ToString::to_string).collect();
+    assert_eq!(stops, ["X"], "the hint must show the key to press");
+    // What terminals send for shift+x: 'X', with or without SHIFT reported.
+    for mods in [KeyModifiers::SHIFT, KeyModifiers::NONE] {
+        let ev = KeyEvent::new(KeyCode::Char('X'), mods);
+        let key = Key::from_event(&ev).expect("a bindable key");
+        assert!(km.is_stop(&key), "{mods:?}");
+        for scope in [Scope::Idle, Scope::Servo, Scope::Jog, Scope::Init] {
+            assert_eq!(km.lookup(scope, &key), Some(Action::Stop), "{scope:?}");
+        }
+    }
+}
+
+#[test]
+fn invariant_6_every_shipped_binding_is_deliverable() {
+    // Parsing normalises and refuses undeliverable keys, so a binding that
+    // survives load round-trips through the event a terminal sends.
+    for path in ["keymaps/default.toml", "keymaps/vim.toml"] {
+        let km = Keymap::load(std::path::Path::new(path)).expect(path);
+        for b in km.bindings() {
+            let key = Key::parse(&b.key).expect(&b.key);
+            assert_eq!(
+                Key::from_event(&key.to_event()),
+                Some(key),
+                "{path}: {}",
+                b.key
+            );
+        }
+    }
+}
+
+#[test]
+fn invariant_6_oversized_and_device_keymaps_are_refused_in_one_line() {
+    for path in ["/dev/zero", "/dev/urandom"] {
+        let err = Keymap::load(std::path::Path::new(path)).expect_err(path);
+        let msg = err.to_string();
+        assert!(
+            msg.starts_with(path) && msg.contains("not a regular file"),
+            "{msg}"
+        );
+    }
 }

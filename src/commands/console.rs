@@ -1,15 +1,17 @@
 //! `ctrvs` (no subcommand): the operator console.
 //!
 //! Sets up logging to a file (never the screen), the terminal (raw mode,
-//! alternate screen, no mouse capture), the runtime on the mock rig or the
-//! configured hardware, signal handlers and a panic hook. Whatever ends the
-//! session (quit, SIGHUP, SIGTERM, SIGINT, a panic, a lost terminal), the
-//! order is the same: stop the motors first, then restore the terminal,
-//! then the run log (already flushed row by row), then a distinct exit code.
+//! alternate screen, bracketed paste, no mouse capture), the runtime on the
+//! mock rig or the configured hardware, signal handlers and a panic hook.
+//! Whatever ends the session (quit, SIGHUP, SIGTERM, SIGINT, a panic, a
+//! failed worker, a lost terminal), the order is the same: stop the motors
+//! first, then stop drawing and restore the terminal, then the run log
+//! (already flushed row by row), then a distinct exit code.
 
 use std::io::{self, IsTerminal};
 use std::process::ExitCode;
-use std::sync::OnceLock;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Mutex, OnceLock};
 use std::time::Duration;
 
 use crossterm::event::EventStream;
@@ -21,7 +23,7 @@ use tokio::sync::mpsc;
 use super::EXIT_BAD_INPUT;
 use crate::config::{CameraSource, Config, MotorDriver};
 use crate::hw::{Camera, MockRig, OpenCvCamera, open_motors};
-use crate::runtime::safety::StopLatch;
+use crate::runtime::workers::{Workers, panic_text};
 use crate::runtime::{RigParts, Runtime, open_run_log};
 use crate::sim::RenderStyle;
 use crate::tui::event::{Console, Exit, Signal};
@@ -37,8 +39,13 @@ pub const EXIT_SIGTERM: u8 = 143;
 /// The runtime could not start (camera, motors, run log).
 pub const EXIT_START_FAILED: u8 = 3;
 
-/// The latch the panic hook trips before anything else.
-static PANIC_LATCH: OnceLock<StopLatch> = OnceLock::new();
+/// The supervisor the panic hook reports to: it trips the latch (and so the
+/// motors) before anything else, and ends the UI loop.
+static PANIC_SINK: OnceLock<Workers> = OnceLock::new();
+/// Whether the console owns the terminal: then nothing may print to it.
+static TERMINAL_IN_USE: AtomicBool = AtomicBool::new(false);
+/// The first panic's full text, printed once the terminal is restored.
+static PANIC_REPORT: Mutex<Option<String>> = Mutex::new(None);
 
 /// The exit code for how the loop ended.
 pub fn exit_code(exit: &Exit) -> u8 {
@@ -48,6 +55,7 @@ pub fn exit_code(exit: &Exit) -> u8 {
         Exit::Signal(Signal::Int) => EXIT_SIGINT,
         Exit::Signal(Signal::Term) => EXIT_SIGTERM,
         Exit::TerminalLost(_) => EXIT_TERMINAL_LOST,
+        Exit::WorkerFailed(_) => EXIT_PANIC,
     }
 }
 
@@ -56,22 +64,41 @@ fn restore_terminal() {
     let _ = crossterm::execute!(
         io::stdout(),
         crossterm::terminal::EndSynchronizedUpdate,
+        crossterm::event::DisableBracketedPaste,
         LeaveAlternateScreen,
         crossterm::cursor::Show
     );
+    TERMINAL_IN_USE.store(false, Ordering::SeqCst);
+    if let Some(report) = crate::runtime::safety::lock(&PANIC_REPORT).take() {
+        eprintln!("ctrvs: {report}");
+    }
 }
 
+/// Any thread's panic, including threads the runtime did not start (a
+/// driver's link thread): the supervisor trips the latch, which stops the
+/// motors through the driver's stopper, and ends the UI loop. The hook
+/// never draws or prints while the console owns the terminal; the main
+/// thread restores it after the UI loop has stopped, then prints the report.
 fn install_panic_hook() {
     let previous = std::panic::take_hook();
     std::panic::set_hook(Box::new(move |info| {
-        // 1. Motors: trip the latch; the motor thread acts within a turn.
-        if let Some(latch) = PANIC_LATCH.get() {
-            latch.trip(&format!("panic: {info}"));
-            std::thread::sleep(Duration::from_millis(50));
+        let thread = std::thread::current()
+            .name()
+            .map_or("unnamed".to_string(), |n| {
+                n.strip_prefix("ctrvs-").unwrap_or(n).to_string()
+            });
+        if let Some(workers) = PANIC_SINK.get() {
+            workers.fail(&thread, format!("panicked: {}", panic_text(info.payload())));
         }
-        // 2. Terminal. 3. The run log is flushed row by row already.
-        restore_terminal();
-        previous(info);
+        tracing::error!("panic in thread {thread}: {info}");
+        if TERMINAL_IN_USE.load(Ordering::SeqCst) {
+            let mut report = crate::runtime::safety::lock(&PANIC_REPORT);
+            if report.is_none() {
+                *report = Some(format!("panic in thread {thread}: {info}"));
+            }
+        } else {
+            previous(info);
+        }
     }));
 }
 
@@ -100,6 +127,9 @@ pub fn rig_parts(config: &Config) -> Result<RigParts, String> {
         motors,
         detector: Some(crate::vision::detector_from_config(&config.detector)),
         mock: !real,
+        fault: std::env::var("CTRVS_FAULT")
+            .ok()
+            .and_then(|f| crate::runtime::workers::WorkerFault::parse(&f)),
     })
 }
 
@@ -165,7 +195,7 @@ pub fn run(config: &Config) -> ExitCode {
         }
         Err(_) => {
             restore_terminal();
-            eprintln!("ctrvs: panic: motors were stopped; see the run log");
+            eprintln!("ctrvs: the console panicked: motors were stopped; see the run log");
             ExitCode::from(EXIT_PANIC)
         }
     }
@@ -178,13 +208,19 @@ async fn session(
 ) -> anyhow::Result<(Exit, String)> {
     let log = open_run_log(config, None)?;
     let runtime = Runtime::start(config, parts, log)?;
-    let _ = PANIC_LATCH.set(runtime.latch.clone());
+    let _ = PANIC_SINK.set(runtime.workers());
     let (sig_tx, sig_rx) = mpsc::channel(4);
     spawn_signal_forwarders(sig_tx)?;
 
     terminal::enable_raw_mode()?;
+    TERMINAL_IN_USE.store(true, Ordering::SeqCst);
     let mut stdout = io::stdout();
-    crossterm::execute!(stdout, EnterAlternateScreen, crossterm::cursor::Hide)?;
+    crossterm::execute!(
+        stdout,
+        EnterAlternateScreen,
+        crossterm::event::EnableBracketedPaste,
+        crossterm::cursor::Hide
+    )?;
     let mut terminal = Terminal::new(CrosstermBackend::new(stdout))?;
     terminal.clear()?;
 
@@ -207,9 +243,10 @@ async fn session(
             Exit::Quit => "quit; motors stopped".to_string(),
             Exit::Signal(s) => format!("{}: motors stopped", s.name()),
             Exit::TerminalLost(e) => format!("terminal lost ({e}): motors stopped"),
+            Exit::WorkerFailed(reason) => format!("{reason}: motors stopped"),
         }
     );
-    if !reason.is_empty() && exit != Exit::Quit {
+    if !reason.is_empty() && !matches!(exit, Exit::Quit | Exit::WorkerFailed(_)) {
         summary.push_str(&format!(" ({reason})"));
     }
     if let Some(p) = record {
@@ -253,6 +290,7 @@ mod tests {
         ];
         let mut codes: Vec<u8> = exits.iter().map(exit_code).collect();
         codes.extend([EXIT_PANIC, EXIT_START_FAILED, EXIT_BAD_INPUT]);
+        assert_eq!(exit_code(&Exit::WorkerFailed("x".into())), EXIT_PANIC);
         let n = codes.len();
         codes.sort_unstable();
         codes.dedup();

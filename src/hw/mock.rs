@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 use opencv::core::Mat;
 
 use super::camera::{Camera, CameraError, Frame};
-use super::motors::{MotorError, MotorState, MotorStatus, Motors};
+use super::motors::{MotorError, MotorState, MotorStatus, Motors, Stopper};
 use crate::config::Config;
 use crate::sim::{Plant, RenderStyle, Renderer};
 use crate::units::JointVector;
@@ -188,6 +188,22 @@ impl Motors for MockMotors {
 
     fn describe(&self) -> String {
         "mock".into()
+    }
+
+    /// Like a real controller's real-time stop byte: logged at once, no
+    /// link delay (a stop byte does not wait for a reply).
+    fn stopper(&self) -> Option<Stopper> {
+        let rig = self.rig.clone();
+        Some(Arc::new(move || {
+            rig.log(MotorEventKind::Stop);
+            if rig.faults().link_down {
+                Err(MotorError::Link(
+                    "mock link is down (injected fault)".into(),
+                ))
+            } else {
+                Ok(())
+            }
+        }))
     }
 }
 

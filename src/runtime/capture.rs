@@ -13,6 +13,7 @@ use crate::hw::{Camera, CameraError, Frame};
 
 use super::EventSink;
 use super::telemetry::CaptureStats;
+use super::workers::Workers;
 
 pub struct CaptureTask {
     pub camera: Box<dyn Camera>,
@@ -24,13 +25,14 @@ pub struct CaptureTask {
 }
 
 impl CaptureTask {
-    pub fn spawn(self) -> std::io::Result<JoinHandle<()>> {
-        std::thread::Builder::new()
-            .name("ctrvs-capture".into())
-            .spawn(move || self.run())
+    pub fn spawn(self, workers: &Workers) -> std::io::Result<JoinHandle<()>> {
+        workers.spawn("capture", move || self.run())
     }
 
-    fn run(mut self) {
+    /// Runs until quit. At the end of a video it idles (the marker-lost
+    /// watchdog stops any motion) rather than returning, because a worker
+    /// that returns before quit is a failure.
+    fn run(mut self) -> Result<(), String> {
         let mut next = Instant::now();
         while !self.quit.load(Ordering::Relaxed) {
             let grabbed_at = Instant::now();
@@ -42,7 +44,9 @@ impl CaptureTask {
                         Err(TrySendError::Full(_)) => {
                             self.stats.dropped.fetch_add(1, Ordering::Relaxed);
                         }
-                        Err(TrySendError::Disconnected(_)) => return,
+                        Err(TrySendError::Disconnected(_)) => {
+                            return Err("the detect task stopped taking frames".into());
+                        }
                     }
                 }
                 Ok(None) => {
@@ -50,7 +54,10 @@ impl CaptureTask {
                 }
                 Err(CameraError::EndOfStream) => {
                     self.events.log("camera: end of video".to_string());
-                    return;
+                    while !self.quit.load(Ordering::Relaxed) {
+                        std::thread::sleep(Duration::from_millis(20));
+                    }
+                    return Ok(());
                 }
                 Err(e) => {
                     self.events.log(format!("{e}"));
@@ -65,5 +72,6 @@ impl CaptureTask {
                 next = now;
             }
         }
+        Ok(())
     }
 }

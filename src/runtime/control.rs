@@ -28,6 +28,7 @@ use crate::units::JointVector;
 use super::motors::{MoveCmd, MoveResult};
 use super::safety::StopLatch;
 use super::telemetry::{Activity, ControlTelemetry, MotorTelemetry, Observation, Ring};
+use super::workers::Workers;
 use super::{EventSink, SharedLog};
 
 /// What the control task is asked to do.
@@ -72,13 +73,12 @@ pub struct ControlTask {
 }
 
 impl ControlTask {
-    pub fn spawn(self) -> std::io::Result<JoinHandle<()>> {
-        std::thread::Builder::new()
-            .name("ctrvs-control".into())
-            .spawn(move || self.run())
+    pub fn spawn(self, workers: &Workers) -> std::io::Result<JoinHandle<()>> {
+        workers.spawn("control", move || self.run())
     }
 
-    fn run(self) {
+    /// Runs until quit (or until the runtime drops its command sender).
+    fn run(self) -> Result<(), String> {
         let mut state = ControlState {
             job: Job::None,
             jacobian: None,
@@ -104,10 +104,11 @@ impl ControlTask {
             match self.cmd_rx.recv_timeout(Duration::from_millis(2)) {
                 Ok(cmd) => self.on_command(&mut state, cmd),
                 Err(RecvTimeoutError::Timeout) => {}
-                Err(RecvTimeoutError::Disconnected) => return,
+                Err(RecvTimeoutError::Disconnected) => return Ok(()),
             }
             self.advance(&mut state);
         }
+        Ok(())
     }
 
     fn set_activity(&self, a: Activity) {
@@ -381,8 +382,12 @@ impl ControlTask {
         self.motor_tx
             .try_send(MoveCmd { dq: *dq, reply: tx })
             .map_err(|_| "motor queue full: move refused".to_string())?;
+        // Validation bounds both settings; saturate anyway, so no value can
+        // panic the control thread.
+        let step = Duration::try_from_secs_f64(self.config.motors.step_duration_s * 4.0)
+            .unwrap_or(Duration::MAX);
         let wait = Duration::from_millis(self.config.safety.link_timeout_ms.saturating_mul(4))
-            + Duration::from_secs_f64(self.config.motors.step_duration_s.max(0.0) * 4.0);
+            .saturating_add(step);
         rx.recv_timeout(wait)
             .map_err(|_| "motor task did not answer".to_string())?
     }

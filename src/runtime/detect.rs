@@ -15,6 +15,7 @@ use crate::servo::Pixel;
 use crate::vision::Detector;
 
 use super::telemetry::{Observation, Thumbnail};
+use super::workers::Workers;
 
 /// Thumbnail width, pixels; enough for a 120-column camera panel in half blocks.
 const THUMB_W: usize = 120;
@@ -27,13 +28,12 @@ pub struct DetectTask {
 }
 
 impl DetectTask {
-    pub fn spawn(self) -> std::io::Result<JoinHandle<()>> {
-        std::thread::Builder::new()
-            .name("ctrvs-detect".into())
-            .spawn(move || self.run())
+    pub fn spawn(self, workers: &Workers) -> std::io::Result<JoinHandle<()>> {
+        workers.spawn("detect", move || self.run())
     }
 
-    fn run(mut self) {
+    /// Runs until the capture task hangs up (at quit).
+    fn run(mut self) -> Result<(), String> {
         let mut lost = 0u32;
         while let Ok((frame, grabbed_at)) = self.frames.recv() {
             let started = Instant::now();
@@ -80,6 +80,7 @@ impl DetectTask {
                 error,
             });
         }
+        Ok(())
     }
 }
 

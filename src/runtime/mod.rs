@@ -14,6 +14,7 @@ pub mod motors;
 pub mod safety;
 pub mod supervisor;
 pub mod telemetry;
+pub mod workers;
 
 use std::path::Path;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -37,6 +38,7 @@ use safety::{Heartbeat, StopLatch, lock};
 use telemetry::{
     CaptureStats, ControlTelemetry, MotorTelemetry, Observation, Ring, Snapshot, Thumbnail,
 };
+use workers::{WorkerFailure, WorkerFault, Workers};
 
 /// Points kept in the chart ring buffers.
 const HISTORY: usize = 600;
@@ -127,6 +129,8 @@ pub struct RigParts {
     pub motors: Box<dyn Motors>,
     pub detector: Option<Box<dyn Detector + Send>>,
     pub mock: bool,
+    /// A failure to inject into one worker (tests, `CTRVS_FAULT`).
+    pub fault: Option<WorkerFault>,
 }
 
 impl RigParts {
@@ -143,6 +147,7 @@ impl RigParts {
             motors: Box::new(rig.motors()),
             detector: rendered.then(|| crate::vision::detector_from_config(&config.detector)),
             mock: true,
+            fault: None,
         }
     }
 }
@@ -152,6 +157,9 @@ pub struct Runtime {
     pub latch: StopLatch,
     pub heartbeat: Heartbeat,
     pub events: mpsc::Receiver<RuntimeEvent>,
+    /// The first worker failure (safety invariant 5); the UI ends on it.
+    pub failures: watch::Receiver<Option<WorkerFailure>>,
+    workers: Workers,
     control_tx: SyncSender<ControlCmd>,
     observations: watch::Receiver<Observation>,
     motors: watch::Receiver<MotorTelemetry>,
@@ -169,10 +177,15 @@ pub struct Runtime {
 }
 
 impl Runtime {
-    /// Starts every task. Must be called inside a tokio runtime (the
-    /// supervisor is a tokio task). The latch starts set.
+    /// Starts every task under supervision. Must be called inside a tokio
+    /// runtime (the watchdog is a tokio task). The latch starts set and is
+    /// wired to the driver's thread-safe stopper, so a trip reaches the wire
+    /// at once, whatever the motor thread is doing (safety invariant 7).
     pub fn start(config: &Config, parts: RigParts, log: SharedLog) -> Result<Runtime> {
         let (latch, stop_rx) = StopLatch::new();
+        if let Some(stopper) = parts.motors.stopper() {
+            latch.connect_stopper(stopper);
+        }
         let heartbeat = Heartbeat::new();
         heartbeat.beat();
         let quit = Arc::new(AtomicBool::new(false));
@@ -191,6 +204,7 @@ impl Runtime {
         let error_ring = Ring::new(HISTORY);
         let cond_ring = Ring::new(HISTORY);
         let stats = Arc::new(CaptureStats::default());
+        let workers = Workers::new(latch.clone(), log.clone(), quit.clone(), parts.fault);
 
         let limits = StepLimits::from_config(&config.motors);
         let mut threads = vec![
@@ -203,7 +217,7 @@ impl Runtime {
                 events: sink.clone(),
                 log: log.clone(),
             }
-            .spawn()
+            .spawn(&workers)
             .context("starting the motor thread")?,
         ];
         threads.push(
@@ -213,7 +227,7 @@ impl Runtime {
                 out: obs_tx,
                 thumbnail: thumb_tx,
             }
-            .spawn()
+            .spawn(&workers)
             .context("starting the detect thread")?,
         );
         threads.push(
@@ -225,7 +239,7 @@ impl Runtime {
                 events: sink.clone(),
                 quit: quit.clone(),
             }
-            .spawn()
+            .spawn(&workers)
             .context("starting the capture thread")?,
         );
         threads.push(
@@ -243,7 +257,7 @@ impl Runtime {
                 log: log.clone(),
                 quit: quit.clone(),
             }
-            .spawn()
+            .spawn(&workers)
             .context("starting the control thread")?,
         );
         let sup = supervisor::Supervisor {
@@ -254,12 +268,14 @@ impl Runtime {
             motors: mot_rx.clone(),
             control: ctl_rx.clone(),
         };
-        tokio::spawn(sup.run(quit.clone()));
+        workers.spawn_task("watchdog", sup.run(quit.clone()));
         log.event("STOPPED", "console started; STOP latched (safe start)");
         Ok(Runtime {
             latch,
             heartbeat,
             events: ev_rx,
+            failures: workers.failures(),
+            workers,
             control_tx: cmd_tx,
             observations: obs_rx,
             motors: mot_rx,
@@ -275,6 +291,13 @@ impl Runtime {
             mock: parts.mock,
             started: Instant::now(),
         })
+    }
+
+    /// The supervisor of this runtime's workers (the console's panic hook
+    /// reports panics of threads it did not start, e.g. a driver's link
+    /// thread, through it).
+    pub fn workers(&self) -> Workers {
+        self.workers.clone()
     }
 
     /// Trips the STOP (the input path calls this first, before the app).
@@ -368,7 +391,7 @@ impl Runtime {
     /// Stops the motors and ends every task; waits up to `timeout` for them.
     pub fn shutdown(mut self, timeout: Duration) {
         self.latch.trip("console shut down");
-        self.quit.store(true, Ordering::Relaxed);
+        self.quit.store(true, Ordering::SeqCst);
         let deadline = Instant::now() + timeout;
         // Dropping the command senders ends the control and motor loops.
         let threads = std::mem::take(&mut self.threads);
@@ -381,6 +404,14 @@ impl Runtime {
                 let _ = t.join();
             }
         }
+    }
+}
+
+impl Drop for Runtime {
+    /// The workers end when their channels close; setting quit first tells
+    /// their supervisor that this end is asked for, not a failure.
+    fn drop(&mut self) {
+        self.quit.store(true, Ordering::SeqCst);
     }
 }
 

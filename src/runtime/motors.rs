@@ -18,6 +18,7 @@ use crate::units::{JOINT_NAMES, JointVector};
 
 use super::safety::{StopLatch, StopRequest};
 use super::telemetry::MotorTelemetry;
+use super::workers::Workers;
 use super::{EventSink, SharedLog};
 
 /// How long the loop waits for a command before it looks at the stop channel again.
@@ -46,19 +47,18 @@ pub struct MotorTask {
 }
 
 impl MotorTask {
-    pub fn spawn(self) -> std::io::Result<JoinHandle<()>> {
-        std::thread::Builder::new()
-            .name("ctrvs-motors".into())
-            .spawn(move || self.run())
+    pub fn spawn(self, workers: &Workers) -> std::io::Result<JoinHandle<()>> {
+        workers.spawn("motors", move || self.run())
     }
 
-    fn run(mut self) {
+    /// Runs until the control task hangs up (at quit); stops the motors on the way out.
+    fn run(mut self) -> Result<(), String> {
         let mut last_poll = Instant::now() - POLL_EVERY;
         self.poll();
         loop {
             // 1. The stop channel, before anything else.
             if !self.drain_stops() {
-                return;
+                return Ok(());
             }
             // 2. One command, if any.
             match self.cmd_rx.recv_timeout(TURN) {
@@ -71,7 +71,7 @@ impl MotorTask {
                     // Shutting down: record any stop still queued, then stop.
                     self.drain_stops();
                     let _ = self.motors.stop();
-                    return;
+                    return Ok(());
                 }
             }
             if last_poll.elapsed() >= POLL_EVERY {
@@ -181,14 +181,20 @@ impl MotorTask {
                 return Err(reason);
             }
         }
-        // Last look at the latch before the move leaves the process.
-        if !self.latch.may_move() {
-            return Err("move refused: STOP latched".into());
-        }
-        let applied = self.motors.start_move(dq).map_err(|e| {
+        // Last look at the latch, atomic with the move leaving the process.
+        let sent = self
+            .latch
+            .with_motion_permit(|| self.motors.start_move(dq))
+            .ok_or_else(|| "move refused: STOP latched".to_string())?;
+        let applied = sent.map_err(|e| {
             self.latch.trip(&format!("motor: {e}"));
             e.to_string()
         })?;
+        if self.latch.is_stopped() {
+            // A STOP came while the move was stuck leaving (the direct stop
+            // did not wait for it): end the move now.
+            let _ = self.motors.stop();
+        }
         self.telemetry.send_modify(|t| t.moves += 1);
         self.poll();
         let pos = self.telemetry.borrow().position_rad.unwrap_or(at + applied);

@@ -1,17 +1,26 @@
 //! The STOP latch and the UI heartbeat: the only code that may clear a stop.
 //!
-//! Tripping sets the latch, disarms, and sends on the stop channel that the
-//! motor thread reads before any queued command, so the stop reaches the
-//! motors even while detection or a PSO run is busy on other threads.
+//! Tripping sets the latch, disarms, calls the driver's thread-safe stopper
+//! (the real-time stop byte leaves at once, whatever the motor thread is
+//! blocked on: safety invariant 7), and sends on the stop channel that the
+//! motor thread reads before any queued command, so the motor thread then
+//! confirms the stop and escalates as it must.
 //! Clearing needs the operator's confirmation (the app asks) and only
 //! permits arming again: it never arms by itself.
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::mpsc::{Receiver, Sender, channel};
-use std::sync::{Arc, Mutex};
-use std::time::Instant;
+use std::sync::{Arc, Mutex, MutexGuard, TryLockError};
+use std::time::{Duration, Instant};
 
+use crate::hw::Stopper;
 use crate::tui::app::STARTUP_REASON;
+
+/// How long a trip waits for a move that is leaving the process right now.
+/// Waiting puts the stop byte after the move on the wire, so the stop ends
+/// it; the wait is bounded so that a move stuck in a slow reply never holds
+/// the stop back (then the motor thread stops again once the move returns).
+const GATE_WAIT: Duration = Duration::from_millis(1);
 
 /// A request on the stop channel; carries the reason for the motor log.
 #[derive(Debug, Clone, PartialEq)]
@@ -26,6 +35,9 @@ struct Inner {
     reason: Mutex<String>,
     trips: AtomicU64,
     stop_tx: Mutex<Sender<StopRequest>>,
+    stopper: Mutex<Option<Stopper>>,
+    /// Held while a move is checked against the latch and sent.
+    motion_gate: Mutex<()>,
 }
 
 /// The STOP latch, shared by every task. Cheap to clone.
@@ -45,14 +57,22 @@ impl StopLatch {
                 reason: Mutex::new(STARTUP_REASON.into()),
                 trips: AtomicU64::new(0),
                 stop_tx: Mutex::new(tx),
+                stopper: Mutex::new(None),
+                motion_gate: Mutex::new(()),
             }),
         };
         (latch, rx)
     }
 
-    /// Sets the latch, disarms, and sends the stop to the motors. Every trip
-    /// is sent, even when already latched: a second STOP must reach the
-    /// motors again. The first reason is kept while latched.
+    /// Every later trip also calls `stopper` on the tripping thread.
+    pub fn connect_stopper(&self, stopper: Stopper) {
+        *lock(&self.inner.stopper) = Some(stopper);
+    }
+
+    /// Sets the latch, disarms, stops the motors through the stopper and
+    /// sends the stop to the motor thread. Every trip is sent, even when
+    /// already latched: a second STOP must reach the motors again. The
+    /// first reason is kept while latched.
     pub fn trip(&self, reason: &str) {
         let was = self.inner.stopped.swap(true, Ordering::SeqCst);
         self.inner.armed.store(false, Ordering::SeqCst);
@@ -64,6 +84,16 @@ impl StopLatch {
             reason: reason.to_string(),
             at: Instant::now(),
         };
+        // Cloned out so that a slow write never holds the lock.
+        let stopper = lock(&self.inner.stopper).clone();
+        if let Some(stop_now) = stopper {
+            let gate = wait_briefly(&self.inner.motion_gate, GATE_WAIT);
+            if let Err(e) = stop_now() {
+                // The motor thread's own stop reports and escalates the fault.
+                tracing::warn!("direct stop ({reason}): {e}");
+            }
+            drop(gate);
+        }
         // A closed channel means the motor thread is gone; the latch still holds.
         let _ = lock(&self.inner.stop_tx).send(req);
     }
@@ -79,6 +109,14 @@ impl StopLatch {
     /// Motion is allowed only armed and not stopped (invariant 1).
     pub fn may_move(&self) -> bool {
         !self.is_stopped() && self.is_armed()
+    }
+
+    /// Runs `send` (a move leaving the process) only if motion is allowed,
+    /// atomically with respect to the start of a trip: a trip either comes
+    /// before the check (the move is refused) or its stop follows the move.
+    pub fn with_motion_permit<R>(&self, send: impl FnOnce() -> R) -> Option<R> {
+        let _gate = lock(&self.inner.motion_gate);
+        self.may_move().then(send)
     }
 
     /// Why the latch is set (empty when clear).
@@ -142,6 +180,19 @@ impl Heartbeat {
     pub fn age_ms(&self) -> u64 {
         let now = u64::try_from(self.base.elapsed().as_micros()).unwrap_or(u64::MAX);
         now.saturating_sub(self.last_us.load(Ordering::SeqCst)) / 1000
+    }
+}
+
+/// The lock, if it can be had within `patience`.
+fn wait_briefly<T>(m: &Mutex<T>, patience: Duration) -> Option<MutexGuard<'_, T>> {
+    let deadline = Instant::now() + patience;
+    loop {
+        match m.try_lock() {
+            Ok(g) => return Some(g),
+            Err(TryLockError::Poisoned(p)) => return Some(p.into_inner()),
+            Err(TryLockError::WouldBlock) if Instant::now() < deadline => std::thread::yield_now(),
+            Err(TryLockError::WouldBlock) => return None,
+        }
     }
 }
 

@@ -2,16 +2,23 @@
 //! the redraw tick, over any ratatui backend and any input stream (tests
 //! inject keys and draw on `TestBackend`; the binary uses crossterm).
 //!
-//! Order of business (safety invariant 2): each key is first checked against
-//! the STOP keys and, if it is one, the latch is tripped right here, before
-//! the app, its popups or the keymap scopes see it. Input is polled first
-//! (`biased` select), so a queue of runtime reports cannot delay a STOP.
-//! Redraws happen at most `redraw_every` and only when something changed.
+//! Order of business (safety invariant 2): ctrl+c and the STOP keys are
+//! checked first and trip the latch right here, before the app, its popups
+//! or the keymap scopes see the key. Input is polled first (`biased`
+//! select), so a queue of runtime reports cannot delay a STOP. Redraws
+//! happen at most `redraw_every` and only when something changed.
+//!
+//! Pasted text never acts as keys (invariant 6): a bracketed paste is one
+//! event, shown as "paste ignored", and a confirmation that arrives in the
+//! same burst as the question it answers is refused (terminals without
+//! bracketed paste deliver pasted text as a burst of keys microseconds
+//! apart; no person answers a question that fast). A worker failure
+//! (invariant 5) ends the loop at once, without drawing again.
 
 use std::io;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
-use crossterm::event::{Event, KeyCode, KeyEventKind, KeyModifiers};
+use crossterm::event::{Event, KeyEventKind};
 use futures::{Stream, StreamExt};
 use ratatui::Terminal;
 use ratatui::backend::Backend;
@@ -49,7 +56,14 @@ pub enum Exit {
     Signal(Signal),
     /// Input or output to the terminal failed.
     TerminalLost(String),
+    /// A runtime worker failed (its STOP reason); the console ends with exit 70.
+    WorkerFailed(String),
 }
+
+/// The least time between a question appearing and a key that confirms it.
+/// Pasted keys arrive microseconds apart, a person needs far longer than
+/// this to read the question.
+pub const CONFIRM_MIN_DELAY: Duration = Duration::from_millis(50);
 
 /// Backends that can bracket a frame with synchronized-output marks
 /// (DEC mode 2026); terminals without it ignore the sequence.
@@ -85,6 +99,8 @@ pub struct Console {
     /// starts (from `CTRVS_FAULT=panic-after-ms:N`), to prove the panic path
     /// stops the motors, restores the terminal and exits with its code.
     pub inject_panic_after: Option<Duration>,
+    /// When the open question (if any) appeared.
+    question_since: Option<Instant>,
 }
 
 impl Console {
@@ -110,11 +126,18 @@ impl Console {
             frozen: None,
             mode_tx: tokio::sync::watch::Sender::new(Mode::Stopped),
             inject_panic_after: None,
+            question_since: None,
         }
     }
 
     fn apply(&mut self, input: Input) {
+        let asked_before = self.app.question.is_some();
         let cmds = self.app.update(input);
+        match (asked_before, self.app.question.is_some()) {
+            (false, true) => self.question_since = Some(Instant::now()),
+            (_, false) => self.question_since = None,
+            (true, true) => {}
+        }
         let mode = self.app.mode.word();
         for c in &cmds {
             self.runtime.apply(c, mode);
@@ -127,9 +150,15 @@ impl Console {
         self.mode_tx.subscribe()
     }
 
-    /// One key press. Returns an exit for ctrl+c when it is not bound.
+    /// One key press. Returns an exit for ctrl+c.
     pub fn on_key(&mut self, ev: &crossterm::event::KeyEvent) -> Option<Exit> {
         self.runtime.heartbeat.beat();
+        // Raw mode turns ctrl+c into a key; whatever the keymap says, it
+        // stops the motors and quits, as SIGINT does.
+        if Key::is_ctrl_c(ev) {
+            self.on_signal(Signal::Int);
+            return Some(Exit::Signal(Signal::Int));
+        }
         let key = Key::from_event(ev)?;
         // STOP before anything else.
         if self.keymap.is_stop(&key) {
@@ -139,16 +168,43 @@ impl Console {
         }
         let action = self.keymap.lookup(self.app.mode.scope(), &key);
         match action {
-            Some(a) => self.apply(Input::Action(a)),
-            None => {
-                if ev.code == KeyCode::Char('c') && ev.modifiers.contains(KeyModifiers::CONTROL) {
-                    // Raw mode turns ctrl+c into a key; treat it as SIGINT.
-                    self.on_signal(Signal::Int);
-                    return Some(Exit::Signal(Signal::Int));
-                }
+            Some(Action::Confirm) if self.confirm_too_soon() => {
+                let line = format!(
+                    "confirmation ignored: it came with the key before it (pasted?); press {key} again"
+                );
+                self.runtime.record_event(self.app.mode.word(), &line);
+                self.apply(Input::Runtime(RuntimeEvent::Log(line)));
             }
+            Some(a) => self.apply(Input::Action(a)),
+            None => {}
         }
         None
+    }
+
+    /// Whether a confirmation now would answer a question that appeared
+    /// less than [`CONFIRM_MIN_DELAY`] ago.
+    fn confirm_too_soon(&self) -> bool {
+        self.question_since
+            .is_some_and(|t| t.elapsed() < CONFIRM_MIN_DELAY)
+    }
+
+    /// Pasted text: never keys. Shown and recorded, nothing else.
+    pub fn on_paste(&mut self, text: &str) {
+        self.runtime.heartbeat.beat();
+        let line = format!(
+            "paste ignored ({} characters): the console takes typed keys only",
+            text.chars().count()
+        );
+        self.runtime.record_event(self.app.mode.word(), &line);
+        self.apply(Input::Runtime(RuntimeEvent::Log(line)));
+    }
+
+    /// A worker failed: the latch is already set (by its supervisor); the
+    /// app shows STOPPED with the reason, and the loop ends.
+    fn on_worker_failure(&mut self, reason: String) -> Exit {
+        self.runtime.stop(&reason);
+        self.apply(Input::Runtime(RuntimeEvent::Stopped(reason.clone())));
+        Exit::WorkerFailed(reason)
     }
 
     /// A signal: stop the motors first, then the loop ends.
@@ -208,7 +264,13 @@ impl Console {
         let panic_at = self
             .inject_panic_after
             .map(|d| std::time::Instant::now() + d);
+        let mut failures = self.runtime.failures.clone();
         loop {
+            // A failure reported before the loop started (or between turns).
+            let failed = failures.borrow_and_update().as_ref().map(|f| f.reason());
+            if let Some(reason) = failed {
+                return self.on_worker_failure(reason);
+            }
             tokio::select! {
                 biased;
                 ev = input.next() => match ev {
@@ -225,6 +287,10 @@ impl Console {
                         let _ = terminal.autoresize();
                         dirty = true;
                     }
+                    Some(Ok(Event::Paste(text))) => {
+                        self.on_paste(&text);
+                        dirty = true;
+                    }
                     Some(Ok(_)) => {}
                     Some(Err(e)) => {
                         self.lost_terminal(&e.to_string());
@@ -239,6 +305,7 @@ impl Console {
                     self.on_signal(s);
                     return Exit::Signal(s);
                 }
+                Ok(()) = failures.changed() => {}
                 Some(ev) = self.runtime.events.recv() => {
                     self.apply(Input::Runtime(ev));
                     dirty = true;
