@@ -121,7 +121,7 @@ code=$(wait_exit "$P")
 tmux kill-session -t "$P" 2>/dev/null || true
 [ "$code" = 70 ] || { echo "smoke: panic exited with $code, expected 70" >&2; cat "$WORK/$P.err" >&2; exit 1; }
 log=$(ls "$WORK"/runs/run-*.csv | head -1)
-grep -q "STOP: panic" "$log" || { echo "smoke: panic STOP not recorded in $log" >&2; cat "$log" >&2; exit 1; }
+grep -q "STOP: worker ui panicked" "$log" || { echo "smoke: panic STOP not recorded in $log" >&2; cat "$log" >&2; exit 1; }
 grep -q -- "-icanon" "$WORK/$P.stty" && { echo "smoke: terminal left in raw mode after the panic" >&2; exit 1; }
 echo "smoke: panic while armed ok (motors stopped, recorded, terminal restored, exit 70)"
 echo "smoke: PASS"

@@ -28,3 +28,22 @@ fn real_binary_in_tmux_starts_stopped_takes_keys_quits_and_restores_the_terminal
     assert!(out.status.success(), "smoke test failed:\n{text}");
     assert!(text.contains("smoke: PASS"));
 }
+
+/// Issue #9 rows 1-4 on the real binary: an odd STOP key, pasted text,
+/// and each worker failing (scripts/bad_input_tmux.sh says what it checks).
+#[test]
+fn real_binary_in_tmux_survives_hostile_keys_pastes_and_worker_failures() {
+    let out = Command::new("bash")
+        .arg("scripts/bad_input_tmux.sh")
+        .env("CTRVS_BIN", env!("CARGO_BIN_EXE_ctrvs"))
+        .output()
+        .expect("run the bad-input script (needs tmux: scripts/setup.sh installs it)");
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    println!("{text}");
+    assert!(out.status.success(), "bad-input test failed:\n{text}");
+    assert!(text.contains("bad-input: PASS"));
+}

@@ -82,11 +82,12 @@ fn restore_terminal() {
 fn install_panic_hook() {
     let previous = std::panic::take_hook();
     std::panic::set_hook(Box::new(move |info| {
-        let thread = std::thread::current()
-            .name()
-            .map_or("unnamed".to_string(), |n| {
-                n.strip_prefix("ctrvs-").unwrap_or(n).to_string()
-            });
+        // Workers are named ctrvs-NAME; the main thread runs the UI loop.
+        let thread = match std::thread::current().name() {
+            Some("main") => "ui".to_string(),
+            Some(n) => n.strip_prefix("ctrvs-").unwrap_or(n).to_string(),
+            None => "unnamed".to_string(),
+        };
         if let Some(workers) = PANIC_SINK.get() {
             workers.fail(&thread, format!("panicked: {}", panic_text(info.payload())));
         }
@@ -94,7 +95,7 @@ fn install_panic_hook() {
         if TERMINAL_IN_USE.load(Ordering::SeqCst) {
             let mut report = crate::runtime::safety::lock(&PANIC_REPORT);
             if report.is_none() {
-                *report = Some(format!("panic in thread {thread}: {info}"));
+                *report = Some(format!("panic in thread {thread}: {info}").replace('\n', " "));
             }
         } else {
             previous(info);

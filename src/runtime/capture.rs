@@ -26,13 +26,13 @@ pub struct CaptureTask {
 
 impl CaptureTask {
     pub fn spawn(self, workers: &Workers) -> std::io::Result<JoinHandle<()>> {
-        workers.spawn("capture", move || self.run())
+        workers.spawn("capture", self, Self::run)
     }
 
     /// Runs until quit. At the end of a video it idles (the marker-lost
     /// watchdog stops any motion) rather than returning, because a worker
     /// that returns before quit is a failure.
-    fn run(mut self) -> Result<(), String> {
+    fn run(&mut self) -> Result<(), String> {
         let mut next = Instant::now();
         while !self.quit.load(Ordering::Relaxed) {
             let grabbed_at = Instant::now();

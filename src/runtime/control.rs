@@ -74,11 +74,11 @@ pub struct ControlTask {
 
 impl ControlTask {
     pub fn spawn(self, workers: &Workers) -> std::io::Result<JoinHandle<()>> {
-        workers.spawn("control", move || self.run())
+        workers.spawn("control", self, Self::run)
     }
 
     /// Runs until quit (or until the runtime drops its command sender).
-    fn run(self) -> Result<(), String> {
+    fn run(&mut self) -> Result<(), String> {
         let mut state = ControlState {
             job: Job::None,
             jacobian: None,

@@ -29,11 +29,11 @@ pub struct DetectTask {
 
 impl DetectTask {
     pub fn spawn(self, workers: &Workers) -> std::io::Result<JoinHandle<()>> {
-        workers.spawn("detect", move || self.run())
+        workers.spawn("detect", self, Self::run)
     }
 
     /// Runs until the capture task hangs up (at quit).
-    fn run(mut self) -> Result<(), String> {
+    fn run(&mut self) -> Result<(), String> {
         let mut lost = 0u32;
         while let Ok((frame, grabbed_at)) = self.frames.recv() {
             let started = Instant::now();

@@ -48,11 +48,11 @@ pub struct MotorTask {
 
 impl MotorTask {
     pub fn spawn(self, workers: &Workers) -> std::io::Result<JoinHandle<()>> {
-        workers.spawn("motors", move || self.run())
+        workers.spawn("motors", self, Self::run)
     }
 
     /// Runs until the control task hangs up (at quit); stops the motors on the way out.
-    fn run(mut self) -> Result<(), String> {
+    fn run(&mut self) -> Result<(), String> {
         let mut last_poll = Instant::now() - POLL_EVERY;
         self.poll();
         loop {

@@ -88,20 +88,31 @@ impl Workers {
         self.failure.subscribe()
     }
 
-    /// Runs `body` on a thread named `ctrvs-NAME`. `Err` or a return before
-    /// the runtime quits is a failure, and so is a panic.
-    pub fn spawn<F>(&self, name: &'static str, body: F) -> std::io::Result<JoinHandle<()>>
-    where
-        F: FnOnce() -> Result<(), String> + Send + 'static,
-    {
+    /// Runs `run(&mut task)` on a thread named `ctrvs-NAME`. `Err` or a
+    /// return before the runtime quits is a failure, and so is a panic.
+    ///
+    /// The task (and with it the channels it holds) is dropped only after
+    /// its end was judged, so a worker downstream, which ends when its
+    /// input channel closes, can never be reported before the cause.
+    pub fn spawn<T: Send + 'static>(
+        &self,
+        name: &'static str,
+        mut task: T,
+        run: fn(&mut T) -> Result<(), String>,
+    ) -> std::io::Result<JoinHandle<()>> {
         let me = self.clone();
         std::thread::Builder::new()
             .name(format!("ctrvs-{name}"))
             .spawn(move || {
                 let outcome = std::panic::catch_unwind(AssertUnwindSafe(|| {
-                    if me.skips_body(name) { Ok(()) } else { body() }
+                    if me.skips_body(name) {
+                        Ok(())
+                    } else {
+                        run(&mut task)
+                    }
                 }));
                 me.judge(name, outcome);
+                drop(task);
             })
     }
 
