@@ -29,7 +29,7 @@ fn render(app: &App, snap: &Snapshot, w: u16, h: u16) -> String {
 /// A fixed, plausible mid-servo snapshot (no clocks in it).
 fn servo_snapshot() -> Snapshot {
     let mut s = Snapshot {
-        mock: true,
+        rig: ctrvs::hw::RigKind::Mock,
         link_age_ms: Some(12),
         loop_hz: 30.0,
         frames: 1234,
@@ -98,7 +98,7 @@ fn servo_app() -> App {
 fn startup_stopped_80x24() {
     let app = App::new(&Config::default());
     let snap = Snapshot {
-        mock: true,
+        rig: ctrvs::hw::RigKind::Mock,
         ..Snapshot::default()
     };
     let text = render(&app, &snap, 80, 24);

@@ -22,7 +22,10 @@ use tokio::sync::mpsc;
 
 use super::EXIT_BAD_INPUT;
 use crate::config::{CameraSource, Config, MotorDriver};
-use crate::hw::{Camera, MockRig, OpenCvCamera, open_motors};
+use crate::hw::{
+    Camera, HilCamera, MockRig, Motors, OpenCvCamera, PositionTap, RigKind, TappedMotors,
+    open_motors,
+};
 use crate::runtime::workers::{Workers, panic_text};
 use crate::runtime::{RigParts, Runtime, open_run_log};
 use crate::sim::RenderStyle;
@@ -105,16 +108,19 @@ fn install_panic_hook() {
 
 /// Builds camera, motors and detector for the config. Motors come from
 /// `hw::open_motors` (always behind `LimitedMotors`; the motor task clamps
-/// once more, which is idempotent).
+/// once more, which is idempotent). The simulated camera with a real driver
+/// is hardware in the loop: the simulated tube follows the real motors.
 pub fn rig_parts(config: &Config) -> Result<RigParts, String> {
     let rig = MockRig::new(config);
     let real = config.motors.driver == MotorDriver::Grbl;
+    let tap = PositionTap::default();
+    let kind = match (&config.camera.source, real) {
+        (_, false) => RigKind::Mock,
+        (CameraSource::Sim, true) => RigKind::HardwareInTheLoop,
+        (_, true) => RigKind::Real,
+    };
     let camera: Box<dyn Camera> = match &config.camera.source {
-        CameraSource::Sim if real => {
-            return Err("camera.source = \"sim\" renders the simulated plant; with \
-                        motors.driver = \"grbl\" use a capture device or a video file"
-                .into());
-        }
+        CameraSource::Sim if real => Box::new(HilCamera::new(config, tap.clone())?),
         CameraSource::Sim => Box::new(rig.camera(config, RenderStyle::default())),
         CameraSource::Device(i) => Box::new(
             OpenCvCamera::open_device(*i, config.camera.width, config.camera.height)
@@ -123,11 +129,16 @@ pub fn rig_parts(config: &Config) -> Result<RigParts, String> {
         CameraSource::File(p) => Box::new(OpenCvCamera::open_file(p).map_err(|e| e.to_string())?),
     };
     let motors = open_motors(config, Some(&rig)).map_err(|e| format!("{e:#}"))?;
+    let motors: Box<dyn Motors> = if kind == RigKind::HardwareInTheLoop {
+        Box::new(TappedMotors::new(motors, tap))
+    } else {
+        motors
+    };
     Ok(RigParts {
         camera,
         motors,
         detector: Some(crate::vision::detector_from_config(&config.detector)),
-        mock: !real,
+        kind,
         fault: std::env::var("CTRVS_FAULT")
             .ok()
             .and_then(|f| crate::runtime::workers::WorkerFault::parse(&f)),

@@ -3,10 +3,12 @@
 //! the studies and the tests run the same code on either.
 
 pub mod camera;
+pub mod hil;
 pub mod mock;
 pub mod motors;
 
 pub use camera::{Camera, CameraError, Frame, OpenCvCamera};
+pub use hil::{HilCamera, PositionTap, RigKind, TappedMotors};
 pub use mock::{FaultPlan, MockCamera, MockMotors, MockRig};
 pub use motors::{
     LimitedMotors, MotorError, MotorState, MotorStatus, Motors, StepLimits, Stopper, move_and_wait,

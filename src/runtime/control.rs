@@ -382,12 +382,12 @@ impl ControlTask {
         self.motor_tx
             .try_send(MoveCmd { dq: *dq, reply: tx })
             .map_err(|_| "motor queue full: move refused".to_string())?;
-        // Validation bounds both settings; saturate anyway, so no value can
-        // panic the control thread.
-        let step = Duration::try_from_secs_f64(self.config.motors.step_duration_s * 4.0)
-            .unwrap_or(Duration::MAX);
+        // The motor task answers within its move timeout; saturating, so no
+        // setting can panic the control thread.
         let wait = Duration::from_millis(self.config.safety.link_timeout_ms.saturating_mul(4))
-            .saturating_add(step);
+            .saturating_add(super::motors::move_timeout(
+                self.config.motors.step_duration_s,
+            ));
         rx.recv_timeout(wait)
             .map_err(|_| "motor task did not answer".to_string())?
     }

@@ -27,7 +27,7 @@ use anyhow::{Context, Result};
 use tokio::sync::{mpsc, watch};
 
 use crate::config::Config;
-use crate::hw::{Camera, LimitedMotors, MockRig, Motors, StepLimits};
+use crate::hw::{Camera, LimitedMotors, MockRig, Motors, RigKind, StepLimits};
 use crate::record::RunLog;
 use crate::sim::RenderStyle;
 use crate::tui::app::{Command, RuntimeEvent};
@@ -128,7 +128,7 @@ pub struct RigParts {
     pub camera: Box<dyn Camera>,
     pub motors: Box<dyn Motors>,
     pub detector: Option<Box<dyn Detector + Send>>,
-    pub mock: bool,
+    pub kind: RigKind,
     /// A failure to inject into one worker (tests, `CTRVS_FAULT`).
     pub fault: Option<WorkerFault>,
 }
@@ -146,7 +146,7 @@ impl RigParts {
             camera,
             motors: Box::new(rig.motors()),
             detector: rendered.then(|| crate::vision::detector_from_config(&config.detector)),
-            mock: true,
+            kind: RigKind::Mock,
             fault: None,
         }
     }
@@ -172,7 +172,7 @@ pub struct Runtime {
     quit: Arc<AtomicBool>,
     threads: Vec<JoinHandle<()>>,
     refused: AtomicU64,
-    mock: bool,
+    kind: RigKind,
     started: Instant,
 }
 
@@ -207,9 +207,12 @@ impl Runtime {
         let workers = Workers::new(latch.clone(), log.clone(), quit.clone(), parts.fault);
 
         let limits = StepLimits::from_config(&config.motors);
+        let motor_name = parts.motors.describe();
+        let camera_name = parts.camera.describe();
         let mut threads = vec![
             motors::MotorTask {
                 motors: LimitedMotors::new(parts.motors, limits),
+                move_timeout: motors::move_timeout(config.motors.step_duration_s),
                 latch: latch.clone(),
                 stop_rx,
                 cmd_rx: move_rx,
@@ -269,7 +272,15 @@ impl Runtime {
             control: ctl_rx.clone(),
         };
         workers.spawn_task("watchdog", sup.run(quit.clone()));
-        log.event("STOPPED", "console started; STOP latched (safe start)");
+        log.event(
+            "STOPPED",
+            &format!(
+                "console started on the {} rig ({}; camera {}); STOP latched (safe start)",
+                parts.kind.label(),
+                motor_name,
+                camera_name
+            ),
+        );
         Ok(Runtime {
             latch,
             heartbeat,
@@ -288,7 +299,7 @@ impl Runtime {
             quit,
             threads,
             refused: AtomicU64::new(0),
-            mock: parts.mock,
+            kind: parts.kind,
             started: Instant::now(),
         })
     }
@@ -366,7 +377,7 @@ impl Runtime {
         let frames = self.capture_stats.frames();
         let elapsed = self.started.elapsed().as_secs_f64();
         Snapshot {
-            mock: self.mock,
+            rig: self.kind,
             observation: self.observations.borrow_and_update().clone(),
             link_age_ms: motors
                 .last_ok

@@ -6,6 +6,11 @@
 //! every queued move. Moves are refused unless armed and not stopped
 //! (invariant 1); a move that would cross a joint limit trips the STOP; and
 //! the `LimitedMotors` decorator clamps whatever remains (invariant 3).
+//!
+//! A move is answered only when the controller reports it finished: a real
+//! controller accelerates, plans and jogs for a while after it accepted the
+//! command, and the servo loop must see the camera after the motion, not
+//! during it. A STOP ends the wait at once.
 
 use std::sync::mpsc::{Receiver, RecvTimeoutError, SyncSender};
 use std::thread::JoinHandle;
@@ -13,7 +18,7 @@ use std::time::{Duration, Instant};
 
 use tokio::sync::watch;
 
-use crate::hw::{LimitedMotors, Motors, StepLimits};
+use crate::hw::{LimitedMotors, MotorState, MotorStatus, Motors, StepLimits};
 use crate::units::{JOINT_NAMES, JointVector};
 
 use super::safety::{StopLatch, StopRequest};
@@ -25,6 +30,18 @@ use super::{EventSink, SharedLog};
 const TURN: Duration = Duration::from_millis(1);
 /// How often the link is polled when nothing happens.
 const POLL_EVERY: Duration = Duration::from_millis(50);
+/// How often a moving controller is polled for the end of the move.
+const POLL_MOVING: Duration = Duration::from_millis(5);
+/// Longest a move may take beyond its planned duration (acceleration on a
+/// slow axis, a busy planner) before it counts as stuck.
+const MOVE_SLACK: Duration = Duration::from_secs(10);
+
+/// How long a move of planned duration `step_duration_s` may take in all.
+pub fn move_timeout(step_duration_s: f64) -> Duration {
+    Duration::try_from_secs_f64(step_duration_s * 4.0)
+        .unwrap_or(Duration::MAX)
+        .saturating_add(MOVE_SLACK)
+}
 
 /// The result of a move: the increment actually commanded and the motor position after it.
 pub type MoveResult = Result<(JointVector, JointVector), String>;
@@ -38,6 +55,8 @@ pub struct MoveCmd {
 
 pub struct MotorTask {
     pub motors: LimitedMotors<Box<dyn Motors>>,
+    /// How long a move may take before it counts as stuck ([`move_timeout`]).
+    pub move_timeout: Duration,
     pub latch: StopLatch,
     pub stop_rx: Receiver<StopRequest>,
     pub cmd_rx: Receiver<MoveCmd>,
@@ -124,18 +143,21 @@ impl MotorTask {
         }
     }
 
+    /// Publishes a status the driver reported.
+    fn publish(&self, status: &MotorStatus) {
+        let map = &self.motors.limits().map;
+        self.telemetry.send_modify(|t| {
+            t.describe = self.motors.describe();
+            t.position_rad = status.position_rad;
+            t.q = status.position_rad.map(|p| map.joint_from_motor(&p));
+            t.last_ok = Some(Instant::now());
+            t.last_error = None;
+        });
+    }
+
     fn poll(&mut self) {
         match self.motors.poll() {
-            Ok(status) => {
-                let map = self.motors.limits().map.clone();
-                self.telemetry.send_modify(|t| {
-                    t.describe = self.motors.describe();
-                    t.position_rad = status.position_rad;
-                    t.q = status.position_rad.map(|p| map.joint_from_motor(&p));
-                    t.last_ok = Some(Instant::now());
-                    t.last_error = None;
-                });
-            }
+            Ok(status) => self.publish(&status),
             Err(e) => {
                 let msg = e.to_string();
                 let first = self.telemetry.borrow().last_error.is_none();
@@ -196,8 +218,48 @@ impl MotorTask {
             let _ = self.motors.stop();
         }
         self.telemetry.send_modify(|t| t.moves += 1);
-        self.poll();
+        self.wait_until_done()?;
         let pos = self.telemetry.borrow().position_rad.unwrap_or(at + applied);
         Ok((applied, pos))
+    }
+
+    /// Polls until the controller reports the move finished. A STOP ends
+    /// the wait (the stop itself is handled on the next turn of the loop);
+    /// an alarm, a link fault or a move that takes too long trips the STOP.
+    fn wait_until_done(&mut self) -> Result<(), String> {
+        let deadline = Instant::now() + self.move_timeout;
+        loop {
+            if self.latch.is_stopped() {
+                return Err("move ended by STOP".into());
+            }
+            match self.motors.poll() {
+                Ok(status) => {
+                    self.publish(&status);
+                    match status.state {
+                        MotorState::Idle => return Ok(()),
+                        MotorState::Alarm(a) => {
+                            let reason = format!("motor controller alarm during a move: {a}");
+                            self.latch.trip(&reason);
+                            return Err(reason);
+                        }
+                        MotorState::Moving | MotorState::Hold => {}
+                    }
+                }
+                Err(e) => {
+                    let reason = format!("motor link: {e}");
+                    self.latch.trip(&reason);
+                    return Err(reason);
+                }
+            }
+            if Instant::now() >= deadline {
+                let reason = format!(
+                    "move did not finish within {:.1} s",
+                    self.move_timeout.as_secs_f64()
+                );
+                self.latch.trip(&reason);
+                return Err(reason);
+            }
+            std::thread::sleep(POLL_MOVING);
+        }
     }
 }

@@ -140,7 +140,8 @@ impl CaptureStats {
 /// Everything the UI draws from the runtime, copied out at one instant.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Snapshot {
-    pub mock: bool,
+    /// Mock, real, or real motors with the simulated camera.
+    pub rig: crate::hw::RigKind,
     pub observation: Observation,
     pub motors: MotorTelemetry,
     pub control: ControlTelemetry,

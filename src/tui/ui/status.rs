@@ -48,7 +48,7 @@ pub fn draw(f: &mut Frame, area: Rect, v: &View) {
     let s = v.snap;
     let mut info = format!(
         " │ {} │ link {}ms │ {}Hz │ drop {}",
-        if s.mock { "MOCK" } else { "REAL" },
+        s.rig.label(),
         num(s.link_age_ms.map(|a| a as f64), 4, 0).trim_start(),
         num(Some(s.loop_hz), 3, 0).trim_start(),
         s.dropped_frames
@@ -85,7 +85,7 @@ pub fn draw(f: &mut Frame, area: Rect, v: &View) {
     let mut room = width.saturating_sub(mode.len() + hints.chars().count());
     let short = format!(
         " │ {}{}",
-        if s.mock { "MOCK" } else { "REAL" },
+        s.rig.label(),
         if app.recording && s.record_path.is_some() {
             " REC"
         } else {
