@@ -36,12 +36,16 @@ use crate::vision::Detector;
 use control::{ControlCmd, ControlTask};
 use safety::{Heartbeat, StopLatch, lock};
 use telemetry::{
-    CaptureStats, ControlTelemetry, MotorTelemetry, Observation, Ring, Snapshot, Thumbnail,
+    CaptureStats, ControlTelemetry, MotorTelemetry, Observation, RateWindow, Ring, Snapshot,
+    Thumbnail,
 };
 use workers::{WorkerFailure, WorkerFault, Workers};
 
 /// Points kept in the chart ring buffers.
 const HISTORY: usize = 600;
+/// The loop rate shown is measured over this recent window, so a stall
+/// shows at once instead of being averaged away since the start.
+const RATE_WINDOW: Duration = Duration::from_secs(2);
 
 /// Reports to the UI; a full queue drops the report (and counts it) rather
 /// than blocking a task.
@@ -173,7 +177,7 @@ pub struct Runtime {
     threads: Vec<JoinHandle<()>>,
     refused: AtomicU64,
     kind: RigKind,
-    started: Instant,
+    frame_rate: RateWindow,
 }
 
 impl Runtime {
@@ -300,7 +304,7 @@ impl Runtime {
             threads,
             refused: AtomicU64::new(0),
             kind: parts.kind,
-            started: Instant::now(),
+            frame_rate: RateWindow::new(RATE_WINDOW),
         })
     }
 
@@ -375,7 +379,6 @@ impl Runtime {
     pub fn snapshot(&mut self) -> Snapshot {
         let motors = self.motors.borrow_and_update().clone();
         let frames = self.capture_stats.frames();
-        let elapsed = self.started.elapsed().as_secs_f64();
         Snapshot {
             rig: self.kind,
             observation: self.observations.borrow_and_update().clone(),
@@ -389,11 +392,7 @@ impl Runtime {
             cond_history: self.cond_ring.values(),
             frames,
             dropped_frames: self.capture_stats.dropped(),
-            loop_hz: if elapsed > 0.0 {
-                frames as f64 / elapsed
-            } else {
-                0.0
-            },
+            loop_hz: self.frame_rate.rate(Instant::now(), frames),
             record_path: self.log.path(),
             refused_commands: self.refused.load(Ordering::Relaxed),
         }

@@ -5,7 +5,7 @@
 use std::collections::VecDeque;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use crate::servo::Pixel;
 use crate::units::JointVector;
@@ -157,4 +157,65 @@ pub struct Snapshot {
     pub record_path: Option<String>,
     /// Commands refused because a queue was full.
     pub refused_commands: u64,
+}
+
+/// Events per second over a recent window, from (time, running count) samples.
+#[derive(Debug, Clone)]
+pub struct RateWindow {
+    span: Duration,
+    samples: VecDeque<(Instant, u64)>,
+}
+
+impl RateWindow {
+    pub fn new(span: Duration) -> Self {
+        Self {
+            span,
+            samples: VecDeque::new(),
+        }
+    }
+
+    /// Adds the sample (`now`, `count`) and returns the rate since the
+    /// oldest sample still within the window (0 until there are two).
+    pub fn rate(&mut self, now: Instant, count: u64) -> f64 {
+        self.samples.push_back((now, count));
+        // Keep one sample at or beyond the span, so the window is full.
+        while self.samples.len() > 2
+            && self
+                .samples
+                .get(1)
+                .is_some_and(|(t, _)| now.duration_since(*t) >= self.span)
+        {
+            self.samples.pop_front();
+        }
+        match self.samples.front() {
+            Some((t0, c0)) if now > *t0 => {
+                count.saturating_sub(*c0) as f64 / now.duration_since(*t0).as_secs_f64()
+            }
+            _ => 0.0,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rate_follows_the_recent_window_not_the_start() {
+        let t0 = Instant::now();
+        let at = |ms: u64| t0 + Duration::from_millis(ms);
+        let mut w = RateWindow::new(Duration::from_secs(2));
+        assert_eq!(w.rate(at(0), 0), 0.0);
+        // 30 per second for 10 s ...
+        let mut n = 0;
+        for ms in (100..=10_000).step_by(100) {
+            n += 3;
+            w.rate(at(ms), n);
+        }
+        assert!((w.rate(at(10_000), n) - 30.0).abs() < 1.0);
+        // ... then a stall: the rate falls to 0 within the window, where an
+        // average since the start would still say ~25.
+        let stalled = w.rate(at(12_500), n);
+        assert!(stalled < 1e-9, "{stalled}");
+    }
 }
