@@ -1,5 +1,11 @@
 //! The camera interface, and the OpenCV capture behind it (device index or
 //! video file).
+//!
+//! OpenCV logs its own multi-line warnings and exception texts on stderr
+//! (GStreamer, the image-sequence backend, decoders) while it tries each
+//! backend on a source; they would bury our one-line errors and, in the
+//! console, the screen. [`silence_opencv_logs`] turns them off; every
+//! failure OpenCV reports still reaches us as a `Result`.
 
 use opencv::core::Mat;
 use opencv::prelude::*;
@@ -36,6 +42,35 @@ pub trait Camera: Send {
     fn describe(&self) -> String;
 }
 
+/// Turns OpenCV's own logging off (process-wide, idempotent, cheap). Called
+/// by every [`OpenCvCamera`] constructor and by the commands that read
+/// images, before OpenCV is first used.
+pub fn silence_opencv_logs() {
+    // Only fails if OpenCV rejects the level, which it does not for SILENT;
+    // logging would then merely stay on.
+    let _ = opencv::core::set_log_level(opencv::core::LogLevel::LOG_LEVEL_SILENT);
+}
+
+/// Why `path` cannot be a video file, before OpenCV is asked: OpenCV's
+/// answer for a missing file, a folder or a device is "not a readable video"
+/// after trying every backend.
+fn check_video_file(path: &std::path::Path) -> Result<(), CameraError> {
+    let shown = path.display();
+    match std::fs::metadata(path) {
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            Err(CameraError::Device(format!("{shown}: no such file")))
+        }
+        Err(e) => Err(CameraError::Device(format!(
+            "{shown}: cannot read: {}",
+            e.to_string().to_lowercase()
+        ))),
+        Ok(m) if !m.is_file() => Err(CameraError::Device(format!(
+            "{shown}: not a regular file"
+        ))),
+        Ok(_) => Ok(()),
+    }
+}
+
 /// OpenCV `VideoCapture` over a device index or a video file.
 pub struct OpenCvCamera {
     capture: VideoCapture,
@@ -45,6 +80,7 @@ pub struct OpenCvCamera {
 
 impl OpenCvCamera {
     pub fn open_device(index: i32, width: u32, height: u32) -> Result<Self, CameraError> {
+        silence_opencv_logs();
         let err = |e: opencv::Error| CameraError::Device(format!("device {index}: {}", e.message));
         let mut capture = VideoCapture::new(index, videoio::CAP_ANY).map_err(err)?;
         if !capture.is_opened().map_err(err)? {
@@ -62,7 +98,12 @@ impl OpenCvCamera {
         })
     }
 
+    /// Opens a video file; a missing file, a folder or a device is refused
+    /// before OpenCV sees it, and anything OpenCV cannot decode (a text
+    /// file, say) is one line, "not a readable video".
     pub fn open_file(path: &std::path::Path) -> Result<Self, CameraError> {
+        silence_opencv_logs();
+        check_video_file(path)?;
         let shown = path.display().to_string();
         let err = |e: opencv::Error| CameraError::Device(format!("{shown}: {}", e.message));
         let capture = VideoCapture::from_file(path, videoio::CAP_ANY).map_err(err)?;

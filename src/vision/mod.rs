@@ -12,6 +12,7 @@
 pub mod candidates;
 pub mod dataset;
 pub mod frame;
+pub mod image_file;
 pub mod intensity;
 pub mod intensity_gradient;
 pub mod overlay;
