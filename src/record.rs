@@ -7,8 +7,9 @@ use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result, anyhow, bail};
 
+use crate::textfile::{DATA_MAX_BYTES, read_bounded};
 use crate::trace::StepRecord;
 
 /// The step columns, in file order (after kind, mode, law, event).
@@ -147,10 +148,11 @@ pub struct RunFile {
     pub events: Vec<(f64, String, String)>,
 }
 
-/// Reads a run log; a malformed row is an error with its line number.
+/// Reads a run log; a malformed row is an error with its line number. The
+/// file must be a regular file of at most [`DATA_MAX_BYTES`] (so `/dev/zero`
+/// is one line, not a read until memory runs out).
 pub fn read_run(path: &Path) -> Result<RunFile> {
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let text = read_bounded(path, DATA_MAX_BYTES).map_err(|e| anyhow!("{}: {e}", path.display()))?;
     let mut lines = text.lines();
     let header: Vec<&str> = lines.next().unwrap_or_default().split(',').collect();
     if header.first() != Some(&"kind") || header.len() != 4 + STEP_COLUMNS.len() {
@@ -269,6 +271,14 @@ mod tests {
         assert_eq!(run.steps, vec![record(1)]);
         assert_eq!(run.events[0].2, "STOP: key; with comma");
         assert_eq!(run.step_modes[0], ("SERVO".into(), "jo-cn".into()));
+    }
+
+    #[test]
+    fn devices_and_missing_files_are_one_line_naming_the_path() {
+        let e = read_run(Path::new("/dev/zero")).expect_err("device");
+        assert_eq!(format!("{e:#}"), "/dev/zero: not a regular file");
+        let e = read_run(Path::new("/no/such/run.csv")).expect_err("missing");
+        assert!(format!("{e:#}").starts_with("/no/such/run.csv: cannot read: "));
     }
 
     #[test]

@@ -3,10 +3,23 @@
 //! cond, feature error and motor increments per step, and bar charts with
 //! error bars (Figs. 6-7, 13). Functions take `&[StepRecord]` or summary
 //! numbers so `ctrvs report RUN.csv --out DIR` can reuse them.
+//!
+//! Also the rules for output files shared by `report`, `sim` and `detect`:
+//! [`prepare_out_dir`] checks an output folder before any work is done,
+//! [`file_name_part`] makes data (a law name from a run log, a file name
+//! from labels.csv) safe inside a file name, and every file is written by
+//! [`write_output`], whose error is one line naming the path. Plots are drawn
+//! in memory and then written, so that a failed write is an ordinary I/O
+//! error rather than a plotters backend debug dump.
 
+use std::ffi::OsString;
 use std::path::{Path, PathBuf};
 
-use anyhow::{Result, anyhow};
+use anyhow::{Context, Result, anyhow};
+use opencv::core::{CV_8UC3, Mat, Scalar, Vector};
+use opencv::imgcodecs;
+use opencv::imgproc;
+use opencv::prelude::*;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
@@ -23,26 +36,112 @@ const LAW_COLOURS: [RGBColor; 4] = [
     RGBColor(44, 160, 44),
 ];
 
-fn err<E: std::fmt::Debug>(e: E) -> anyhow::Error {
-    anyhow!("plot: {e:?}")
+/// Longest piece of a file name taken from data, characters.
+const MAX_NAME_PART: usize = 80;
+
+fn err<E: std::fmt::Display>(e: E) -> anyhow::Error {
+    anyhow!("plot: {e}")
 }
 
-/// Draws with `$draw(root)` into `$stem.png` and `$stem.svg`.
+/// An output folder that cannot be used; the message names it (one line).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{0}")]
+pub struct UnusableOutDir(pub String);
+
+/// Creates `dir` if needed and checks that files can be written in it, so
+/// that a bad `--out` is refused before a long study or evaluation runs
+/// rather than after.
+pub fn prepare_out_dir(dir: &Path) -> Result<(), UnusableOutDir> {
+    let shown = dir.display();
+    if dir.exists() && !dir.is_dir() {
+        return Err(UnusableOutDir(format!("{shown}: not a folder")));
+    }
+    let lower = |e: std::io::Error| e.to_string().to_lowercase();
+    std::fs::create_dir_all(dir)
+        .map_err(|e| UnusableOutDir(format!("cannot create folder {shown}: {}", lower(e))))?;
+    // Permissions alone do not tell (root, read-only mounts): try it.
+    let probe = dir.join(format!(".ctrvs-write-test-{}", std::process::id()));
+    std::fs::File::create(&probe)
+        .map_err(|e| UnusableOutDir(format!("cannot write in {shown}: {}", lower(e))))?;
+    let _ = std::fs::remove_file(&probe);
+    Ok(())
+}
+
+/// `text` as a safe piece of a file name: ASCII letters, digits, `-`, `_`
+/// and `.` are kept, anything else (path separators, spaces, control
+/// characters) becomes `_`, as does a leading `.` (no `..`, no hidden
+/// files); at most [`MAX_NAME_PART`] characters, never empty.
+pub fn file_name_part(text: &str) -> String {
+    let mut out: String = text
+        .chars()
+        .take(MAX_NAME_PART)
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.') {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect();
+    if out.is_empty() || out.starts_with('.') {
+        out.replace_range(..out.find(|c| c != '.').unwrap_or(out.len()), "_");
+    }
+    out
+}
+
+/// Writes `bytes` to `path`; the error names the path (one line).
+pub fn write_output(path: &Path, bytes: &[u8]) -> Result<()> {
+    std::fs::write(path, bytes).map_err(|e| {
+        anyhow!(
+            "cannot write {}: {}",
+            path.display(),
+            e.to_string().to_lowercase()
+        )
+    })
+}
+
+/// `stem` + `.` + `ext` (unlike `with_extension`, keeps dots in the stem).
+fn with_suffix(stem: &Path, ext: &str) -> PathBuf {
+    let mut s = OsString::from(stem.as_os_str());
+    s.push(".");
+    s.push(ext);
+    s.into()
+}
+
+/// PNG bytes of a `W` x `H` RGB buffer as plotters' bitmap backend draws it.
+fn png_bytes(rgb: &[u8]) -> Result<Vec<u8>> {
+    let mut image =
+        Mat::new_rows_cols_with_default(H as i32, W as i32, CV_8UC3, Scalar::all(0.0))?;
+    image.data_bytes_mut()?.copy_from_slice(rgb);
+    let mut bgr = Mat::default();
+    imgproc::cvt_color_def(&image, &mut bgr, imgproc::COLOR_RGB2BGR)?;
+    let mut out = Vector::<u8>::new();
+    anyhow::ensure!(
+        imgcodecs::imencode(".png", &bgr, &mut out, &Vector::new())?,
+        "OpenCV could not encode a PNG"
+    );
+    Ok(out.to_vec())
+}
+
+/// Draws with `$draw(root)` in memory and writes `$stem.png` and
+/// `$stem.svg`.
 macro_rules! both {
     ($stem:expr, $draw:expr) => {{
         let stem: &Path = $stem;
-        let png = stem.with_extension("png");
-        let svg = stem.with_extension("svg");
+        let mut rgb = vec![0u8; (W * H * 3) as usize];
         {
-            let root = BitMapBackend::new(&png, (W, H)).into_drawing_area();
+            let root = BitMapBackend::with_buffer(&mut rgb, (W, H)).into_drawing_area();
             $draw(&root)?;
             root.present().map_err(err)?;
         }
+        write_output(&with_suffix(stem, "png"), &png_bytes(&rgb)?)?;
+        let mut svg = String::new();
         {
-            let root = SVGBackend::new(&svg, (W, H)).into_drawing_area();
+            let root = SVGBackend::with_string(&mut svg, (W, H)).into_drawing_area();
             $draw(&root)?;
             root.present().map_err(err)?;
         }
+        write_output(&with_suffix(stem, "svg"), svg.as_bytes())?;
         Ok::<usize, anyhow::Error>(2)
     }};
 }
@@ -452,7 +551,9 @@ fn bars_of(report: &StudyReport, pick: impl Fn(&LawSummary) -> (f64, f64)) -> Ba
 
 /// The four per-run plots of one run (trajectory with ellipses, cond, feature
 /// error, motor increments) as `DIR/{trajectory,cond,error,increments}_NAME`
-/// .png/.svg; for `ctrvs report RUN.csv --out DIR`. Returns the file count.
+/// .png/.svg; for `ctrvs report RUN.csv --out DIR`. `name` is made safe
+/// with [`file_name_part`] (it comes from data, e.g. a run log's law column).
+/// Returns the file count.
 pub fn run_plots(
     dir: &Path,
     name: &str,
@@ -461,7 +562,8 @@ pub fn run_plots(
     target_radius_px: f64,
     image_size: (f64, f64),
 ) -> Result<usize> {
-    std::fs::create_dir_all(dir)?;
+    create_dir(dir)?;
+    let name = file_name_part(name);
     let p = |kind: &str| dir.join(format!("{kind}_{name}"));
     Ok(
         trajectory_plot(&p("trajectory"), rows, title, target_radius_px, image_size)?
@@ -471,9 +573,13 @@ pub fn run_plots(
     )
 }
 
+fn create_dir(dir: &Path) -> Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create folder {}", dir.display()))
+}
+
 /// All plots of a study into `dir`; returns the number of files written.
 pub fn study_plots(dir: &Path, report: &StudyReport) -> Result<usize> {
-    std::fs::create_dir_all(dir)?;
+    create_dir(dir)?;
     let mut n = 0;
     let p = |name: &str| -> PathBuf { dir.join(name) };
     n += bar_chart(
@@ -527,4 +633,34 @@ pub fn study_plots(dir: &Path, report: &StudyReport) -> Result<usize> {
         n += run_plots(dir, law.key(), rows, &title, 5.0, image)?;
     }
     Ok(n)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn file_name_parts_cannot_leave_the_folder_or_hide() {
+        assert_eq!(file_name_part("jo-cn"), "jo-cn");
+        assert_eq!(file_name_part("../../x/y"), "__.._x_y");
+        assert_eq!(file_name_part(".."), "_");
+        assert_eq!(file_name_part(".hidden"), "_hidden");
+        assert_eq!(file_name_part(""), "_");
+        assert_eq!(file_name_part("a b\\c\n\u{1b}[31m"), "a_b_c___31m");
+        assert_eq!(file_name_part("a.png"), "a.png");
+        assert_eq!(file_name_part(&"x".repeat(500)).len(), MAX_NAME_PART);
+    }
+
+    #[test]
+    fn an_output_path_that_is_a_file_is_refused_with_its_name() {
+        let dir = tempfile::tempdir().expect("tmp");
+        let file = dir.path().join("f");
+        std::fs::write(&file, "x").expect("write");
+        let e = prepare_out_dir(&file).expect_err("a file");
+        assert_eq!(e.0, format!("{}: not a folder", file.display()));
+        let e = prepare_out_dir(&file.join("sub")).expect_err("under a file");
+        assert!(e.0.starts_with("cannot create folder "), "{e}");
+        prepare_out_dir(&dir.path().join("new/sub")).expect("creatable");
+        assert_eq!(std::fs::read_dir(dir.path().join("new/sub")).expect("ls").count(), 0);
+    }
 }

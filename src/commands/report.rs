@@ -10,6 +10,7 @@ use std::process::ExitCode;
 use super::EXIT_BAD_INPUT;
 use crate::config::Config;
 use crate::record::{RunFile, read_run};
+use crate::report::prepare_out_dir;
 use crate::servo::metrics::{cond_stats, trajectory_quality};
 use crate::trace::StepRecord;
 
@@ -57,6 +58,10 @@ pub fn run(config: &Config, path: &Path, out: &Path) -> ExitCode {
         );
         return ExitCode::from(EXIT_BAD_INPUT);
     }
+    if let Err(e) = prepare_out_dir(out) {
+        eprintln!("ctrvs: --out {e}");
+        return ExitCode::from(EXIT_BAD_INPUT);
+    }
     let image = (
         f64::from(config.camera.width),
         f64::from(config.camera.height),
@@ -67,6 +72,7 @@ pub fn run(config: &Config, path: &Path, out: &Path) -> ExitCode {
         "run", "law", "steps", "final px", "cond avg", "cond max", "quality"
     );
     for (i, s) in segs.iter().enumerate() {
+        // run_plots makes the law text safe as part of a file name.
         let name = format!("{:02}_{}", i + 1, s.law);
         let title = format!("{} run {} ({})", path.display(), i + 1, s.law);
         match crate::report::run_plots(

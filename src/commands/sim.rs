@@ -9,7 +9,9 @@ use std::process::ExitCode;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
+use super::EXIT_BAD_INPUT;
 use crate::config::{Config, LawName};
+use crate::report::prepare_out_dir;
 use crate::study::{StudyKind, StudyOptions, levels, output, run_study};
 
 /// Arguments of `ctrvs sim`.
@@ -49,8 +51,15 @@ fn parse_law(s: &str) -> Result<LawName, String> {
         .ok_or_else(|| format!("unknown law '{s}' (expected mfvs, gp, jo-cn or jo-cnd)"))
 }
 
-/// Runs the study and prints/writes its results.
+/// Runs the study and prints/writes its results. An unusable `--out` is
+/// refused (exit 2) before the study runs, not after.
 pub fn run(config: &Config, args: &SimArgs) -> ExitCode {
+    if let Some(dir) = &args.out
+        && let Err(e) = prepare_out_dir(dir)
+    {
+        eprintln!("ctrvs sim: --out {e}");
+        return ExitCode::from(EXIT_BAD_INPUT);
+    }
     match run_inner(config, args) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

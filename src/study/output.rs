@@ -2,13 +2,13 @@
 //! CSV per run and `summary.csv`.
 
 use std::fmt::Write as _;
-use std::io::Write;
 use std::path::Path;
 
 use anyhow::{Context, Result};
 use serde_json::{Map, Value, json};
 
 use super::{LawSummary, StudyKind, StudyReport};
+use crate::report::{file_name_part, write_output};
 use crate::trace::StepRecord;
 
 /// The CSV header of a step file: the [`StepRecord`] fields in order.
@@ -28,17 +28,13 @@ pub fn step_csv_line(r: &StepRecord) -> String {
     s
 }
 
-/// Writes step records as CSV.
+/// Writes step records as CSV (an error names the path).
 pub fn write_step_csv(path: &Path, rows: &[StepRecord]) -> Result<()> {
-    let mut w = std::io::BufWriter::new(
-        std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?,
-    );
-    writeln!(w, "{STEP_CSV_HEADER}")?;
+    let mut text = format!("{STEP_CSV_HEADER}\n");
     for r in rows {
-        writeln!(w, "{}", step_csv_line(r))?;
+        let _ = writeln!(text, "{}", step_csv_line(r));
     }
-    w.flush()?;
-    Ok(())
+    write_output(path, text.as_bytes())
 }
 
 fn fmt_stat(mean: f64, sd: f64) -> String {
@@ -186,18 +182,16 @@ pub fn json_summary(report: &StudyReport) -> Value {
     v
 }
 
-/// `summary.csv`: one row per level and law.
+/// `summary.csv`: one row per level and law (an error names the path).
 pub fn write_summary_csv(path: &Path, report: &StudyReport) -> Result<()> {
-    let mut w = std::io::BufWriter::new(
-        std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?,
-    );
-    writeln!(
+    let mut w = String::new();
+    let _ = writeln!(
         w,
         "study,noise_px,law,runs,success_rate,distance_px,distance_px_sd,quality,quality_sd,avg_cond,avg_cond_sd,max_cond,max_cond_sd,peak_cond,steps,steps_sd,max_error_jump_px,pso_iterations_per_call"
-    )?;
+    );
     for l in &report.levels {
         for s in &l.laws {
-            writeln!(
+            let _ = writeln!(
                 w,
                 "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
                 report.kind.key(),
@@ -218,21 +212,22 @@ pub fn write_summary_csv(path: &Path, report: &StudyReport) -> Result<()> {
                 s.steps.sd,
                 s.max_error_jump_px.mean,
                 s.pso_iterations_per_call
-            )?;
+            );
         }
     }
-    w.flush()?;
-    Ok(())
+    write_output(path, w.as_bytes())
 }
 
-/// File name of one run's CSV.
+/// File name of one run's CSV, made safe with [`file_name_part`] (the law
+/// and noise level are data, whatever their source).
 pub fn run_file_name(report: &StudyReport, level: usize, run: usize, law: &str) -> String {
-    if report.kind == StudyKind::Noise {
+    let name = if report.kind == StudyKind::Noise {
         let noise = report.levels.get(level).map_or(0.0, |l| l.noise_px);
         format!("run_noise{noise}_{law}_{run:04}.csv")
     } else {
         format!("run_{law}_{run:04}.csv")
-    }
+    };
+    file_name_part(&name)
 }
 
 /// Writes every run's CSV and `summary.csv` into `dir`.
