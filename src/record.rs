@@ -152,7 +152,8 @@ pub struct RunFile {
 /// file must be a regular file of at most [`DATA_MAX_BYTES`] (so `/dev/zero`
 /// is one line, not a read until memory runs out).
 pub fn read_run(path: &Path) -> Result<RunFile> {
-    let text = read_bounded(path, DATA_MAX_BYTES).map_err(|e| anyhow!("{}: {e}", path.display()))?;
+    let text =
+        read_bounded(path, DATA_MAX_BYTES).map_err(|e| anyhow!("{}: {e}", path.display()))?;
     let mut lines = text.lines();
     let header: Vec<&str> = lines.next().unwrap_or_default().split(',').collect();
     if header.first() != Some(&"kind") || header.len() != 4 + STEP_COLUMNS.len() {

@@ -110,8 +110,7 @@ fn with_suffix(stem: &Path, ext: &str) -> PathBuf {
 
 /// PNG bytes of a `W` x `H` RGB buffer as plotters' bitmap backend draws it.
 fn png_bytes(rgb: &[u8]) -> Result<Vec<u8>> {
-    let mut image =
-        Mat::new_rows_cols_with_default(H as i32, W as i32, CV_8UC3, Scalar::all(0.0))?;
+    let mut image = Mat::new_rows_cols_with_default(H as i32, W as i32, CV_8UC3, Scalar::all(0.0))?;
     image.data_bytes_mut()?.copy_from_slice(rgb);
     let mut bgr = Mat::default();
     imgproc::cvt_color_def(&image, &mut bgr, imgproc::COLOR_RGB2BGR)?;
@@ -661,6 +660,11 @@ mod tests {
         let e = prepare_out_dir(&file.join("sub")).expect_err("under a file");
         assert!(e.0.starts_with("cannot create folder "), "{e}");
         prepare_out_dir(&dir.path().join("new/sub")).expect("creatable");
-        assert_eq!(std::fs::read_dir(dir.path().join("new/sub")).expect("ls").count(), 0);
+        assert_eq!(
+            std::fs::read_dir(dir.path().join("new/sub"))
+                .expect("ls")
+                .count(),
+            0
+        );
     }
 }

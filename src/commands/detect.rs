@@ -1,6 +1,7 @@
 //! `ctrvs detect`: run a marker detector on images, folders or videos (one
 //! JSON line per frame), or evaluate detectors on a labelled set (Table 1).
 
+use std::collections::HashSet;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -9,13 +10,15 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 use opencv::core::{Mat, Vector};
 use opencv::imgcodecs;
-use opencv::prelude::*;
 use serde_json::json;
 
 use super::EXIT_BAD_INPUT;
 use crate::config::{Config, DetectorMethod};
+use crate::hw::camera::silence_opencv_logs;
 use crate::hw::{Camera, CameraError, OpenCvCamera};
+use crate::report::{file_name_part, prepare_out_dir, write_output};
 use crate::vision::dataset::{self, MethodResult, Outcome};
+use crate::vision::image_file::read_image;
 use crate::vision::{self, ALL_METHODS, Detector, Marker, overlay};
 
 /// Options of `ctrvs detect`, as parsed by clap.
@@ -44,9 +47,7 @@ const MAX_FAILURE_OVERLAYS: usize = 60;
 const IMAGE_EXTENSIONS: [&str; 7] = ["png", "jpg", "jpeg", "bmp", "tif", "tiff", "webp"];
 
 pub fn run(config: &Config, args: &DetectArgs) -> ExitCode {
-    // OpenCV's own multi-line warnings (GStreamer, decoders) would bury our
-    // one-line errors; every failure it reports reaches us as a Result.
-    let _ = opencv::core::set_log_level(opencv::core::LogLevel::LOG_LEVEL_SILENT);
+    silence_opencv_logs();
     let result = match (&args.eval, args.paths.is_empty()) {
         (Some(_), false) => Err(BadInput(
             "--eval takes no PATH arguments (give DIR or `synthetic` to --eval)".into(),
@@ -107,8 +108,9 @@ fn run_eval(config: &Config, args: &DetectArgs, set: &str) -> Result<ExitCode> {
         .map(|m| vision::detector_for(*m, &config.detector, false))
         .collect();
     if let Some(dir) = &args.overlay {
-        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+        prepare_out_dir(dir).map_err(|e| BadInput(format!("--overlay {e}")))?;
     }
+    let mut overlay_names = OverlayNames::default();
     let mut written = vec![0usize; methods.len()];
     let names: Vec<&str> = methods.iter().map(|m| vision::method_name(*m)).collect();
     let mut frames = 0usize;
@@ -132,8 +134,8 @@ fn run_eval(config: &Config, args: &DetectArgs, set: &str) -> Result<ExitCode> {
         });
         let label = format!("{} FAIL {}", names[o.method], o.sample.name);
         let img = overlay::annotate(&o.sample.image, o.found, truth, &label)?;
-        let path = dir.join(format!("{}_{}.png", names[o.method], o.sample.name));
-        write_png(&path, &img)
+        let name = overlay_names.claim(&format!("{}_{}", names[o.method], o.sample.name));
+        write_png(&dir.join(name), &img)
     };
     let results = if set == "synthetic" {
         if args.n == 0 {
@@ -148,8 +150,15 @@ fn run_eval(config: &Config, args: &DetectArgs, set: &str) -> Result<ExitCode> {
                 "--eval {set}: not a folder (give a folder with labels.csv, or `synthetic`)"
             )));
         }
-        let samples = dataset::labelled_dir(dir).map_err(|e| BadInput(format!("{e:#}")))?;
-        dataset::evaluate(samples, &mut detectors, &mut on_frame)?
+        // A bad row or image of the set is bad input, found before the
+        // first frame or when its image is read.
+        let bad = |e: anyhow::Error| anyhow::Error::from(BadInput(format!("{e:#}")));
+        let samples = dataset::labelled_dir(dir).map_err(bad)?;
+        dataset::evaluate(
+            samples.map(|s| s.map_err(bad)),
+            &mut detectors,
+            &mut on_frame,
+        )?
     };
     print_results(&methods, &results, args.json);
     Ok(ExitCode::SUCCESS)
@@ -206,7 +215,7 @@ fn expand(paths: &[PathBuf]) -> Result<Vec<Input>> {
     for p in paths {
         if p.is_dir() {
             let mut files: Vec<PathBuf> = std::fs::read_dir(p)
-                .with_context(|| format!("cannot read folder {}", p.display()))?
+                .map_err(|e| BadInput(format!("cannot read folder {}: {e}", p.display())))?
                 .filter_map(|e| e.ok().map(|e| e.path()))
                 .filter(|f| f.is_file() && is_image(f))
                 .collect();
@@ -221,11 +230,79 @@ fn expand(paths: &[PathBuf]) -> Result<Vec<Input>> {
             } else {
                 Input::Video(p.clone())
             });
+        } else if p.exists() {
+            bail!(BadInput(format!(
+                "{}: not a regular file or folder",
+                p.display()
+            )));
         } else {
             bail!(BadInput(format!("{}: no such file or folder", p.display())));
         }
     }
     Ok(inputs)
+}
+
+/// Overlay file names for one run: `NAME.overlay.png` with NAME made safe
+/// ([`file_name_part`]) and kept whole (`a.png` and `a.jpg` do not share
+/// one), and `-2`, `-3`... added when a name was already used in this run
+/// (`d1/a.png` and `d2/a.png`).
+#[derive(Default)]
+struct OverlayNames(HashSet<String>);
+
+impl OverlayNames {
+    fn claim(&mut self, name: &str) -> String {
+        let base = file_name_part(name);
+        let mut candidate = base.clone();
+        let mut k = 1;
+        while !self.0.insert(candidate.clone()) {
+            k += 1;
+            candidate = format!("{base}-{k}");
+        }
+        format!("{candidate}.overlay.png")
+    }
+}
+
+/// Frames that could not be processed: shown on stderr as one line at the
+/// end (each also has its JSON line with `"error"` on stdout).
+#[derive(Default)]
+struct Failures {
+    frames: usize,
+    first: Vec<String>,
+}
+
+/// How many failures the summary line names.
+const FAILURES_NAMED: usize = 3;
+
+impl Failures {
+    fn add(&mut self, what: &str, why: &str) {
+        self.frames += 1;
+        if self.first.len() < FAILURES_NAMED {
+            self.first.push(format!("{what}: {why}"));
+        }
+    }
+
+    fn summary(&self, total: usize) -> String {
+        let more = self.frames - self.first.len();
+        let tail = if more > 0 {
+            format!("; and {more} more (see the \"error\" lines)")
+        } else {
+            String::new()
+        };
+        format!(
+            "{} of {total} frame(s) could not be processed: {}{tail}",
+            self.frames,
+            self.first.join("; ")
+        )
+    }
+}
+
+/// State of one `ctrvs detect PATH...` run.
+struct FrameRun<'a, W: Write> {
+    args: &'a DetectArgs,
+    out: W,
+    names: OverlayNames,
+    failures: Failures,
+    total: usize,
 }
 
 fn run_frames(config: &Config, args: &DetectArgs) -> Result<ExitCode> {
@@ -236,115 +313,131 @@ fn run_frames(config: &Config, args: &DetectArgs) -> Result<ExitCode> {
     };
     let inputs = expand(&args.paths)?;
     if let Some(dir) = &args.overlay {
-        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+        prepare_out_dir(dir).map_err(|e| BadInput(format!("--overlay {e}")))?;
     }
-    let mut failures = 0usize;
-    let stdout = std::io::stdout();
-    let mut out = stdout.lock();
+    let mut run = FrameRun {
+        args,
+        out: std::io::stdout().lock(),
+        names: OverlayNames::default(),
+        failures: Failures::default(),
+        total: 0,
+    };
     // Independent images are searched in full; videos use the tracked mode.
     let mut still = vision::detector_for(method, &config.detector, false);
     for input in inputs {
         match input {
-            Input::Image(path) => {
-                let name = path.display().to_string();
-                let image = imgcodecs::imread(&path, imgcodecs::IMREAD_UNCHANGED)?;
-                if image.empty() {
-                    failures += 1;
-                    writeln!(
-                        out,
-                        "{}",
-                        json!({"frame": name, "error": "not a readable image"})
-                    )?;
-                    continue;
-                }
-                let stem = path
-                    .file_stem()
-                    .map_or("frame".into(), |s| s.to_string_lossy());
-                failures += detect_one(
-                    still.as_mut(),
-                    &image,
-                    json!(name),
-                    args,
-                    &format!("{stem}"),
-                    &mut out,
-                )?;
-            }
+            Input::Image(path) => run.image(still.as_mut(), &path)?,
             Input::Video(path) => {
-                let mut camera = OpenCvCamera::open_file(&path)
-                    .map_err(|e| BadInput(format!("{e} (not an image either)")))?;
                 let mut tracked = vision::detector_for(method, &config.detector, true);
-                let stem = path
-                    .file_stem()
-                    .map_or("video".into(), |s| s.to_string_lossy().to_string());
-                loop {
-                    let frame = match camera.grab() {
-                        Ok(Some(f)) => f,
-                        Ok(None) => continue,
-                        Err(CameraError::EndOfStream) => break,
-                        Err(e) => bail!("{e}"),
-                    };
-                    failures += detect_one(
-                        tracked.as_mut(),
-                        &frame.image,
-                        json!({"video": path.display().to_string(), "index": frame.index}),
-                        args,
-                        &format!("{stem}_{:06}", frame.index),
-                        &mut out,
-                    )?;
-                }
+                run.video(tracked.as_mut(), &path)?;
             }
         }
     }
-    Ok(if failures == 0 {
-        ExitCode::SUCCESS
-    } else {
-        eprintln!("ctrvs detect: {failures} frame(s) could not be processed");
-        ExitCode::FAILURE
-    })
+    if run.failures.frames == 0 {
+        return Ok(ExitCode::SUCCESS);
+    }
+    eprintln!("ctrvs detect: {}", run.failures.summary(run.total));
+    Ok(ExitCode::from(EXIT_BAD_INPUT))
 }
 
-/// Detects on one frame, prints its JSON line, writes its overlay; returns
-/// 1 when the detector reported an error for this frame.
-fn detect_one(
-    det: &mut dyn Detector,
-    image: &Mat,
-    frame: serde_json::Value,
-    args: &DetectArgs,
-    stem: &str,
-    out: &mut impl Write,
-) -> Result<usize> {
-    let start = Instant::now();
-    let found = det.detect(image);
-    let ms = start.elapsed().as_secs_f64() * 1e3;
-    let marker: Option<Marker> = match found {
-        Ok(m) => m,
-        Err(e) => {
-            writeln!(
-                out,
-                "{}",
-                json!({"frame": frame, "error": format!("{e:#}")})
-            )?;
-            return Ok(1);
+impl<W: Write> FrameRun<'_, W> {
+    /// One image file: a file that cannot be read is a failure of this
+    /// frame, and the run goes on with the next.
+    fn image(&mut self, det: &mut dyn Detector, path: &Path) -> Result<()> {
+        let name = path.display().to_string();
+        match read_image(path) {
+            Ok(image) => {
+                let file = path
+                    .file_name()
+                    .map_or("frame".into(), |s| s.to_string_lossy());
+                self.detect_one(det, &image, json!(name), &name, &file)
+            }
+            Err(e) => self.fail(json!(name), &name, &e.to_string()),
         }
-    };
-    let line = match &marker {
-        Some(m) => json!({"frame": frame, "found": true, "u": m.u, "v": m.v, "area": m.area,
-                          "score": m.score, "ms": ms}),
-        None => json!({"frame": frame, "found": false, "u": null, "v": null, "ms": ms}),
-    };
-    writeln!(out, "{line}")?;
-    if let Some(dir) = &args.overlay {
-        let img = overlay::annotate(image, marker.as_ref(), None, det.name())?;
-        write_png(&dir.join(format!("{stem}.png")), &img)?;
     }
-    Ok(0)
+
+    /// Every frame of a video file; a file that cannot be opened, or a read
+    /// error part-way, is a failure and the run goes on with the next input.
+    fn video(&mut self, det: &mut dyn Detector, path: &Path) -> Result<()> {
+        let name = path.display().to_string();
+        let mut camera = match OpenCvCamera::open_file(path) {
+            Ok(c) => c,
+            Err(e) => {
+                let why = format!("{} (not an image either)", camera_reason(&e, &name));
+                return self.fail(json!(name), &name, &why);
+            }
+        };
+        let file = path
+            .file_name()
+            .map_or("video".into(), |s| s.to_string_lossy());
+        loop {
+            let frame = match camera.grab() {
+                Ok(Some(f)) => f,
+                Ok(None) => continue,
+                Err(CameraError::EndOfStream) => return Ok(()),
+                Err(e) => return self.fail(json!(name), &name, &camera_reason(&e, &name)),
+            };
+            let id = json!({"video": name, "index": frame.index});
+            let what = format!("{name} frame {}", frame.index);
+            let overlay = format!("{file}_{:06}", frame.index);
+            self.detect_one(det, &frame.image, id, &what, &overlay)?;
+        }
+    }
+
+    /// Detects on one frame, prints its JSON line, writes its overlay.
+    fn detect_one(
+        &mut self,
+        det: &mut dyn Detector,
+        image: &Mat,
+        id: serde_json::Value,
+        what: &str,
+        overlay_name: &str,
+    ) -> Result<()> {
+        let start = Instant::now();
+        let found = det.detect(image);
+        let ms = start.elapsed().as_secs_f64() * 1e3;
+        let marker: Option<Marker> = match found {
+            Ok(m) => m,
+            Err(e) => return self.fail(id, what, &format!("{e:#}")),
+        };
+        self.total += 1;
+        let line = match &marker {
+            Some(m) => json!({"frame": id, "found": true, "u": m.u, "v": m.v, "area": m.area,
+                              "score": m.score, "ms": ms}),
+            None => json!({"frame": id, "found": false, "u": null, "v": null, "ms": ms}),
+        };
+        writeln!(self.out, "{line}")?;
+        if let Some(dir) = &self.args.overlay {
+            let img = overlay::annotate(image, marker.as_ref(), None, det.name())?;
+            write_png(&dir.join(self.names.claim(overlay_name)), &img)?;
+        }
+        Ok(())
+    }
+
+    /// Records a frame that could not be processed and prints its JSON line.
+    fn fail(&mut self, id: serde_json::Value, what: &str, why: &str) -> Result<()> {
+        self.total += 1;
+        self.failures.add(what, why);
+        writeln!(self.out, "{}", json!({"frame": id, "error": why}))?;
+        Ok(())
+    }
 }
 
+/// A camera error without the "camera: NAME: " prefix (the caller names the
+/// file itself).
+fn camera_reason(e: &CameraError, name: &str) -> String {
+    let text = e.to_string();
+    let prefix = format!("camera: {name}: ");
+    text.strip_prefix(&prefix).unwrap_or(&text).to_string()
+}
+
+/// Writes an overlay; an error names the path.
 fn write_png(path: &Path, img: &Mat) -> Result<()> {
-    let ok = imgcodecs::imwrite(path, img, &Vector::new())
-        .with_context(|| format!("cannot write {}", path.display()))?;
+    let mut bytes = Vector::<u8>::new();
+    let ok = imgcodecs::imencode(".png", img, &mut bytes, &Vector::new())
+        .with_context(|| format!("cannot encode {}", path.display()))?;
     if !ok {
-        bail!("OpenCV could not write {}", path.display());
+        bail!("OpenCV could not encode {}", path.display());
     }
-    Ok(())
+    write_output(path, bytes.as_slice())
 }

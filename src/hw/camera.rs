@@ -64,9 +64,7 @@ fn check_video_file(path: &std::path::Path) -> Result<(), CameraError> {
             "{shown}: cannot read: {}",
             e.to_string().to_lowercase()
         ))),
-        Ok(m) if !m.is_file() => Err(CameraError::Device(format!(
-            "{shown}: not a regular file"
-        ))),
+        Ok(m) if !m.is_file() => Err(CameraError::Device(format!("{shown}: not a regular file"))),
         Ok(_) => Ok(()),
     }
 }

@@ -5,19 +5,22 @@
 //! hard cases. Frames are produced one at a time (2000 frames of 720x576 do
 //! not fit comfortably in memory) and every method sees each frame once.
 
+use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Result, anyhow, bail};
 use opencv::core::Mat;
-use opencv::imgcodecs;
+use opencv::prelude::*;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+use super::image_file::read_image;
 use super::{Detector, Marker};
 use crate::config::Config;
 use crate::sim::scenes::random_view;
 use crate::sim::{RenderStyle, Renderer};
+use crate::textfile::{DATA_MAX_BYTES, read_bounded};
 
 /// What is known about one frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -58,59 +61,148 @@ pub struct Sample {
     pub truth: Truth,
 }
 
+/// One row of labels.csv: the line number (for messages), the file and the
+/// marker centre (`None`: no marker in the frame).
+#[derive(Debug, Clone, PartialEq)]
+struct LabelRow {
+    line: usize,
+    file: String,
+    pixel: Option<(f64, f64)>,
+}
+
 /// Reads `dir/labels.csv` and yields its images one by one.
+///
+/// Everything that can be checked without decoding is checked before the
+/// first frame, so that a bad row does not end a long evaluation half-way:
+/// the file is bounded ([`DATA_MAX_BYTES`]), a UTF-8 byte-order mark is
+/// skipped, every row parses with finite, non-negative coordinates, each
+/// image is listed once and exists as a regular file. A label outside its
+/// image is found when the image is read. Every error is one line naming
+/// `labels.csv:LINE`.
 pub fn labelled_dir(dir: &Path) -> Result<impl Iterator<Item = Result<Sample>> + use<>> {
     let labels = dir.join("labels.csv");
-    let text = std::fs::read_to_string(&labels)
-        .with_context(|| format!("cannot read {}", labels.display()))?;
-    let mut rows = Vec::new();
-    for (i, line) in text.lines().enumerate() {
-        let line = line.trim();
-        if line.is_empty() || (i == 0 && line.starts_with("file")) {
-            continue;
-        }
-        rows.push(parse_label(line).with_context(|| format!("{}:{}", labels.display(), i + 1))?);
-    }
+    let at = |line: usize| format!("{}:{line}", labels.display());
+    let text =
+        read_bounded(&labels, DATA_MAX_BYTES).map_err(|e| anyhow!("{}: {e}", labels.display()))?;
+    let rows = parse_labels(&text).map_err(|(line, e)| anyhow!("{}: {e}", at(line)))?;
     if rows.is_empty() {
         bail!("{}: no labelled frames", labels.display());
     }
+    for row in &rows {
+        let path = dir.join(&row.file);
+        match std::fs::metadata(&path) {
+            Ok(m) if m.is_file() => {}
+            Ok(_) => bail!("{}: {}: not a regular file", at(row.line), path.display()),
+            Err(_) => bail!("{}: {}: no such file", at(row.line), path.display()),
+        }
+    }
     let dir = dir.to_path_buf();
-    Ok(rows.into_iter().map(move |(file, pixel)| {
-        let path: PathBuf = dir.join(&file);
-        let image = imgcodecs::imread(&path, imgcodecs::IMREAD_UNCHANGED)?;
-        if opencv::prelude::MatTraitConst::empty(&image) {
-            bail!("{}: not a readable image", path.display());
+    Ok(rows.into_iter().map(move |row| {
+        let path: PathBuf = dir.join(&row.file);
+        let here = format!("{}:{}: {}", labels.display(), row.line, path.display());
+        let image = read_image(&path).map_err(|e| anyhow!("{here}: {e}"))?;
+        if let Some(p) = row.pixel {
+            in_frame(p, image.cols(), image.rows()).map_err(|e| anyhow!("{here}: {e}"))?;
         }
         Ok(Sample {
-            name: file,
+            name: row.file,
             image,
             truth: Truth {
-                pixel,
-                present: pixel.is_some(),
+                pixel: row.pixel,
+                present: row.pixel.is_some(),
                 radius_px: None,
             },
         })
     }))
 }
 
-/// One `file,u,v` row; empty u and v mean no marker.
-fn parse_label(line: &str) -> Result<(String, Option<(f64, f64)>)> {
+/// The rows of a labels.csv text, or the first bad line and why. The first
+/// line may be a `file,...` header; blank lines are skipped.
+fn parse_labels(text: &str) -> Result<Vec<LabelRow>, (usize, String)> {
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
+    let mut rows: Vec<LabelRow> = Vec::new();
+    let mut seen: HashMap<String, usize> = HashMap::new();
+    for (i, line) in text.lines().enumerate() {
+        let (n, line) = (i + 1, line.trim());
+        if line.is_empty() || (n == 1 && line.starts_with("file")) {
+            continue;
+        }
+        let (file, pixel) = parse_label(line).map_err(|e| (n, e))?;
+        if let Some(&k) = seen.get(&file) {
+            let first: &LabelRow = &rows[k];
+            let why = if first.pixel == pixel {
+                format!(
+                    "{file} is listed again (first at line {}); list each file once",
+                    first.line
+                )
+            } else {
+                format!(
+                    "{file} is labelled {} here but {} at line {}",
+                    shown(pixel),
+                    shown(first.pixel),
+                    first.line
+                )
+            };
+            return Err((n, why));
+        }
+        seen.insert(file.clone(), rows.len());
+        rows.push(LabelRow {
+            line: n,
+            file,
+            pixel,
+        });
+    }
+    Ok(rows)
+}
+
+/// A label as written in messages (`{:?}` keeps 1e300 short, unlike `{}`).
+fn shown(pixel: Option<(f64, f64)>) -> String {
+    pixel.map_or("\"no marker\"".into(), |(u, v)| format!("({u:?}, {v:?})"))
+}
+
+/// One `file,u,v` row; empty u and v mean no marker. Coordinates must be
+/// finite and not negative (the image spans 0 <= u < width, 0 <= v < height,
+/// as `ctrvs render` writes them).
+fn parse_label(line: &str) -> Result<(String, Option<(f64, f64)>), String> {
     let fields: Vec<&str> = line.split(',').map(str::trim).collect();
     let [file, u, v] = fields[..] else {
-        bail!("expected `file,u,v`, got {line:?}");
+        return Err(format!("expected `file,u,v`, got {line:?}"));
     };
     if file.is_empty() {
-        bail!("empty file name");
+        return Err("empty file name".into());
     }
+    let coordinate = |name: &str, text: &str| -> Result<f64, String> {
+        let x: f64 = text
+            .parse()
+            .map_err(|_| format!("bad {name} {text:?}: not a number"))?;
+        if !x.is_finite() {
+            return Err(format!("bad {name} {text:?}: not a finite number"));
+        }
+        if x < 0.0 {
+            return Err(format!("bad {name} {text:?}: outside the image (negative)"));
+        }
+        Ok(x)
+    };
     let pixel = match (u, v) {
         ("", "") => None,
-        (u, v) => {
-            let u: f64 = u.parse().with_context(|| format!("bad u {u:?}"))?;
-            let v: f64 = v.parse().with_context(|| format!("bad v {v:?}"))?;
-            Some((u, v))
-        }
+        ("", _) | (_, "") => return Err("give both u and v, or neither (no marker)".into()),
+        (u, v) => Some((coordinate("u", u)?, coordinate("v", v)?)),
     };
     Ok((file.to_string(), pixel))
+}
+
+/// A label inside its `width` x `height` image (0 <= u < width, 0 <= v <
+/// height), or why not.
+fn in_frame((u, v): (f64, f64), width: i32, height: i32) -> Result<(), String> {
+    let (w, h) = (f64::from(width), f64::from(height));
+    if u < w && v < h {
+        Ok(())
+    } else {
+        Err(format!(
+            "label {} is outside the {width} x {height} image",
+            shown(Some((u, v)))
+        ))
+    }
 }
 
 /// The hard cases of the synthetic set, one renderer each, used in turn.
@@ -302,4 +394,75 @@ pub fn evaluate(
         }
     }
     Ok(results)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn first_error(text: &str) -> (usize, String) {
+        parse_labels(text).expect_err("bad labels")
+    }
+
+    #[test]
+    fn non_finite_and_negative_labels_name_their_line() {
+        for (row, needle) in [
+            ("a.png,nan,nan", "bad u \"nan\": not a finite number"),
+            ("a.png,inf,-inf", "bad u \"inf\": not a finite number"),
+            ("a.png,-5,-5", "bad u \"-5\": outside the image (negative)"),
+            (
+                "a.png,5,-0.1",
+                "bad v \"-0.1\": outside the image (negative)",
+            ),
+            ("a.png,5,", "give both u and v"),
+        ] {
+            let (line, e) = first_error(&format!("file,u,v\nok.png,1,1\n{row}\n"));
+            assert_eq!(line, 3, "{row}");
+            assert!(e.contains(needle), "{row}: {e}");
+        }
+    }
+
+    #[test]
+    fn a_file_listed_twice_is_refused_and_a_conflict_says_both_labels() {
+        let (line, e) = first_error("a.png,1,2\nb.png,,\na.png,3,4\n");
+        assert_eq!(line, 3);
+        assert_eq!(
+            e,
+            "a.png is labelled (3.0, 4.0) here but (1.0, 2.0) at line 1"
+        );
+        let (line, e) = first_error("a.png,,\na.png,1,2\n");
+        assert_eq!(
+            (line, e.as_str()),
+            (
+                2,
+                "a.png is labelled (1.0, 2.0) here but \"no marker\" at line 1"
+            )
+        );
+        let (line, e) = first_error("file,u,v\na.png,1,2\na.png,1,2\n");
+        assert_eq!(line, 3);
+        assert!(e.contains("listed again (first at line 2)"), "{e}");
+    }
+
+    #[test]
+    fn a_byte_order_mark_is_skipped_with_the_header() {
+        let rows = parse_labels("\u{feff}file,u,v\na.png,1.5,2\n").expect("labels");
+        assert_eq!(
+            rows,
+            vec![LabelRow {
+                line: 2,
+                file: "a.png".into(),
+                pixel: Some((1.5, 2.0))
+            }]
+        );
+    }
+
+    #[test]
+    fn labels_must_be_inside_the_image() {
+        assert!(in_frame((719.9, 575.0), 720, 576).is_ok());
+        assert_eq!(
+            in_frame((99999.0, 99999.0), 720, 576),
+            Err("label (99999.0, 99999.0) is outside the 720 x 576 image".into())
+        );
+        assert!(in_frame((720.0, 10.0), 720, 576).is_err());
+    }
 }

@@ -114,15 +114,21 @@ fn read_up_to(r: &mut impl Read, buf: &mut [u8]) -> Option<usize> {
 }
 
 fn be16(b: &[u8], at: usize) -> Option<u64> {
-    Some(u64::from(u16::from_be_bytes(b.get(at..at + 2)?.try_into().ok()?)))
+    Some(u64::from(u16::from_be_bytes(
+        b.get(at..at + 2)?.try_into().ok()?,
+    )))
 }
 
 fn be32(b: &[u8], at: usize) -> Option<u64> {
-    Some(u64::from(u32::from_be_bytes(b.get(at..at + 4)?.try_into().ok()?)))
+    Some(u64::from(u32::from_be_bytes(
+        b.get(at..at + 4)?.try_into().ok()?,
+    )))
 }
 
 fn le16(b: &[u8], at: usize) -> Option<u64> {
-    Some(u64::from(u16::from_le_bytes(b.get(at..at + 2)?.try_into().ok()?)))
+    Some(u64::from(u16::from_le_bytes(
+        b.get(at..at + 2)?.try_into().ok()?,
+    )))
 }
 
 fn le24(b: &[u8], at: usize) -> Option<u64> {
@@ -131,7 +137,9 @@ fn le24(b: &[u8], at: usize) -> Option<u64> {
 }
 
 fn le32(b: &[u8], at: usize) -> Option<u64> {
-    Some(u64::from(u32::from_le_bytes(b.get(at..at + 4)?.try_into().ok()?)))
+    Some(u64::from(u32::from_le_bytes(
+        b.get(at..at + 4)?.try_into().ok()?,
+    )))
 }
 
 /// PNG: the IHDR chunk comes first; width and height at bytes 16 and 20.
@@ -204,8 +212,10 @@ fn jpeg_size(r: &mut (impl Read + Seek)) -> Option<(u64, u64)> {
 /// TIFF: the first image file directory's ImageWidth (256) and ImageLength
 /// (257) tags, SHORT or LONG. (BigTIFF is left to OpenCV.)
 fn tiff_size(r: &mut (impl Read + Seek), little: bool) -> Option<(u64, u64)> {
-    let (u16_at, u32_at): (fn(&[u8], usize) -> Option<u64>, fn(&[u8], usize) -> Option<u64>) =
-        if little { (le16, le32) } else { (be16, be32) };
+    let (u16_at, u32_at): (
+        fn(&[u8], usize) -> Option<u64>,
+        fn(&[u8], usize) -> Option<u64>,
+    ) = if little { (le16, le32) } else { (be16, be32) };
     let mut head = [0u8; 8];
     r.seek(SeekFrom::Start(0)).ok()?;
     r.read_exact(&mut head).ok()?;
@@ -261,7 +271,12 @@ mod tests {
 
     #[test]
     fn unknown_or_truncated_headers_give_no_size() {
-        for bytes in [&b""[..], b"hello", b"\x89PNG\r\n\x1a\n", &[0xff, 0xd8, 0xff]] {
+        for bytes in [
+            &b""[..],
+            b"hello",
+            b"\x89PNG\r\n\x1a\n",
+            &[0xff, 0xd8, 0xff],
+        ] {
             assert_eq!(header_size(&mut Cursor::new(bytes)), None, "{bytes:?}");
         }
     }
