@@ -166,3 +166,69 @@ fn saturated_and_black_frames_do_not_panic() {
         }
     }
 }
+
+/// A frame with a spot and no highlights (MR and BD then find the spot)
+/// scaled to `w` x `h` (bilinear), and the spot's centre there.
+fn scaled_spot_frame(w: i32, h: i32) -> (Mat, (f64, f64)) {
+    let style = RenderStyle {
+        highlights: 0,
+        ..RenderStyle::default()
+    };
+    let view = MarkerView {
+        pixel: Some((300.5, 250.25)),
+        depth_mm: 100.0,
+        radius_px: 7.0,
+        visible: true,
+    };
+    let (img, t) = Renderer::new(720, 576, 3, style)
+        .render(&view, 0)
+        .expect("render");
+    let (u, v) = (t.u, t.v);
+    let mut big = Mat::default();
+    opencv::imgproc::resize(
+        &img,
+        &mut big,
+        opencv::core::Size::new(w, h),
+        0.0,
+        0.0,
+        opencv::imgproc::INTER_LINEAR,
+    )
+    .expect("resize");
+    let (sx, sy) = (f64::from(w) / 720.0, f64::from(h) / 576.0);
+    (big, ((u + 0.5) * sx - 0.5, (v + 0.5) * sy - 0.5))
+}
+
+/// Issue 9 row 5: BD on an 8000 x 8000 frame asked for 25.6 GB (one byte per
+/// pair of 160 000 superpixels) and aborted; a 4000 x 3000 frame took a
+/// minute. Large frames are now shrunk to at most MAX_SUPERPIXELS regions,
+/// and the marker comes back in full-frame pixels.
+#[test]
+fn saliency_methods_bound_their_work_on_huge_frames() {
+    use ctrvs::vision::superpixels::{MAX_SUPERPIXELS, segment, shrink_plan};
+    let c = Config::default().detector;
+    for (w, h) in [(720, 576), (4000, 3000), (8000, 8000)] {
+        let (frame, (u, v)) = scaled_spot_frame(w, h);
+        let plan = shrink_plan(w, h, c.saliency_downsample, c.superpixel_size_px).expect("plan");
+        assert_eq!(plan.factor > c.saliency_downsample, w > 720, "{plan:?}");
+        let (_, sp) = segment(&frame, c.saliency_downsample, c.superpixel_size_px)
+            .expect("segment")
+            .expect("superpixels");
+        assert!(
+            sp.len() <= 4 * MAX_SUPERPIXELS + 1,
+            "{} superpixels",
+            sp.len()
+        );
+        // The spot's radius here is 7 px times the scale.
+        let tolerance = 7.0 * f64::from(w) / 720.0;
+        for m in [DetectorMethod::Mr, DetectorMethod::Bd] {
+            let mut d = vision::detector_for(m, &c, false);
+            let found = run(&mut d, &frame).expect("a marker");
+            assert!(
+                (found.u - u).hypot(found.v - v) < tolerance,
+                "{} on {w} x {h}: {:?} vs {u:.1},{v:.1}",
+                d.name(),
+                (found.u, found.v)
+            );
+        }
+    }
+}

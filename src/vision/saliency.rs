@@ -197,10 +197,13 @@ pub fn marker_from_saliency(
     )?;
     let f = f64::from(factor.max(1));
     let mut best: Option<(f64, Marker)> = None;
+    // One canvas for all contours, cleared as each contour's pixels are
+    // counted: a fresh frame-sized Mat per contour cost O(contours x pixels)
+    // on noisy frames.
+    let mut filled = Mat::new_rows_cols_with_default(h, w, CV_8UC1, Scalar::all(0.0))?;
     for (k, c) in contours.iter().enumerate() {
         let rect = imgproc::bounding_rect(&c)?;
         // Filling the contour fills its holes.
-        let mut filled = Mat::new_rows_cols_with_default(h, w, CV_8UC1, Scalar::all(0.0))?;
         imgproc::draw_contours(
             &mut filled,
             &contours,
@@ -212,16 +215,19 @@ pub fn marker_from_saliency(
             0,
             Point::new(0, 0),
         )?;
-        let bytes = filled.data_bytes()?;
         let (mut m00, mut m10, mut m01, mut total) = (0.0, 0.0, 0.0, 0.0);
-        for y in rect.y..rect.y + rect.height {
-            for x in rect.x..rect.x + rect.width {
-                let i = (y * w + x) as usize;
-                if bytes[i] != 0 {
-                    m00 += 1.0;
-                    m10 += f64::from(x);
-                    m01 += f64::from(y);
-                    total += saliency[sp.labels[i]];
+        {
+            let bytes = filled.data_bytes_mut()?;
+            for y in rect.y..rect.y + rect.height {
+                for x in rect.x..rect.x + rect.width {
+                    let i = (y * w + x) as usize;
+                    if bytes[i] != 0 {
+                        bytes[i] = 0;
+                        m00 += 1.0;
+                        m10 += f64::from(x);
+                        m01 += f64::from(y);
+                        total += saliency[sp.labels[i]];
+                    }
                 }
             }
         }
@@ -283,20 +289,16 @@ impl SaliencyPipeline {
         let Some(bgr) = to_bgr8(frame)? else {
             return Ok(None);
         };
-        let Some((_, sp)) = segment(&bgr, self.downsample, self.region)? else {
+        // Large frames are shrunk more than `downsample` (see
+        // superpixels::MAX_SUPERPIXELS): the plan says by how much.
+        let Some((plan, sp)) = segment(&bgr, self.downsample, self.region)? else {
             return Ok(None);
         };
         if sp.len() < 2 {
             return Ok(None);
         }
         let s = saliency(&sp);
-        let f2 = f64::from(self.downsample * self.downsample);
-        marker_from_saliency(
-            &sp,
-            &s,
-            self.threshold,
-            self.min_area_px / f2,
-            self.downsample,
-        )
+        let f2 = f64::from(plan.factor * plan.factor);
+        marker_from_saliency(&sp, &s, self.threshold, self.min_area_px / f2, plan.factor)
     }
 }

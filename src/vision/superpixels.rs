@@ -13,12 +13,25 @@ const ITERATIONS: i32 = 5;
 /// marker with its halo, smaller than the tissue's shading and vignette.
 const TOPHAT_PX: i32 = 11;
 /// Smallest SLIC region size used, pixels.
-const MIN_REGION: i32 = 3;
+const MIN_REGION: u32 = 3;
 /// Compactness of SLIC (OpenCV's default); lower follows colour edges more.
 const RULER: f32 = 10.0;
 /// Connected fragments smaller than this percentage of a superpixel's area
 /// are merged into a neighbour (OpenCV's `enforce_label_connectivity(25)`).
 const MIN_FRAGMENT_PCT: usize = 25;
+
+/// Most superpixels a frame is cut into (at the default 10-pixel regions, a
+/// shrunk frame of 409 600 pixels, e.g. a 1280 x 720 frame halved). BD keeps
+/// the geodesic distance of every pair (n^2 bytes) and both methods take
+/// O(n^2) time per frame, so larger frames are shrunk further to stay under
+/// this: memory and time then no longer grow with the frame. (SLIC's
+/// fragment merging keeps every superpixel at least a quarter region, so
+/// the count cannot exceed 4 x this + 1 even in the worst case.)
+pub const MAX_SUPERPIXELS: usize = 4096;
+/// Most pixels of the shrunk frame that is segmented (SLIC keeps ~40 bytes
+/// per pixel): with large regions this, not [`MAX_SUPERPIXELS`], bounds the
+/// shrink.
+pub const MAX_SEGMENT_PIXELS: usize = 1 << 20;
 
 /// Superpixels of a `width` x `height` image and their statistics.
 #[derive(Debug, Clone)]
@@ -63,24 +76,65 @@ impl Superpixels {
     }
 }
 
-/// Shrinks a continuous BGR frame by `factor` (area averaging), enhances its
-/// contrast and segments it into superpixels of about `region_size` pixels
-/// per side.
+/// How a frame is shrunk before segmentation: the factor actually used, the
+/// shrunk size and the region size on the shrunk frame, pixels.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ShrinkPlan {
+    pub factor: u32,
+    pub width: i32,
+    pub height: i32,
+    pub region: u32,
+}
+
+/// The shrink for a `cols` x `rows` frame: the configured `downsample`, or
+/// the smallest larger factor at which the shrunk frame holds at most
+/// [`MAX_SUPERPIXELS`] regions and [`MAX_SEGMENT_PIXELS`] pixels. The region
+/// is `region_size`, or a third of the shrunk frame's short side if that is
+/// smaller. `None` when no factor leaves room for regions of at least
+/// `MIN_REGION` pixels (a frame too small, or too thin, for superpixels).
+pub fn shrink_plan(cols: i32, rows: i32, downsample: u32, region_size: u32) -> Option<ShrinkPlan> {
+    let mut f = i64::from(downsample.max(1));
+    let (cols, rows) = (i64::from(cols), i64::from(rows));
+    loop {
+        let (w, h) = ((cols / f).max(1), (rows / f).max(1));
+        let region = i64::from(region_size).min(w.min(h) / 3);
+        if region < i64::from(MIN_REGION) {
+            return None;
+        }
+        let regions = w * h / (region * region);
+        if regions <= MAX_SUPERPIXELS as i64 && w * h <= MAX_SEGMENT_PIXELS as i64 {
+            return Some(ShrinkPlan {
+                factor: u32::try_from(f).ok()?,
+                width: i32::try_from(w).ok()?,
+                height: i32::try_from(h).ok()?,
+                region: u32::try_from(region).ok()?,
+            });
+        }
+        f += 1;
+    }
+}
+
+/// Shrinks a continuous BGR frame as [`shrink_plan`] says (area averaging),
+/// enhances its contrast and segments it into superpixels of about the
+/// plan's region size per side.
 ///
 /// The contrast enhancement (the paper's unnamed "image preprocessing") is a
 /// white top-hat per channel: it removes the vignette and the slow tissue
 /// shading, which otherwise make the bright middle of every endoscope frame
 /// the most salient object, and keeps small bright structures.
 ///
-/// `Ok(None)` when the shrunk frame is too small for superpixels (OpenCV's
-/// SLIC crashes on images smaller than about two regions).
-pub fn segment(bgr: &Mat, factor: u32, region_size: u32) -> Result<Option<(Mat, Superpixels)>> {
-    let f = factor.max(1) as i32;
-    let size = Size::new((bgr.cols() / f).max(1), (bgr.rows() / f).max(1));
-    let region_size = (region_size as i32).min(size.width.min(size.height) / 3);
-    if region_size < MIN_REGION {
+/// `Ok(None)` when the frame is too small for superpixels (OpenCV's SLIC
+/// crashed on images smaller than about two regions; ours keeps the rule).
+pub fn segment(
+    bgr: &Mat,
+    downsample: u32,
+    region_size: u32,
+) -> Result<Option<(ShrinkPlan, Superpixels)>> {
+    let Some(plan) = shrink_plan(bgr.cols(), bgr.rows(), downsample, region_size) else {
         return Ok(None);
-    }
+    };
+    let size = Size::new(plan.width, plan.height);
+    let region_size = plan.region as i32;
     let mut small = Mat::default();
     imgproc::resize(bgr, &mut small, size, 0.0, 0.0, imgproc::INTER_AREA)?;
     ensure!(
@@ -166,7 +220,7 @@ pub fn segment(bgr: &Mat, factor: u32, region_size: u32) -> Result<Option<(Mat, 
         })
         .unzip();
     Ok(Some((
-        small,
+        plan,
         Superpixels {
             width: w,
             height: h,
