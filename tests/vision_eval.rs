@@ -101,18 +101,12 @@ fn bad_labels_are_reported_with_their_line() {
 }
 
 #[test]
-fn missing_image_in_a_labelled_folder_is_an_error() {
+fn missing_image_in_a_labelled_folder_is_an_error_before_the_first_frame() {
     let dir = tempfile::tempdir().expect("tmp");
     std::fs::write(dir.path().join("labels.csv"), "file,u,v\ngone.png,,\n").expect("write");
-    let config = Config::default();
-    let mut dets = vec![vision::detector_for(
-        DetectorMethod::Intensity,
-        &config.detector,
-        false,
-    )];
-    let samples = dataset::labelled_dir(dir.path()).expect("labels");
-    let e = dataset::evaluate(samples, &mut dets, |_| Ok(())).expect_err("error");
-    assert!(e.to_string().contains("not a readable image"), "{e}");
+    let e = format!("{:#}", labels_error(dir.path()));
+    assert!(e.contains("labels.csv:2: "), "{e}");
+    assert!(e.ends_with("gone.png: no such file"), "{e}");
 }
 
 #[test]

@@ -1,0 +1,341 @@
+//! Issue 9, rows 9-13 and the smaller file cases: bad files given to
+//! `detect`, `report`, `sim` and the console are one clear line naming the
+//! file, exit code 2, and never a panic, a hang or a debug dump.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+use ctrvs::commands::render::write_frames;
+use ctrvs::config::Config;
+use ctrvs::record::RunLog;
+use ctrvs::textfile::DATA_MAX_BYTES;
+use ctrvs::trace::StepRecord;
+
+fn ctrvs(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_ctrvs"))
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .expect("run ctrvs")
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().expect("utf-8 temp path")
+}
+
+fn stderr(out: &Output) -> String {
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+/// Exit code 2 and exactly one line on stderr containing every needle.
+fn assert_one_line(out: &Output, needles: &[&str]) {
+    let err = stderr(out);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+    for n in needles {
+        assert!(err.contains(n), "{n:?} not in {err}");
+    }
+}
+
+/// A PNG whose header says `w` x `h` (the pixel data is a few bytes).
+fn crafted_png(w: u32, h: u32) -> Vec<u8> {
+    fn chunk(out: &mut Vec<u8>, kind: &[u8], data: &[u8]) {
+        out.extend((data.len() as u32).to_be_bytes());
+        out.extend(kind);
+        out.extend(data);
+        // Decoders reject a bad CRC, but ours only reads the header; the
+        // size check must come first either way.
+        out.extend([0u8; 4]);
+    }
+    let mut out = b"\x89PNG\r\n\x1a\n".to_vec();
+    let mut ihdr = Vec::new();
+    ihdr.extend(w.to_be_bytes());
+    ihdr.extend(h.to_be_bytes());
+    ihdr.extend([8, 2, 0, 0, 0]);
+    chunk(&mut out, b"IHDR", &ihdr);
+    chunk(&mut out, b"IEND", &[]);
+    out
+}
+
+fn row(step: usize) -> StepRecord {
+    StepRecord {
+        step,
+        t_s: step as f64 * 0.03,
+        u: 400.0 - step as f64,
+        v: 240.0,
+        target_u: 320.0,
+        target_v: 240.0,
+        ref_u: 390.0,
+        ref_v: 240.0,
+        error_px: 80.0 - step as f64,
+        dq1: 0.1,
+        dq2: -0.1,
+        dq3: 0.01,
+        q1: 50.0,
+        q2: 50.0,
+        q3: 0.0,
+        j11: -20.0,
+        j12: 35.0,
+        j13: 4.0,
+        j21: 30.0,
+        j22: 10.0,
+        j23: -60.0,
+        cond: 10.0,
+        kappa: 0.5,
+        pso_iterations: 0,
+        detect_ms: 1.0,
+    }
+}
+
+/// A run log with one servo run of `law`.
+fn run_log(dir: &Path, law: &str) -> std::path::PathBuf {
+    let mut log = RunLog::create(dir, "t").expect("log");
+    for k in 1..=4 {
+        log.step("SERVO", law, &row(k)).expect("step");
+    }
+    log.path().to_path_buf()
+}
+
+// Row 9: readers are bounded.
+
+#[test]
+fn report_of_a_device_or_a_huge_file_is_one_line() {
+    assert_one_line(
+        &ctrvs(&["report", "/dev/zero", "--out", "/tmp/unused"]),
+        &["/dev/zero: not a regular file"],
+    );
+    let dir = tempfile::tempdir().expect("tmp");
+    let huge = dir.path().join("huge.csv");
+    // Sparse: no disk space, but the size says what it would read.
+    let f = std::fs::File::create(&huge).expect("create");
+    f.set_len(DATA_MAX_BYTES + 1).expect("set_len");
+    assert_one_line(
+        &ctrvs(&["report", s(&huge), "--out", s(&dir.path().join("o"))]),
+        &["huge.csv: larger than"],
+    );
+}
+
+#[test]
+fn a_huge_labels_csv_is_one_line() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let f = std::fs::File::create(dir.path().join("labels.csv")).expect("create");
+    f.set_len(DATA_MAX_BYTES + 1).expect("set_len");
+    assert_one_line(
+        &ctrvs(&["detect", "--eval", s(dir.path())]),
+        &["labels.csv: larger than"],
+    );
+}
+
+// Row 10: file names from data are sanitised; output errors name the path.
+
+#[test]
+fn a_law_that_looks_like_a_path_stays_inside_the_output_folder() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let log = run_log(dir.path(), "../../x/y");
+    let out = dir.path().join("a/b/plots");
+    let res = ctrvs(&["report", s(&log), "--out", s(&out)]);
+    assert!(res.status.success(), "{}", stderr(&res));
+    let names: Vec<String> = std::fs::read_dir(&out)
+        .expect("plots")
+        .map(|e| e.expect("entry").file_name().to_string_lossy().into_owned())
+        .collect();
+    assert_eq!(names.len(), 8, "{names:?}");
+    assert!(
+        names.contains(&"trajectory_01_.._.._x_y.png".to_string()),
+        "{names:?}"
+    );
+    // Nothing was written next to or above the output folder.
+    assert!(!dir.path().join("a/x").exists() && !dir.path().join("x").exists());
+    assert_eq!(
+        std::fs::read_dir(dir.path().join("a/b"))
+            .expect("ls")
+            .count(),
+        1
+    );
+}
+
+#[test]
+fn a_plot_path_that_is_a_folder_is_one_line_naming_it() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let log = run_log(dir.path(), "mfvs");
+    let out = dir.path().join("plots");
+    let blocked = out.join("trajectory_01_mfvs.png");
+    std::fs::create_dir_all(&blocked).expect("mkdir");
+    let res = ctrvs(&["report", s(&log), "--out", s(&out)]);
+    let err = stderr(&res);
+    assert_eq!(res.status.code(), Some(1), "{err}");
+    let last = err.trim_end().lines().last().unwrap_or_default();
+    assert!(
+        last.contains(&format!(
+            "cannot write {}: is a directory",
+            blocked.display()
+        )),
+        "{err}"
+    );
+    assert!(!err.contains("Error("), "a debug dump: {err}");
+}
+
+#[test]
+fn report_and_sim_refuse_an_out_that_is_a_file_before_any_work() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let log = run_log(dir.path(), "mfvs");
+    let file = dir.path().join("taken");
+    std::fs::write(&file, "x").expect("write");
+    let shown = format!("{}: not a folder", file.display());
+    assert_one_line(&ctrvs(&["report", s(&log), "--out", s(&file)]), &[&shown]);
+    // The study's table goes to stdout before anything is written: an empty
+    // stdout shows the refusal came before the study ran.
+    let res = ctrvs(&[
+        "sim",
+        "--study",
+        "noise",
+        "--runs",
+        "1",
+        "--geometry-only",
+        "--out",
+        s(&file),
+    ]);
+    assert_one_line(&res, &["ctrvs sim: --out ", &shown]);
+    assert!(
+        res.stdout.is_empty(),
+        "{}",
+        String::from_utf8_lossy(&res.stdout)
+    );
+}
+
+// Row 11 and the smaller detect cases.
+
+#[test]
+fn a_huge_image_among_others_is_named_and_the_others_are_processed() {
+    let dir = tempfile::tempdir().expect("tmp");
+    write_frames(&Config::default(), dir.path(), 2, 4).expect("render");
+    std::fs::write(dir.path().join("big.png"), crafted_png(40_000, 40_000)).expect("write");
+    let res = ctrvs(&["detect", s(dir.path())]);
+    assert_one_line(
+        &res,
+        &[
+            "1 of 3 frame(s) could not be processed",
+            "big.png: image of 40000 x 40000 pixels",
+        ],
+    );
+    let lines: Vec<serde_json::Value> = String::from_utf8_lossy(&res.stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("json"))
+        .collect();
+    assert_eq!(lines.len(), 3);
+    assert!(
+        lines[0]["error"]
+            .as_str()
+            .is_some_and(|e| e.contains("40000 x 40000"))
+    );
+    assert!(
+        lines[1..].iter().all(|l| l["found"].is_boolean()),
+        "{lines:?}"
+    );
+}
+
+#[test]
+fn overlays_of_a_png_and_a_jpg_of_the_same_name_are_both_kept() {
+    let dir = tempfile::tempdir().expect("tmp");
+    write_frames(&Config::default(), dir.path(), 1, 4).expect("render");
+    let png = dir.path().join("frame_0000.png");
+    std::fs::copy(&png, dir.path().join("frame_0000.jpg")).expect("copy");
+    let overlays = dir.path().join("ov");
+    let res = ctrvs(&[
+        "detect",
+        s(&png),
+        s(&dir.path().join("frame_0000.jpg")),
+        s(&png),
+        "--overlay",
+        s(&overlays),
+    ]);
+    assert!(res.status.success(), "{}", stderr(&res));
+    let mut names: Vec<String> = std::fs::read_dir(&overlays)
+        .expect("overlays")
+        .map(|e| e.expect("entry").file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    assert_eq!(
+        names,
+        [
+            "frame_0000.jpg.overlay.png",
+            "frame_0000.png-2.overlay.png",
+            "frame_0000.png.overlay.png"
+        ]
+    );
+}
+
+#[test]
+fn detect_refuses_devices_and_unusable_overlay_folders_with_exit_2() {
+    assert_one_line(
+        &ctrvs(&["detect", "/dev/null"]),
+        &["/dev/null: not a regular file"],
+    );
+    let dir = tempfile::tempdir().expect("tmp");
+    write_frames(&Config::default(), dir.path(), 1, 4).expect("render");
+    let file = dir.path().join("labels.csv");
+    assert_one_line(
+        &ctrvs(&["detect", s(dir.path()), "--overlay", s(&file)]),
+        &["--overlay ", "labels.csv: not a folder"],
+    );
+    assert_one_line(
+        &ctrvs(&["detect", "--eval", s(dir.path()), "--overlay", s(&file)]),
+        &["labels.csv: not a folder"],
+    );
+}
+
+// Row 13: labels.csv rows.
+
+/// `detect --eval` on a rendered folder whose labels.csv is `text`.
+fn eval_with_labels(text: &str) -> Output {
+    let dir = tempfile::tempdir().expect("tmp");
+    write_frames(&Config::default(), dir.path(), 2, 4).expect("render");
+    std::fs::write(dir.path().join("labels.csv"), text).expect("labels");
+    ctrvs(&["detect", "--eval", s(dir.path()), "--json"])
+}
+
+#[test]
+fn bad_label_rows_are_one_line_naming_the_row() {
+    for (row, needle) in [
+        (
+            "frame_0001.png,nan,nan",
+            "labels.csv:3: bad u \"nan\": not a finite number",
+        ),
+        (
+            "frame_0001.png,inf,-inf",
+            "labels.csv:3: bad u \"inf\": not a finite number",
+        ),
+        (
+            "frame_0001.png,-5,-5",
+            "labels.csv:3: bad u \"-5\": outside the image (negative)",
+        ),
+        (
+            "frame_0000.png,5,5",
+            "labels.csv:3: frame_0000.png is labelled (5.0, 5.0) here but (10.0, 10.0) at line 2",
+        ),
+        (
+            "frame_0000.png,10,10",
+            "labels.csv:3: frame_0000.png is listed again (first at line 2)",
+        ),
+    ] {
+        let res = eval_with_labels(&format!("file,u,v\nframe_0000.png,10,10\n{row}\n"));
+        assert_one_line(&res, &[needle]);
+        assert!(res.stdout.is_empty(), "{row}: evaluated anyway");
+    }
+    let res = eval_with_labels("file,u,v\nframe_0000.png,10,10\nframe_0001.png,99999,99999\n");
+    assert_one_line(
+        &res,
+        &["frame_0001.png: label (99999.0, 99999.0) is outside the 720 x 576 image"],
+    );
+    let res = eval_with_labels("file,u,v\ngone.png,,\n");
+    assert_one_line(&res, &["labels.csv:2: ", "gone.png: no such file"]);
+}
+
+#[test]
+fn a_labels_csv_with_a_byte_order_mark_evaluates() {
+    let res = eval_with_labels("\u{feff}file,u,v\nframe_0000.png,10,10\nframe_0001.png,,\n");
+    assert!(res.status.success(), "{}", stderr(&res));
+    let v: serde_json::Value =
+        serde_json::from_str(String::from_utf8_lossy(&res.stdout).trim()).expect("json");
+    assert_eq!(v["n"], 2);
+}
