@@ -339,3 +339,88 @@ fn a_labels_csv_with_a_byte_order_mark_evaluates() {
         serde_json::from_str(String::from_utf8_lossy(&res.stdout).trim()).expect("json");
     assert_eq!(v["n"], 2);
 }
+
+// Row 12: the console with a camera file that cannot be a video.
+
+/// Runs the console in a tmux terminal with `config` and returns its exit
+/// code and what it wrote to stderr (redirected to a file).
+fn console_in_tmux(config: &Path, work: &Path, name: &str) -> (String, String) {
+    let (err, rc) = (
+        work.join(format!("{name}.err")),
+        work.join(format!("{name}.rc")),
+    );
+    let socket = format!("ctrvs-bad-input-{}-{name}", std::process::id());
+    let script = format!(
+        "'{}' --config '{}' 2>'{}'; echo $? >'{}'",
+        env!("CARGO_BIN_EXE_ctrvs"),
+        config.display(),
+        err.display(),
+        rc.display()
+    );
+    let started = Command::new("tmux")
+        .args([
+            "-L",
+            &socket,
+            "new-session",
+            "-d",
+            "-x",
+            "100",
+            "-y",
+            "30",
+            &script,
+        ])
+        .status()
+        .expect("tmux (CI installs it in .ci/run)");
+    assert!(started.success(), "tmux did not start");
+    // A hang guard, not a speed check: the console must end on its own.
+    let mut code = None;
+    for _ in 0..600 {
+        if let Ok(text) = std::fs::read_to_string(&rc)
+            && !text.trim().is_empty()
+        {
+            code = Some(text.trim().to_string());
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    }
+    let _ = Command::new("tmux")
+        .args(["-L", &socket, "kill-server"])
+        .status();
+    let code = code.unwrap_or_else(|| panic!("{name}: the console did not exit within 60 s"));
+    (code, std::fs::read_to_string(&err).unwrap_or_default())
+}
+
+#[test]
+fn console_with_a_missing_or_text_camera_file_prints_only_the_clear_line() {
+    let work = tempfile::tempdir().expect("tmp");
+    let text_file = work.path().join("notes.txt");
+    std::fs::write(&text_file, "not a video\n").expect("write");
+    for (name, source, needle) in [
+        (
+            "missing",
+            work.path().join("gone.avi"),
+            "gone.avi: no such file",
+        ),
+        ("text", text_file.clone(), "notes.txt: not a readable video"),
+        ("folder", work.path().to_path_buf(), ": not a regular file"),
+    ] {
+        let config = work.path().join(format!("{name}.toml"));
+        std::fs::write(
+            &config,
+            format!(
+                "[camera]\nsource = {:?}\n\n[record]\ndir = {:?}\n",
+                source.display().to_string(),
+                work.path().join("runs").display().to_string()
+            ),
+        )
+        .expect("config");
+        let (code, err) = console_in_tmux(&config, work.path(), name);
+        assert_eq!(err.trim_end().lines().count(), 1, "{name}: {err}");
+        assert!(err.contains(needle), "{name}: {err}");
+        assert!(
+            !err.contains("WARN") && !err.contains("OpenCV"),
+            "{name}: {err}"
+        );
+        assert_ne!(code, "0", "{name}: {err}");
+    }
+}
