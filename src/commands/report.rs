@@ -9,6 +9,7 @@ use std::process::ExitCode;
 
 use super::EXIT_BAD_INPUT;
 use crate::config::Config;
+use crate::hw::camera::silence_opencv_logs;
 use crate::record::{RunFile, read_run};
 use crate::report::prepare_out_dir;
 use crate::servo::metrics::{cond_stats, trajectory_quality};
@@ -42,6 +43,7 @@ pub fn segments(run: &RunFile) -> Vec<Segment<'_>> {
 }
 
 pub fn run(config: &Config, path: &Path, out: &Path) -> ExitCode {
+    silence_opencv_logs();
     let run = match read_run(path) {
         Ok(r) => r,
         Err(e) => {

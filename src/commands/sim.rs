@@ -11,6 +11,7 @@ use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
 use super::EXIT_BAD_INPUT;
 use crate::config::{Config, LawName};
+use crate::hw::camera::silence_opencv_logs;
 use crate::report::prepare_out_dir;
 use crate::study::{StudyKind, StudyOptions, levels, output, run_study};
 
@@ -54,6 +55,7 @@ fn parse_law(s: &str) -> Result<LawName, String> {
 /// Runs the study and prints/writes its results. An unusable `--out` is
 /// refused (exit 2) before the study runs, not after.
 pub fn run(config: &Config, args: &SimArgs) -> ExitCode {
+    silence_opencv_logs();
     if let Some(dir) = &args.out
         && let Err(e) = prepare_out_dir(dir)
     {
