@@ -18,7 +18,7 @@ use crate::hw::camera::silence_opencv_logs;
 use crate::hw::{Camera, CameraError, OpenCvCamera};
 use crate::report::{file_name_part, prepare_out_dir, write_output};
 use crate::vision::dataset::{self, MethodResult, Outcome};
-use crate::vision::image_file::read_image;
+use crate::vision::image_file::{one_line, read_image};
 use crate::vision::{self, ALL_METHODS, Detector, Marker, overlay};
 
 /// Options of `ctrvs detect`, as parsed by clap.
@@ -416,8 +416,9 @@ impl<W: Write> FrameRun<'_, W> {
 
     /// Records a frame that could not be processed and prints its JSON line.
     fn fail(&mut self, id: serde_json::Value, what: &str, why: &str) -> Result<()> {
+        let why = one_line(why);
         self.total += 1;
-        self.failures.add(what, why);
+        self.failures.add(what, &why);
         writeln!(self.out, "{}", json!({"frame": id, "error": why}))?;
         Ok(())
     }

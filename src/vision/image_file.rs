@@ -60,10 +60,10 @@ pub fn read_image(path: &Path) -> Result<Mat, ImageFileError> {
         return Err(ImageFileError::NotAFile);
     }
     let mut file = BufReader::new(File::open(path).map_err(|e| io_error(&e))?);
-    if let Some((width, height)) = header_size(&mut file) {
-        if width.saturating_mul(height) > MAX_IMAGE_PIXELS {
-            return Err(ImageFileError::TooLarge { width, height });
-        }
+    if let Some((width, height)) = header_size(&mut file)
+        && width.saturating_mul(height) > MAX_IMAGE_PIXELS
+    {
+        return Err(ImageFileError::TooLarge { width, height });
     }
     drop(file);
     let image = imgcodecs::imread(path, imgcodecs::IMREAD_UNCHANGED)
@@ -74,8 +74,8 @@ pub fn read_image(path: &Path) -> Result<Mat, ImageFileError> {
     Ok(image)
 }
 
-/// OpenCV's exception text spread over lines, joined into one.
-fn one_line(text: &str) -> String {
+/// Text spread over lines (OpenCV's exception messages) joined into one.
+pub fn one_line(text: &str) -> String {
     text.split_whitespace().collect::<Vec<_>>().join(" ")
 }
 
@@ -209,13 +209,14 @@ fn jpeg_size(r: &mut (impl Read + Seek)) -> Option<(u64, u64)> {
     }
 }
 
+/// Reads an unsigned field of a header at a byte offset.
+type FieldReader = fn(&[u8], usize) -> Option<u64>;
+
 /// TIFF: the first image file directory's ImageWidth (256) and ImageLength
 /// (257) tags, SHORT or LONG. (BigTIFF is left to OpenCV.)
 fn tiff_size(r: &mut (impl Read + Seek), little: bool) -> Option<(u64, u64)> {
-    let (u16_at, u32_at): (
-        fn(&[u8], usize) -> Option<u64>,
-        fn(&[u8], usize) -> Option<u64>,
-    ) = if little { (le16, le32) } else { (be16, be32) };
+    let (u16_at, u32_at): (FieldReader, FieldReader) =
+        if little { (le16, le32) } else { (be16, be32) };
     let mut head = [0u8; 8];
     r.seek(SeekFrom::Start(0)).ok()?;
     r.read_exact(&mut head).ok()?;
