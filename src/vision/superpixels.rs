@@ -413,3 +413,30 @@ impl Slic {
         next as usize
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shrink_plan_keeps_usual_frames_and_bounds_huge_ones() {
+        let usual = ShrinkPlan {
+            factor: 2,
+            width: 360,
+            height: 288,
+            region: 10,
+        };
+        assert_eq!(shrink_plan(720, 576, 2, 10), Some(usual));
+        for (w, h, region) in [(8000, 8000, 10), (40_000, 40_000, 4), (20_000, 300, 64)] {
+            let p = shrink_plan(w, h, 2, region).expect("plan");
+            let pixels = p.width as usize * p.height as usize;
+            assert!(pixels <= MAX_SEGMENT_PIXELS, "{p:?}");
+            assert!(
+                pixels / (p.region * p.region) as usize <= MAX_SUPERPIXELS,
+                "{p:?}"
+            );
+        }
+        // Too thin for regions of MIN_REGION at any factor.
+        assert_eq!(shrink_plan(1_000_000, 20, 2, 10), None);
+    }
+}
