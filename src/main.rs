@@ -7,6 +7,9 @@ use ctrvs::commands::{self, check_config, config_or_exit};
 use ctrvs::config::Config;
 
 fn main() -> ExitCode {
+    // Every command: OpenCV and GStreamer write nothing of their own to the
+    // terminal; our errors are one line.
+    ctrvs::hw::camera::silence_opencv_logs();
     let cli = Cli::parse();
     if cli.print_config_template {
         print!("{}", ctrvs::config::TEMPLATE);
