@@ -6,6 +6,7 @@
 //! Loading and error formatting (`PATH:LINE: key: reason`) live in
 //! [`load`]; semantic checks (ranges, consistency) live in [`validate`].
 
+mod arrays;
 pub mod load;
 pub mod validate;
 
@@ -13,7 +14,7 @@ use std::path::PathBuf;
 
 use serde::{Deserialize, Serialize};
 
-pub use load::{ConfigError, load_config, parse_config};
+pub use load::{ConfigError, error_at_key, load_config, parse_config};
 
 use crate::units::{JointMap, JointVector};
 
@@ -127,6 +128,7 @@ pub enum ObstacleConfig {
     /// entry_z_mm + length_mm`; inside that span every point of the tube
     /// must stay within `width_mm` (x) by `height_mm` (y) around `center_xy_mm`.
     Channel {
+        #[serde(deserialize_with = "arrays::exact")]
         center_xy_mm: [f64; 2],
         entry_z_mm: f64,
         length_mm: f64,
@@ -134,13 +136,19 @@ pub enum ObstacleConfig {
         height_mm: f64,
     },
     /// A solid axis-aligned block the tube cannot enter.
-    Block { min_mm: [f64; 3], max_mm: [f64; 3] },
+    Block {
+        #[serde(deserialize_with = "arrays::exact")]
+        min_mm: [f64; 3],
+        #[serde(deserialize_with = "arrays::exact")]
+        max_mm: [f64; 3],
+    },
 }
 
 /// `[plant.target_motion]`: a respiration-like sinusoidal motion of the marker.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct TargetMotionConfig {
+    #[serde(deserialize_with = "arrays::exact")]
     pub amplitude_mm: [f64; 3],
     pub frequency_hz: f64,
 }
@@ -163,10 +171,13 @@ pub struct PlantConfig {
     pub start_s1_mm: f64,
     pub start_s2_mm: f64,
     pub start_theta2_rad: f64,
+    #[serde(deserialize_with = "arrays::exact")]
     pub marker_mm: [f64; 3],
     pub spot_diameter_mm: f64,
     pub noise_px: f64,
+    #[serde(deserialize_with = "arrays::exact")]
     pub backlash_rad: [f64; 3],
+    #[serde(deserialize_with = "arrays::exact")]
     pub deadband_rad: [f64; 3],
     pub seed: u64,
     pub target_motion: TargetMotionConfig,
@@ -216,16 +227,21 @@ pub struct MotorsConfig {
     pub port: String,
     pub baud: u32,
     /// Lead of the q1 and q2 translation stages, mm per motor revolution.
+    #[serde(deserialize_with = "arrays::exact")]
     pub lead_mm_per_rev: [f64; 2],
     /// Motor radians per radian of inner-tube rotation (q3).
     pub rotation_gear_ratio: f64,
     /// Joint values (mm, mm, deg) when every motor reads zero.
+    #[serde(deserialize_with = "arrays::exact")]
     pub joint_at_zero: [f64; 3],
     /// Lower joint limits (mm, mm, deg).
+    #[serde(deserialize_with = "arrays::exact")]
     pub q_min: [f64; 3],
     /// Upper joint limits (mm, mm, deg).
+    #[serde(deserialize_with = "arrays::exact")]
     pub q_max: [f64; 3],
     /// Largest increment one step may command, per motor, in motor radians.
+    #[serde(deserialize_with = "arrays::exact")]
     pub max_step_rad: [f64; 3],
     /// Time one commanded step is expected to take, seconds.
     pub step_duration_s: f64,
@@ -263,8 +279,10 @@ pub struct GrblConfig {
     pub z_units_per_rad: f64,
     /// Expected `$100..$102`: X, Y steps/mm, Z steps per Z unit. Checked
     /// at connect.
+    #[serde(deserialize_with = "arrays::exact")]
     pub steps_per_unit: [f64; 3],
     /// Jog feed caps (and expected `$110..$112`): X, Y mm/min, Z units/min.
+    #[serde(deserialize_with = "arrays::exact")]
     pub max_rate_per_min: [f64; 3],
     /// Background status queries (`?`) per second.
     pub poll_hz: f64,
@@ -422,10 +440,12 @@ pub struct ServoConfig {
     /// ... over this many consecutive iterations.
     pub pso_stall_iterations: usize,
     /// Target position on the image, pixels.
+    #[serde(deserialize_with = "arrays::exact")]
     pub target_px: [f64; 2],
     /// The task is done when the marker is within this radius of the target.
     pub target_radius_px: f64,
     /// Jacobian initialisation increment per motor, motor radians (Eq. 7).
+    #[serde(deserialize_with = "arrays::exact")]
     pub init_step_rad: [f64; 3],
     /// Skip the Broyden update when |dq| is below this, motor radians.
     pub min_dq_rad: f64,
@@ -515,7 +535,9 @@ pub struct ConsoleConfig {
     /// Show the camera view panel at start.
     pub camera_view: bool,
     /// Jog steps per motor, motor radians: fine and coarse.
+    #[serde(deserialize_with = "arrays::exact")]
     pub jog_fine_rad: [f64; 3],
+    #[serde(deserialize_with = "arrays::exact")]
     pub jog_coarse_rad: [f64; 3],
     /// Pixels the target moves per arrow key.
     pub target_step_px: f64,

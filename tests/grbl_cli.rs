@@ -142,6 +142,72 @@ fn hw_status_jog_stop_unlock_drive_the_fake_controller_by_path() {
     assert!(fake.seen().lines.iter().any(|l| l == "$X"));
 }
 
+/// A fake controller opened by path, with `knobs`; returns it and the config.
+fn fake_bench(knobs: Knobs, dir: &Path) -> (FakeGrbl, std::path::PathBuf) {
+    let (master, slave) = serialport::TTYPort::pair().unwrap_or_else(|e| panic!("{e}"));
+    let port = slave.name().unwrap_or_else(|| panic!("pty without a name"));
+    drop(slave); // the CLI opens it by path, exclusively
+    let fake = FakeGrbl::on(master, knobs, false);
+    let config = bench(dir, &port);
+    (fake, config)
+}
+
+fn jogs_seen(fake: &FakeGrbl) -> usize {
+    fake.seen()
+        .lines
+        .iter()
+        .filter(|l| l.starts_with("$J="))
+        .count()
+}
+
+/// Issue #9 row 7: a controller reporting `$110=0`, `$111=-5` or `nan`
+/// used to make `hw jog` send nothing and exit 0; now the connect fails
+/// with one line naming the setting, exit 1.
+#[test]
+fn hw_jog_refuses_a_controller_whose_settings_forbid_motion() {
+    for (raw, shown) in [
+        ("$110=0", "$110=0"),
+        ("$111=-5", "$111=-5"),
+        ("$110=nan", "$110=NaN"),
+    ] {
+        let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+        let knobs = Knobs {
+            steps: [400.0, 400.0, 8.889],
+            raw_settings: vec![raw.to_string()],
+            ..Knobs::default()
+        };
+        let (fake, config) = fake_bench(knobs, dir.path());
+        let o = ctrvs(&config, &["jog", "q1", "1"]);
+        let t = text(&o);
+        assert_eq!(o.status.code(), Some(1), "{raw}: {t}");
+        assert!(
+            t.contains(shown) && t.contains("no motion is possible"),
+            "{raw}: {t}"
+        );
+        assert_eq!(t.lines().count(), 1, "{raw}: one readable line: {t}");
+        assert_eq!(jogs_seen(&fake), 0, "{raw}");
+    }
+}
+
+/// Issue #9 item 8: a jog that sends nothing (here: below GRBL's 0.0001 mm
+/// resolution) is exit 1 with the reason, not a success.
+#[test]
+fn hw_jog_that_sends_nothing_exits_1() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let knobs = Knobs {
+        steps: [400.0, 400.0, 8.889],
+        ..Knobs::default()
+    };
+    let (fake, config) = fake_bench(knobs, dir.path());
+    let o = ctrvs(&config, &["jog", "q1", "0.00001"]);
+    let t = text(&o);
+    assert_eq!(o.status.code(), Some(1), "{t}");
+    // Connect notes (build info) come first; the reason is the last line.
+    let last = t.lines().last().unwrap_or_default();
+    assert!(last.contains("sent no motion for q1"), "{t}");
+    assert_eq!(jogs_seen(&fake), 0);
+}
+
 #[test]
 fn hw_commands_fail_readably_when_the_port_is_missing() {
     let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));

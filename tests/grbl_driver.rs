@@ -478,3 +478,25 @@ fn jog_feed_follows_the_step_duration_capped_by_the_lower_max_rate() {
     assert!(jogs[0].ends_with(" F763.9"), "{jogs:?}");
     assert!(jogs[1].ends_with(" F30.0"), "{jogs:?}");
 }
+
+/// Issue #9 row 7: `$110=0`, `$111=-5`, `$112=nan` (and the same for steps
+/// per unit and acceleration) make every jog a silent no-op; the driver
+/// refuses them at connect, naming the setting.
+#[test]
+fn settings_that_forbid_motion_are_refused_at_connect() {
+    for raw in ["$110=0", "$111=-5", "$112=nan", "$100=0", "$121=-1"] {
+        let knobs = Knobs {
+            raw_settings: vec![raw.to_string()],
+            ..Knobs::default()
+        };
+        let (_fake, slave) = FakeGrbl::start(knobs);
+        let shown = match GrblMotors::from_port(Box::new(slave), "pty", &config()) {
+            Ok(_) => panic!("{raw}: connected, but no motion is possible"),
+            Err(e) => e.to_string(),
+        };
+        let setting = raw.split('=').next().unwrap_or(raw);
+        assert!(shown.contains(&format!("{setting}=")), "{raw}: {shown}");
+        assert!(shown.contains("no motion is possible"), "{raw}: {shown}");
+        assert!(!shown.contains('\n'), "{raw}: {shown}");
+    }
+}

@@ -1,10 +1,15 @@
 //! `ctrvs check-config PATH`: validate and print the effective config.
+//!
+//! A config passes only if the console could start with it, so the keymap
+//! it names is loaded too (a missing keymap, or one without a STOP key,
+//! would otherwise pass here and then refuse to start the console).
 
 use std::path::Path;
 use std::process::ExitCode;
 
 use super::EXIT_BAD_INPUT;
-use crate::config::load_config;
+use super::keys::keymap_for;
+use crate::config::{error_at_key, load_config};
 
 pub fn run(path: &Path) -> ExitCode {
     let config = match load_config(path) {
@@ -14,6 +19,10 @@ pub fn run(path: &Path) -> ExitCode {
             return ExitCode::from(EXIT_BAD_INPUT);
         }
     };
+    if let Err(e) = keymap_for(&config) {
+        eprintln!("{}", error_at_key(path, "console.keymap", e.to_string()));
+        return ExitCode::from(EXIT_BAD_INPUT);
+    }
     match toml::to_string(&config) {
         Ok(text) => {
             println!("# effective configuration of {}", path.display());

@@ -30,7 +30,7 @@ pub enum HwAction {
         /// q1, q2 or q3.
         joint: String,
         /// Relative move, mm or degrees.
-        #[arg(allow_negative_numbers = true)]
+        #[arg(allow_negative_numbers = true, value_parser = finite_number)]
         delta: f64,
     },
     /// Stop any motion now (jog cancel / feed hold), confirm, print status.
@@ -39,10 +39,42 @@ pub enum HwAction {
     Unlock,
     /// Run the controller's homing cycle (GRBL `$H`, needs `$22=1`).
     Home {
-        /// Longest the cycle may take, seconds.
-        #[arg(long, default_value_t = 60.0)]
+        /// Longest the cycle may take, seconds (1..3600).
+        #[arg(long, default_value_t = 60.0, value_parser = homing_timeout_s)]
         timeout_s: f64,
     },
+}
+
+/// A finite number (clap value parser).
+fn finite_number(text: &str) -> Result<f64, String> {
+    match text.trim().parse::<f64>() {
+        Ok(v) if v.is_finite() => Ok(v),
+        _ => Err("expected a finite number".into()),
+    }
+}
+
+/// Longest homing cycle accepted, seconds: a homing cycle crawls the whole
+/// travel of every axis, which takes minutes at most, never hours.
+const HOMING_TIMEOUT_S: (f64, f64) = (1.0, 3600.0);
+
+/// `--timeout-s` of `hw home` (clap value parser).
+fn homing_timeout_s(text: &str) -> Result<f64, String> {
+    let (lo, hi) = HOMING_TIMEOUT_S;
+    match finite_number(text) {
+        Ok(v) if (lo..=hi).contains(&v) => Ok(v),
+        _ => Err(format!("expected seconds between {lo} and {hi}")),
+    }
+}
+
+/// Seconds as a `Duration`, or a one-line error naming what they are for
+/// (`Duration::from_secs_f64` panics on huge, negative or NaN values).
+fn seconds(what: &str, s: f64) -> Result<Duration, (u8, String)> {
+    Duration::try_from_secs_f64(s).map_err(|_| {
+        (
+            EXIT_BAD_INPUT,
+            format!("{what} of {s:e} s is not a usable duration"),
+        )
+    })
 }
 
 /// Exit code for motor link, alarm or refusal.
@@ -175,6 +207,11 @@ fn jog(config: &Config, joint: &str, delta: f64) -> Outcome {
     if !delta.is_finite() {
         return Err((EXIT_BAD_INPUT, "DELTA must be a finite number".into()));
     }
+    let poll_every = seconds("the grbl poll period", 1.0 / config.motors.grbl.poll_hz)?;
+    let timeout = seconds(
+        "the step timeout",
+        config.motors.step_duration_s * 20.0 + 2.0,
+    )?;
     let mut m = open(config)?;
     stop_on_interrupt(&*m);
     let start = m.poll().map_err(motors_err)?;
@@ -206,15 +243,15 @@ fn jog(config: &Config, joint: &str, delta: f64) -> Outcome {
     }
     // One move per max step (the decorator clamps each), until done.
     let mut remaining = map.motor_delta(&d_joint);
-    let poll_every = Duration::from_secs_f64(1.0 / config.motors.grbl.poll_hz);
-    let timeout = Duration::from_secs_f64(config.motors.step_duration_s * 20.0 + 2.0);
     let mut last = start;
     while remaining.norm() > 1e-6 {
         let (commanded, s) = crate::hw::move_and_wait(&mut *m, &remaining, poll_every, timeout)
             .map_err(motors_err)?;
         last = s;
         if commanded.norm() < 1e-9 {
-            break; // clamped to nothing: at a limit
+            // The target is within the limits, so a step that moves nothing
+            // is the driver refusing to move: never report it as done.
+            return Err((EXIT_MOTORS, nothing_sent(config, index, &*m, &remaining)));
         }
         remaining -= commanded;
         if INTERRUPTED.load(Ordering::SeqCst) {
@@ -226,6 +263,21 @@ fn jog(config: &Config, joint: &str, delta: f64) -> Outcome {
     }
     print_status(config, &*m, &last, false);
     Ok(())
+}
+
+/// Why a jog ended with motion left to do: the driver sent nothing.
+fn nothing_sent(config: &Config, index: usize, m: &dyn Motors, remaining: &JointVector) -> String {
+    let joint = JOINT_NAMES[index];
+    let left = config.joint_map().joint_delta(remaining);
+    let (left, unit) = if index == 2 {
+        (left[2].to_degrees(), "deg")
+    } else {
+        (left[index], "mm")
+    };
+    format!(
+        "{} sent no motion for {joint} ({left:.4} {unit} still to go): the move is below the controller's resolution or its feed rate is zero",
+        m.describe()
+    )
 }
 
 fn stop(config: &Config) -> Outcome {
@@ -264,15 +316,12 @@ fn home(config: &Config, timeout_s: f64) -> Outcome {
         println!("mock: no homing switches; motor zero is the plant start");
         return Ok(());
     }
-    if !(timeout_s.is_finite() && timeout_s > 0.0) {
-        return Err((EXIT_BAD_INPUT, "--timeout-s must be positive".into()));
-    }
+    let timeout = seconds("--timeout-s", timeout_s)?;
     let mut m = GrblMotors::open(config).map_err(motors_err)?;
     for n in m.notes() {
         eprintln!("  {n}");
     }
-    m.home(Duration::from_secs_f64(timeout_s))
-        .map_err(motors_err)?;
+    m.home(timeout).map_err(motors_err)?;
     let s = m.poll().map_err(motors_err)?;
     print_status(config, &m, &s, false);
     Ok(())

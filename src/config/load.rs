@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 
 use super::Config;
 use super::validate::validate;
+use crate::textfile::{CONFIG_MAX_BYTES, read_bounded};
 
 /// A config that could not be used, located to a line and a key.
 #[derive(Debug, Clone, PartialEq)]
@@ -34,14 +35,30 @@ impl fmt::Display for ConfigError {
 impl std::error::Error for ConfigError {}
 
 /// Reads, parses and validates the config at `path`.
+///
+/// The read is bounded ([`read_bounded`]): `/dev/zero` or a huge file is
+/// refused in one line instead of filling memory or hanging.
 pub fn load_config(path: &Path) -> Result<Config, ConfigError> {
-    let text = std::fs::read_to_string(path).map_err(|e| ConfigError {
+    let text = read_bounded(path, CONFIG_MAX_BYTES).map_err(|e| ConfigError {
         path: path.to_path_buf(),
         line: 0,
         key: "file".into(),
-        reason: e.to_string().to_lowercase(),
+        reason: e.to_string(),
     })?;
     parse_config(&text, path)
+}
+
+/// An error about `key` of the config file at `path`, located to the line
+/// that sets it (for checks made outside this module, such as loading the
+/// keymap the config names).
+pub fn error_at_key(path: &Path, key: &str, reason: impl Into<String>) -> ConfigError {
+    let text = read_bounded(path, CONFIG_MAX_BYTES).unwrap_or_default();
+    ConfigError {
+        path: path.to_path_buf(),
+        line: line_of_key(&text, key),
+        key: key.into(),
+        reason: reason.into(),
+    }
 }
 
 /// Parses and validates config text; `path` is only used in messages.
@@ -143,7 +160,7 @@ fn reason_with_hint(message: &str) -> String {
     let quoted: Vec<&str> = message.split('`').skip(1).step_by(2).collect();
     let is_unknown = message.starts_with("unknown field") || message.starts_with("unknown variant");
     if !is_unknown || quoted.is_empty() {
-        return message.to_string();
+        return in_plain_words(message);
     }
     let what = if message.starts_with("unknown field") {
         "unknown key"
@@ -165,6 +182,42 @@ fn reason_with_hint(message: &str) -> String {
     }
 }
 
+/// What serde and the TOML reader call a type, in an operator's words.
+const TYPE_WORDS: &[(&str, &str)] = &[
+    ("expected usize", "expected a whole number >= 0"),
+    ("expected u64", "expected a whole number >= 0"),
+    ("expected u32", "expected a whole number from 0 to 4294967295"),
+    ("expected u16", "expected a whole number from 0 to 65535"),
+    ("expected u8", "expected a whole number from 0 to 255"),
+    ("expected i64", "expected a whole number"),
+    ("expected i32", "expected a whole number from -2147483648 to 2147483647"),
+    ("expected f64", "expected a number"),
+    ("expected a sequence", "expected an array"),
+    ("floating point `", "number `"),
+    ("wanted string or table", "expected a quoted name"),
+];
+
+/// Rewrites Rust type names in a parse message (`expected struct
+/// CameraConfig`, `expected u32`, `integer `1e20` as i128`) into words.
+fn in_plain_words(message: &str) -> String {
+    let mut text = message.replace("` as i128", "`");
+    if let Some(at) = text.find("expected struct ") {
+        let rest = &text[at + "expected struct ".len()..];
+        let name_len = rest
+            .find(|c: char| !c.is_alphanumeric() && c != '_')
+            .unwrap_or(rest.len());
+        text = format!(
+            "{}expected a table{}",
+            &text[..at],
+            &rest[name_len..]
+        );
+    }
+    for (rust, words) in TYPE_WORDS {
+        text = text.replace(rust, words);
+    }
+    text
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -173,6 +226,22 @@ mod tests {
     fn hint_picks_closest_key() {
         let r = reason_with_hint("unknown field `fxx`, expected one of `fx`, `fy`, `width`");
         assert_eq!(r, "unknown key `fxx` (did you mean `fx`?)");
+    }
+
+    #[test]
+    fn type_names_become_words() {
+        assert_eq!(
+            in_plain_words("invalid type: integer `5`, expected struct CameraConfig"),
+            "invalid type: integer `5`, expected a table"
+        );
+        assert_eq!(
+            in_plain_words("invalid type: integer `99999999999999999999` as i128, expected u64"),
+            "invalid type: integer `99999999999999999999`, expected a whole number >= 0"
+        );
+        assert_eq!(
+            in_plain_words("invalid type: floating point `1.5`, expected u32"),
+            "invalid type: number `1.5`, expected a whole number from 0 to 4294967295"
+        );
     }
 
     #[test]

@@ -1,5 +1,11 @@
 //! Semantic checks on a parsed config: ranges, units and consistency.
 //!
+//! Every number has a closed range that is physically meaningful for a
+//! bench CTR (not merely finite): a value that passes here must not panic
+//! or hang any command. The static ranges are the table [`RANGES`], each
+//! with the reason where it is not obvious; the checks that relate keys to
+//! each other (limits, the image size, max step) follow it.
+//!
 //! Each failure is `(dotted key, reason)`; the loader adds path and line.
 
 use super::{Config, MotorDriver, ObstacleConfig};
@@ -10,96 +16,219 @@ fn fail(key: &str, reason: impl Into<String>) -> Check {
     Err((key.to_string(), reason.into()))
 }
 
-fn positive(key: &str, v: f64) -> Check {
-    if v.is_finite() && v > 0.0 {
-        Ok(())
+/// A number as an operator writes it: `1e308`, not 309 digits; `0.25`, not
+/// `2.5e-1`.
+pub fn show(v: f64) -> String {
+    let a = v.abs();
+    if a == 0.0 || !a.is_finite() || (1e-4..1e9).contains(&a) {
+        format!("{v}")
     } else {
-        fail(key, format!("must be a positive number, got {v}"))
+        format!("{v:e}")
     }
 }
 
-fn non_negative(key: &str, v: f64) -> Check {
-    if v.is_finite() && v >= 0.0 {
-        Ok(())
-    } else {
-        fail(key, format!("must be >= 0, got {v}"))
-    }
+/// A range bound, to 5 significant digits: `6.2832` for one turn, not
+/// `6.283185307179586`.
+fn show_bound(v: f64) -> String {
+    show(format!("{v:.4e}").parse().unwrap_or(v))
 }
 
-fn finite(key: &str, v: f64) -> Check {
-    if v.is_finite() {
-        Ok(())
-    } else {
-        fail(key, format!("must be a finite number, got {v}"))
-    }
-}
-
+/// `v` must lie in `lo..=hi`; NaN never does.
 fn within(key: &str, v: f64, lo: f64, hi: f64) -> Check {
-    if v.is_finite() && (lo..=hi).contains(&v) {
+    if (lo..=hi).contains(&v) {
         Ok(())
     } else {
-        fail(key, format!("must be between {lo} and {hi}, got {v}"))
+        fail(
+            key,
+            format!(
+                "must be between {} and {}, got {}",
+                show_bound(lo),
+                show_bound(hi),
+                show(v)
+            ),
+        )
     }
 }
+
+/// The closed range of a config number, and why it ends where it does.
+struct Range {
+    key: &'static str,
+    lo: f64,
+    hi: f64,
+    /// The physical reason, shown after the range; empty when obvious.
+    why: &'static str,
+    /// The value (or every element of an array) the range applies to.
+    get: fn(&Config) -> Vec<f64>,
+}
+
+impl Range {
+    fn check(&self, c: &Config) -> Check {
+        let values = (self.get)(c);
+        let array = values.len() > 1;
+        for (i, v) in values.into_iter().enumerate() {
+            if (self.lo..=self.hi).contains(&v) {
+                continue;
+            }
+            let element = if array {
+                format!("element {} ", i + 1)
+            } else {
+                String::new()
+            };
+            let why = if self.why.is_empty() {
+                String::new()
+            } else {
+                format!(" ({})", self.why)
+            };
+            return fail(
+                self.key,
+                format!(
+                    "{element}must be between {} and {}, got {}{why}",
+                    show_bound(self.lo),
+                    show_bound(self.hi),
+                    show(v)
+                ),
+            );
+        }
+        Ok(())
+    }
+}
+
+/// One turn of a motor, radians: no sane transmission has more play than
+/// that, and no control step should ask for more.
+const TURN: f64 = std::f64::consts::TAU;
+
+/// Reach of a bench CTR and its world, mm: tube lengths, the marker and
+/// obstacles all lie within a metre of the base.
+const REACH_MM: f64 = 1000.0;
+
+/// The static ranges, in file order. Integers are compared as f64 (exact for
+/// every value in these ranges). One line per key reads best as a table.
+#[rustfmt::skip]
+const RANGES: &[Range] = &[
+    // [camera]
+    Range { key: "camera.width", lo: 16.0, hi: 8192.0, why: "pixels", get: |c| vec![f64::from(c.camera.width)] },
+    Range { key: "camera.height", lo: 16.0, hi: 8192.0, why: "pixels", get: |c| vec![f64::from(c.camera.height)] },
+    Range { key: "camera.fx", lo: 1.0, hi: 1e5, why: "focal length in pixels; 1e5 is a telescope", get: |c| vec![c.camera.fx] },
+    Range { key: "camera.fy", lo: 1.0, hi: 1e5, why: "focal length in pixels; 1e5 is a telescope", get: |c| vec![c.camera.fy] },
+    Range { key: "camera.fps", lo: 0.1, hi: 1000.0, why: "frames per second", get: |c| vec![c.camera.fps] },
+    // [plant]
+    Range { key: "plant.outer_curvature_per_mm", lo: 0.0, hi: 1.0, why: "1/mm; a bend radius under 1 mm would break a nitinol tube", get: |c| vec![c.plant.outer_curvature_per_mm] },
+    Range { key: "plant.inner_curvature_per_mm", lo: 0.0, hi: 1.0, why: "1/mm; a bend radius under 1 mm would break a nitinol tube", get: |c| vec![c.plant.inner_curvature_per_mm] },
+    Range { key: "plant.start_s1_mm", lo: 0.1, hi: REACH_MM, why: "mm", get: |c| vec![c.plant.start_s1_mm] },
+    Range { key: "plant.start_s2_mm", lo: 0.0, hi: REACH_MM, why: "mm", get: |c| vec![c.plant.start_s2_mm] },
+    Range { key: "plant.start_theta2_rad", lo: -10.0 * TURN, hi: 10.0 * TURN, why: "rad; ten turns either way", get: |c| vec![c.plant.start_theta2_rad] },
+    Range { key: "plant.marker_mm", lo: -REACH_MM, hi: REACH_MM, why: "mm from the base", get: |c| c.plant.marker_mm.to_vec() },
+    Range { key: "plant.spot_diameter_mm", lo: 0.01, hi: 50.0, why: "mm", get: |c| vec![c.plant.spot_diameter_mm] },
+    Range { key: "plant.noise_px", lo: 0.0, hi: 100.0, why: "pixels; more noise than that is no detection at all", get: |c| vec![c.plant.noise_px] },
+    Range { key: "plant.backlash_rad", lo: 0.0, hi: TURN, why: "motor rad; more play than one turn is a broken transmission", get: |c| c.plant.backlash_rad.to_vec() },
+    Range { key: "plant.deadband_rad", lo: 0.0, hi: TURN, why: "motor rad; more than one turn and the motor never moves", get: |c| c.plant.deadband_rad.to_vec() },
+    Range { key: "plant.target_motion.amplitude_mm", lo: -100.0, hi: 100.0, why: "mm; respiration moves tissue by tens of mm", get: |c| c.plant.target_motion.amplitude_mm.to_vec() },
+    Range { key: "plant.target_motion.frequency_hz", lo: 0.0, hi: 10.0, why: "Hz; breathing and heartbeat are below 3 Hz", get: |c| vec![c.plant.target_motion.frequency_hz] },
+    // [motors]
+    Range { key: "motors.baud", lo: 1200.0, hi: 4_000_000.0, why: "serial baud rate, e.g. 115200", get: |c| vec![f64::from(c.motors.baud)] },
+    Range { key: "motors.lead_mm_per_rev", lo: 0.1, hi: 100.0, why: "mm per motor revolution of a lead screw or belt", get: |c| c.motors.lead_mm_per_rev.to_vec() },
+    Range { key: "motors.rotation_gear_ratio", lo: 0.01, hi: 100.0, why: "motor rad per tube rad", get: |c| vec![c.motors.rotation_gear_ratio] },
+    Range { key: "motors.max_step_rad", lo: 1e-4, hi: TURN, why: "motor rad; at most one motor turn per control step", get: |c| c.motors.max_step_rad.to_vec() },
+    Range { key: "motors.step_duration_s", lo: 0.001, hi: 10.0, why: "seconds per control step", get: |c| vec![c.motors.step_duration_s] },
+    // [motors.grbl]
+    Range { key: "motors.grbl.z_units_per_rad", lo: 1e-3, hi: 1e6, why: "1 = radians, 57.29578 = degrees", get: |c| vec![c.motors.grbl.z_units_per_rad] },
+    Range { key: "motors.grbl.steps_per_unit", lo: 0.1, hi: 1e5, why: "steps per mm or per Z unit, as GRBL's $100..$102", get: |c| c.motors.grbl.steps_per_unit.to_vec() },
+    Range { key: "motors.grbl.max_rate_per_min", lo: 0.1, hi: 1e5, why: "units/min, as GRBL's $110..$112", get: |c| c.motors.grbl.max_rate_per_min.to_vec() },
+    Range { key: "motors.grbl.poll_hz", lo: 1.0, hi: 100.0, why: "status queries per second", get: |c| vec![c.motors.grbl.poll_hz] },
+    Range { key: "motors.grbl.banner_timeout_ms", lo: 100.0, hi: 60_000.0, why: "ms", get: |c| vec![c.motors.grbl.banner_timeout_ms as f64] },
+    Range { key: "motors.grbl.reply_timeout_ms", lo: 10.0, hi: 60_000.0, why: "ms", get: |c| vec![c.motors.grbl.reply_timeout_ms as f64] },
+    Range { key: "motors.grbl.stop_confirm_ms", lo: 10.0, hi: 10_000.0, why: "ms", get: |c| vec![c.motors.grbl.stop_confirm_ms as f64] },
+    Range { key: "motors.grbl.write_timeout_ms", lo: 1.0, hi: 10_000.0, why: "ms", get: |c| vec![c.motors.grbl.write_timeout_ms as f64] },
+    Range { key: "motors.grbl.max_garbage_lines", lo: 1.0, hi: 1000.0, why: "lines", get: |c| vec![f64::from(c.motors.grbl.max_garbage_lines)] },
+    // [detector]
+    Range { key: "detector.lambda", lo: 0.0, hi: 1.0, why: "", get: |c| vec![c.detector.lambda] },
+    Range { key: "detector.mu", lo: 0.0, hi: 1.0, why: "", get: |c| vec![c.detector.mu] },
+    Range { key: "detector.gradient_threshold", lo: 0.0, hi: 255.0, why: "grey level", get: |c| vec![c.detector.gradient_threshold] },
+    Range { key: "detector.intensity_threshold", lo: 0.0, hi: 255.0, why: "grey level", get: |c| vec![c.detector.intensity_threshold] },
+    Range { key: "detector.min_area_px", lo: 0.0, hi: 1e6, why: "pixels", get: |c| vec![c.detector.min_area_px] },
+    Range { key: "detector.track_window_px", lo: 8.0, hi: 1024.0, why: "pixels", get: |c| vec![f64::from(c.detector.track_window_px)] },
+    Range { key: "detector.marker_red_min", lo: 0.0, hi: 255.0, why: "red level", get: |c| vec![c.detector.marker_red_min] },
+    Range { key: "detector.marker_red_excess", lo: 0.0, hi: 255.0, why: "red level", get: |c| vec![c.detector.marker_red_excess] },
+    Range { key: "detector.halo_min_fraction", lo: 0.0, hi: 1.0, why: "", get: |c| vec![c.detector.halo_min_fraction] },
+    Range { key: "detector.saliency_threshold", lo: 0.0, hi: 1.0, why: "", get: |c| vec![c.detector.saliency_threshold] },
+    Range { key: "detector.saliency_downsample", lo: 1.0, hi: 8.0, why: "", get: |c| vec![f64::from(c.detector.saliency_downsample)] },
+    Range { key: "detector.superpixel_size_px", lo: 4.0, hi: 64.0, why: "", get: |c| vec![f64::from(c.detector.superpixel_size_px)] },
+    // [servo]
+    Range { key: "servo.eta_px", lo: 0.01, hi: 1000.0, why: "pixels per step", get: |c| vec![c.servo.eta_px] },
+    Range { key: "servo.kappa_min", lo: 0.0, hi: 2.0, why: "Broyden rates above 2 diverge", get: |c| vec![c.servo.kappa_min] },
+    Range { key: "servo.gamma", lo: 0.0, hi: 100.0, why: "", get: |c| vec![c.servo.gamma] },
+    Range { key: "servo.cond_rise_threshold", lo: 0.0, hi: 1000.0, why: "a fraction of cond(J)", get: |c| vec![c.servo.cond_rise_threshold] },
+    Range { key: "servo.pso_particles", lo: 1.0, hi: 1000.0, why: "each control step must finish within a few frames", get: |c| vec![c.servo.pso_particles as f64] },
+    Range { key: "servo.pso_max_iterations", lo: 1.0, hi: 1000.0, why: "each control step must finish within a few frames", get: |c| vec![c.servo.pso_max_iterations as f64] },
+    Range { key: "servo.pso_inertia", lo: 0.0, hi: 1.0, why: "an inertia of 1 or more never converges", get: |c| vec![c.servo.pso_inertia] },
+    Range { key: "servo.pso_c1", lo: 0.0, hi: 4.0, why: "PSO accelerations above 4 diverge", get: |c| vec![c.servo.pso_c1] },
+    Range { key: "servo.pso_c2", lo: 0.0, hi: 4.0, why: "PSO accelerations above 4 diverge", get: |c| vec![c.servo.pso_c2] },
+    Range { key: "servo.pso_tolerance", lo: 0.0, hi: 1.0, why: "", get: |c| vec![c.servo.pso_tolerance] },
+    Range { key: "servo.pso_stall_iterations", lo: 1.0, hi: 1000.0, why: "", get: |c| vec![c.servo.pso_stall_iterations as f64] },
+    Range { key: "servo.target_radius_px", lo: 0.1, hi: 1000.0, why: "pixels", get: |c| vec![c.servo.target_radius_px] },
+    Range { key: "servo.init_step_rad", lo: 1e-6, hi: TURN, why: "motor rad", get: |c| c.servo.init_step_rad.to_vec() },
+    Range { key: "servo.min_dq_rad", lo: 0.0, hi: 1.0, why: "motor rad", get: |c| vec![c.servo.min_dq_rad] },
+    Range { key: "servo.noise_floor_px", lo: 0.0, hi: 100.0, why: "pixels", get: |c| vec![c.servo.noise_floor_px] },
+    Range { key: "servo.max_steps", lo: 1.0, hi: 100_000.0, why: "control steps", get: |c| vec![c.servo.max_steps as f64] },
+    // [safety]
+    Range { key: "safety.marker_lost_frames", lo: 1.0, hi: 1000.0, why: "frames; 1000 is half a minute at 30 fps", get: |c| vec![f64::from(c.safety.marker_lost_frames)] },
+    Range { key: "safety.heartbeat_timeout_ms", lo: 50.0, hi: 60_000.0, why: "ms", get: |c| vec![c.safety.heartbeat_timeout_ms as f64] },
+    Range { key: "safety.link_timeout_ms", lo: 10.0, hi: 60_000.0, why: "ms", get: |c| vec![c.safety.link_timeout_ms as f64] },
+    Range { key: "safety.cond_hard_limit", lo: 1.01, hi: 1e12, why: "cond(J) is at least 1", get: |c| vec![c.safety.cond_hard_limit] },
+    // [console]
+    Range { key: "console.redraw_hz", lo: 1.0, hi: 15.0, why: "over SSH more than 15 redraws a second only costs bandwidth", get: |c| vec![c.console.redraw_hz] },
+    Range { key: "console.jog_fine_rad", lo: 1e-6, hi: TURN, why: "motor rad", get: |c| c.console.jog_fine_rad.to_vec() },
+    Range { key: "console.jog_coarse_rad", lo: 1e-6, hi: TURN, why: "motor rad", get: |c| c.console.jog_coarse_rad.to_vec() },
+    Range { key: "console.target_step_px", lo: 0.1, hi: 1000.0, why: "pixels", get: |c| vec![c.console.target_step_px] },
+];
 
 /// Runs every check, returning the first failure.
 pub fn validate(c: &Config) -> Check {
+    special_forms(c)?;
+    for range in RANGES {
+        range.check(c)?;
+    }
     camera(c)?;
-    plant(c)?;
+    obstacles(c)?;
+    joint_limits(c)?;
     motors(c)?;
     detector(c)?;
     servo(c)?;
-    safety(c)?;
     console(c)
+}
+
+/// Rules with a message of their own, checked before the generic ranges.
+fn special_forms(c: &Config) -> Check {
+    let k = c.detector.morph_kernel_px;
+    if k == 0 || k.is_multiple_of(2) || k > 31 {
+        return fail(
+            "detector.morph_kernel_px",
+            format!("must be odd, 1..31, got {k}"),
+        );
+    }
+    if c.motors.q_min[1] < 0.0 {
+        return fail(
+            "motors.q_min",
+            "q2 (inner tube extension) cannot go below 0 mm",
+        );
+    }
+    Ok(())
 }
 
 fn camera(c: &Config) -> Check {
     let cam = &c.camera;
-    if !(16..=8192).contains(&cam.width) {
-        return fail(
-            "camera.width",
-            format!("must be between 16 and 8192 pixels, got {}", cam.width),
-        );
-    }
-    if !(16..=8192).contains(&cam.height) {
-        return fail(
-            "camera.height",
-            format!("must be between 16 and 8192 pixels, got {}", cam.height),
-        );
-    }
-    positive("camera.fx", cam.fx)?;
-    positive("camera.fy", cam.fy)?;
     within("camera.cx", cam.cx, 0.0, f64::from(cam.width))?;
-    within("camera.cy", cam.cy, 0.0, f64::from(cam.height))?;
-    within("camera.fps", cam.fps, 0.1, 1000.0)
+    within("camera.cy", cam.cy, 0.0, f64::from(cam.height))
 }
 
-fn plant(c: &Config) -> Check {
-    let p = &c.plant;
-    non_negative("plant.outer_curvature_per_mm", p.outer_curvature_per_mm)?;
-    non_negative("plant.inner_curvature_per_mm", p.inner_curvature_per_mm)?;
-    positive("plant.start_s1_mm", p.start_s1_mm)?;
-    non_negative("plant.start_s2_mm", p.start_s2_mm)?;
-    finite("plant.start_theta2_rad", p.start_theta2_rad)?;
-    for v in p.marker_mm {
-        finite("plant.marker_mm", v)?;
-    }
-    positive("plant.spot_diameter_mm", p.spot_diameter_mm)?;
-    non_negative("plant.noise_px", p.noise_px)?;
-    for v in p.backlash_rad {
-        non_negative("plant.backlash_rad", v)?;
-    }
-    for v in p.deadband_rad {
-        non_negative("plant.deadband_rad", v)?;
-    }
-    for v in p.target_motion.amplitude_mm {
-        finite("plant.target_motion.amplitude_mm", v)?;
-    }
-    non_negative(
-        "plant.target_motion.frequency_hz",
-        p.target_motion.frequency_hz,
-    )?;
-    for o in &p.obstacles {
+fn obstacles(c: &Config) -> Check {
+    let reach = |key: &str, values: &[f64]| {
+        values
+            .iter()
+            .try_for_each(|v| within(key, *v, -REACH_MM, REACH_MM))
+    };
+    let size = |key: &str, v: f64| within(key, v, 0.1, REACH_MM);
+    for o in &c.plant.obstacles {
         match o {
             ObstacleConfig::Channel {
                 length_mm,
@@ -108,18 +237,16 @@ fn plant(c: &Config) -> Check {
                 entry_z_mm,
                 center_xy_mm,
             } => {
-                positive("plant.obstacles.length_mm", *length_mm)?;
-                positive("plant.obstacles.width_mm", *width_mm)?;
-                positive("plant.obstacles.height_mm", *height_mm)?;
-                finite("plant.obstacles.entry_z_mm", *entry_z_mm)?;
-                for v in center_xy_mm {
-                    finite("plant.obstacles.center_xy_mm", *v)?;
-                }
+                size("plant.obstacles.length_mm", *length_mm)?;
+                size("plant.obstacles.width_mm", *width_mm)?;
+                size("plant.obstacles.height_mm", *height_mm)?;
+                reach("plant.obstacles.entry_z_mm", &[*entry_z_mm])?;
+                reach("plant.obstacles.center_xy_mm", center_xy_mm)?;
             }
             ObstacleConfig::Block { min_mm, max_mm } => {
-                if (0..3).any(|i| {
-                    !(min_mm[i].is_finite() && max_mm[i].is_finite() && min_mm[i] < max_mm[i])
-                }) {
+                reach("plant.obstacles.min_mm", min_mm)?;
+                reach("plant.obstacles.max_mm", max_mm)?;
+                if (0..3).any(|i| min_mm[i] >= max_mm[i]) {
                     return fail("plant.obstacles.max_mm", "every max_mm must exceed min_mm");
                 }
             }
@@ -128,27 +255,36 @@ fn plant(c: &Config) -> Check {
     Ok(())
 }
 
-fn motors(c: &Config) -> Check {
+/// Joint limits: q1, q2 in mm within the bench's reach (q2 >= 0 is
+/// checked first, with its own message); q3 in degrees, at most ten turns
+/// either way (the inner tube's cabling winds up).
+const JOINT_RANGE: [(f64, f64); 3] = [(0.0, REACH_MM), (0.0, REACH_MM), (-3600.0, 3600.0)];
+
+fn joint_limits(c: &Config) -> Check {
     let m = &c.motors;
-    for v in m.lead_mm_per_rev {
-        positive("motors.lead_mm_per_rev", v)?;
-    }
-    positive("motors.rotation_gear_ratio", m.rotation_gear_ratio)?;
-    positive("motors.step_duration_s", m.step_duration_s)?;
-    for v in m.max_step_rad {
-        positive("motors.max_step_rad", v)?;
-    }
-    for i in 0..3 {
-        finite("motors.q_min", m.q_min[i])?;
-        finite("motors.q_max", m.q_max[i])?;
+    for (i, (lo, hi)) in JOINT_RANGE.into_iter().enumerate() {
+        let q = format!("q{} ", i + 1);
+        for (key, v) in [("motors.q_min", m.q_min[i]), ("motors.q_max", m.q_max[i])] {
+            if !(lo..=hi).contains(&v) {
+                return fail(
+                    key,
+                    format!(
+                        "{q}must be between {} and {}, got {}",
+                        show_bound(lo),
+                        show_bound(hi),
+                        show(v)
+                    ),
+                );
+            }
+        }
         if m.q_min[i] >= m.q_max[i] {
             return fail(
                 "motors.q_max",
                 format!(
                     "q{} upper limit {} must exceed lower limit {}",
                     i + 1,
-                    m.q_max[i],
-                    m.q_min[i]
+                    show(m.q_max[i]),
+                    show(m.q_min[i])
                 ),
             );
         }
@@ -158,20 +294,18 @@ fn motors(c: &Config) -> Check {
                 format!(
                     "q{} = {} lies outside its limits {}..{}",
                     i + 1,
-                    m.joint_at_zero[i],
-                    m.q_min[i],
-                    m.q_max[i]
+                    show(m.joint_at_zero[i]),
+                    show(m.q_min[i]),
+                    show(m.q_max[i])
                 ),
             );
         }
     }
-    if m.q_min[1] < 0.0 {
-        return fail(
-            "motors.q_min",
-            "q2 (inner tube extension) cannot go below 0 mm",
-        );
-    }
-    grbl(&m.grbl)?;
+    Ok(())
+}
+
+fn motors(c: &Config) -> Check {
+    let m = &c.motors;
     match m.driver {
         MotorDriver::Grbl => {
             if m.port.trim().is_empty() {
@@ -180,9 +314,6 @@ fn motors(c: &Config) -> Check {
                     "the grbl driver needs a serial port, e.g. \"/dev/ttyUSB0\"",
                 );
             }
-            if m.baud == 0 {
-                return fail("motors.baud", "must be a positive baud rate such as 115200");
-            }
             let period_ms = 1000.0 / m.grbl.poll_hz;
             if (c.safety.link_timeout_ms as f64) < 3.0 * period_ms {
                 return fail(
@@ -190,7 +321,7 @@ fn motors(c: &Config) -> Check {
                     format!(
                         "must be at least 3 grbl poll periods ({:.0} ms at motors.grbl.poll_hz = {}) so one late status does not trip it",
                         3.0 * period_ms,
-                        m.grbl.poll_hz
+                        show(m.grbl.poll_hz)
                     ),
                 );
             }
@@ -213,129 +344,18 @@ fn motors(c: &Config) -> Check {
     Ok(())
 }
 
-fn grbl(g: &super::GrblConfig) -> Check {
-    within("motors.grbl.z_units_per_rad", g.z_units_per_rad, 1e-3, 1e6)?;
-    for v in g.steps_per_unit {
-        positive("motors.grbl.steps_per_unit", v)?;
-    }
-    for v in g.max_rate_per_min {
-        positive("motors.grbl.max_rate_per_min", v)?;
-    }
-    within("motors.grbl.poll_hz", g.poll_hz, 1.0, 100.0)?;
-    let ms = |key: &str, v: u64, lo: u64, hi: u64| {
-        if (lo..=hi).contains(&v) {
-            Ok(())
-        } else {
-            fail(key, format!("must be between {lo} and {hi} ms, got {v}"))
-        }
-    };
-    ms(
-        "motors.grbl.banner_timeout_ms",
-        g.banner_timeout_ms,
-        100,
-        60_000,
-    )?;
-    ms(
-        "motors.grbl.reply_timeout_ms",
-        g.reply_timeout_ms,
-        10,
-        60_000,
-    )?;
-    ms("motors.grbl.stop_confirm_ms", g.stop_confirm_ms, 10, 10_000)?;
-    ms(
-        "motors.grbl.write_timeout_ms",
-        g.write_timeout_ms,
-        1,
-        10_000,
-    )?;
-    if g.max_garbage_lines == 0 {
-        return fail("motors.grbl.max_garbage_lines", "must be at least 1");
-    }
-    Ok(())
-}
-
 fn detector(c: &Config) -> Check {
     let d = &c.detector;
-    non_negative("detector.lambda", d.lambda)?;
-    non_negative("detector.mu", d.mu)?;
     if d.lambda + d.mu <= 0.0 || d.lambda + d.mu > 1.0 + 1e-9 {
         return fail("detector.mu", "lambda + mu must be in (0, 1]");
-    }
-    within(
-        "detector.gradient_threshold",
-        d.gradient_threshold,
-        0.0,
-        255.0,
-    )?;
-    within(
-        "detector.intensity_threshold",
-        d.intensity_threshold,
-        0.0,
-        255.0,
-    )?;
-    if d.morph_kernel_px == 0 || d.morph_kernel_px.is_multiple_of(2) || d.morph_kernel_px > 31 {
-        return fail(
-            "detector.morph_kernel_px",
-            format!("must be odd, 1..31, got {}", d.morph_kernel_px),
-        );
-    }
-    non_negative("detector.min_area_px", d.min_area_px)?;
-    if !(8..=1024).contains(&d.track_window_px) {
-        return fail(
-            "detector.track_window_px",
-            format!("must be between 8 and 1024, got {}", d.track_window_px),
-        );
-    }
-    within("detector.marker_red_min", d.marker_red_min, 0.0, 255.0)?;
-    within(
-        "detector.marker_red_excess",
-        d.marker_red_excess,
-        0.0,
-        255.0,
-    )?;
-    within("detector.halo_min_fraction", d.halo_min_fraction, 0.0, 1.0)?;
-    within(
-        "detector.saliency_threshold",
-        d.saliency_threshold,
-        0.0,
-        1.0,
-    )?;
-    if !(1..=8).contains(&d.saliency_downsample) {
-        return fail(
-            "detector.saliency_downsample",
-            format!("must be between 1 and 8, got {}", d.saliency_downsample),
-        );
-    }
-    if !(4..=64).contains(&d.superpixel_size_px) {
-        return fail(
-            "detector.superpixel_size_px",
-            format!("must be between 4 and 64, got {}", d.superpixel_size_px),
-        );
     }
     Ok(())
 }
 
 fn servo(c: &Config) -> Check {
     let s = &c.servo;
-    positive("servo.eta_px", s.eta_px)?;
-    within("servo.kappa_min", s.kappa_min, 0.0, 2.0)?;
     within("servo.kappa_max", s.kappa_max, s.kappa_min, 2.0)?;
     within("servo.kappa", s.kappa, s.kappa_min, s.kappa_max)?;
-    non_negative("servo.gamma", s.gamma)?;
-    non_negative("servo.cond_rise_threshold", s.cond_rise_threshold)?;
-    if !(1..=10_000).contains(&s.pso_particles) {
-        return fail("servo.pso_particles", "must be between 1 and 10000");
-    }
-    if !(1..=10_000).contains(&s.pso_max_iterations) {
-        return fail("servo.pso_max_iterations", "must be between 1 and 10000");
-    }
-    finite("servo.pso_inertia", s.pso_inertia)?;
-    non_negative("servo.pso_c1", s.pso_c1)?;
-    non_negative("servo.pso_c2", s.pso_c2)?;
-    non_negative("servo.pso_tolerance", s.pso_tolerance)?;
-    if s.pso_stall_iterations == 0 {
-        return fail("servo.pso_stall_iterations", "must be at least 1");
-    }
     within(
         "servo.target_px",
         s.target_px[0],
@@ -348,10 +368,6 @@ fn servo(c: &Config) -> Check {
         0.0,
         f64::from(c.camera.height),
     )?;
-    positive("servo.target_radius_px", s.target_radius_px)?;
-    for v in s.init_step_rad {
-        positive("servo.init_step_rad", v)?;
-    }
     for i in 0..3 {
         if s.init_step_rad[i] > c.motors.max_step_rad[i] {
             return fail(
@@ -359,55 +375,55 @@ fn servo(c: &Config) -> Check {
                 format!(
                     "q{} increment {} exceeds motors.max_step_rad {}",
                     i + 1,
-                    s.init_step_rad[i],
-                    c.motors.max_step_rad[i]
+                    show(s.init_step_rad[i]),
+                    show(c.motors.max_step_rad[i])
                 ),
             );
         }
     }
-    non_negative("servo.min_dq_rad", s.min_dq_rad)?;
-    non_negative("servo.noise_floor_px", s.noise_floor_px)?;
-    if s.max_steps == 0 {
-        return fail("servo.max_steps", "must be at least 1");
-    }
     Ok(())
 }
 
-fn safety(c: &Config) -> Check {
-    let s = &c.safety;
-    if s.marker_lost_frames == 0 {
-        return fail("safety.marker_lost_frames", "must be at least 1");
-    }
-    if s.heartbeat_timeout_ms < 50 {
-        return fail("safety.heartbeat_timeout_ms", "must be at least 50 ms");
-    }
-    if s.link_timeout_ms < 10 {
-        return fail("safety.link_timeout_ms", "must be at least 10 ms");
-    }
-    if !(s.cond_hard_limit.is_finite() && s.cond_hard_limit > 1.0) {
-        return fail("safety.cond_hard_limit", "must be a number above 1");
-    }
-    Ok(())
-}
-
+/// Jog steps are clamped by max_step_rad anyway; a larger one in the config
+/// is a mistake worth naming (the key that is too large, not its sibling).
 fn console(c: &Config) -> Check {
     let k = &c.console;
-    // Over SSH more than 15 redraws a second only costs bandwidth.
-    within("console.redraw_hz", k.redraw_hz, 1.0, 15.0)?;
-    for i in 0..3 {
-        positive("console.jog_fine_rad", k.jog_fine_rad[i])?;
-        positive("console.jog_coarse_rad", k.jog_coarse_rad[i])?;
-        if k.jog_fine_rad[i] > c.motors.max_step_rad[i]
-            || k.jog_coarse_rad[i] > c.motors.max_step_rad[i]
-        {
+    let max = c.motors.max_step_rad;
+    for (key, steps) in [
+        ("console.jog_fine_rad", k.jog_fine_rad),
+        ("console.jog_coarse_rad", k.jog_coarse_rad),
+    ] {
+        if (0..3).any(|i| steps[i] > max[i]) {
+            let shown: Vec<String> = max.iter().map(|v| show(*v)).collect();
             return fail(
-                "console.jog_coarse_rad",
+                key,
                 format!(
-                    "jog steps must not exceed motors.max_step_rad ({:?})",
-                    c.motors.max_step_rad
+                    "jog steps must not exceed motors.max_step_rad ([{}])",
+                    shown.join(", ")
                 ),
             );
         }
     }
-    positive("console.target_step_px", k.target_step_px)
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn numbers_are_shown_compactly() {
+        assert_eq!(show(1e308), "1e308");
+        assert_eq!(show(-1e-7), "-1e-7");
+        assert_eq!(show(0.25), "0.25");
+        assert_eq!(show(0.0), "0");
+        assert_eq!(show(115200.0), "115200");
+        assert_eq!(show(f64::NAN), "NaN");
+        assert_eq!(show_bound(std::f64::consts::TAU), "6.2832");
+    }
+
+    #[test]
+    fn the_defaults_pass_every_range() {
+        assert_eq!(validate(&Config::default()), Ok(()));
+    }
 }

@@ -39,6 +39,11 @@ pub struct Knobs {
     /// `$100..$102`, `$110..$112` reported by `$$`.
     pub steps: [f64; 3],
     pub rates: [f64; 3],
+    /// `$120..$122` reported by `$$`.
+    pub accel: [f64; 3],
+    /// Extra `$N=value` lines sent after the others by `$$`, verbatim (a
+    /// later line overrides an earlier one): `$110=0`, `$111=nan`, ...
+    pub raw_settings: Vec<String>,
     /// `$22`: homing enabled (`$H` homes to zero at once), else `error:5`.
     pub homing: bool,
     /// Enter Hold:0 now, as the board's feed-hold button would.
@@ -58,6 +63,8 @@ impl Default for Knobs {
             inject: Vec::new(),
             steps: [400.0, 400.0, 509.3],
             rates: [6000.0, 6000.0, 600.0],
+            accel: [50.0, 50.0, 360.0],
+            raw_settings: Vec::new(),
             homing: false,
             hold_now: false,
         }
@@ -416,6 +423,12 @@ fn answer(text: &str, m: &mut Machine, k: &Knobs) -> String {
             }
             for i in 0..3 {
                 s.push_str(&format!("${}={:.3}\r\n", 110 + i, k.rates[i]));
+            }
+            for i in 0..3 {
+                s.push_str(&format!("${}={:.3}\r\n", 120 + i, k.accel[i]));
+            }
+            for line in &k.raw_settings {
+                s.push_str(&format!("{line}\r\n"));
             }
             s.push_str("ok\r\n");
             s

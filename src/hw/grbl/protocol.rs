@@ -183,8 +183,10 @@ pub fn parse_line(bytes: &[u8]) -> Reply {
     if let Some(setting) = line.strip_prefix('$')
         && let Some((n, v)) = setting.split_once('=')
     {
+        // `$110=nan` is kept as a setting (not garbage), so that the
+        // connect-time check refuses it by name.
         return match (n.parse(), v.trim().parse::<f64>()) {
-            (Ok(n), Ok(v)) if v.is_finite() => Reply::Setting(n, v),
+            (Ok(n), Ok(v)) => Reply::Setting(n, v),
             _ => Reply::Garbage(line.into()),
         };
     }

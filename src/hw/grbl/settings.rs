@@ -1,8 +1,10 @@
 //! Connect-time check of the controller's `$$` against `[motors.grbl]`.
 //!
 //! A wrong steps/unit silently scales every move, so a mismatch is always
-//! reported; inch reports (`$13=1`) would corrupt every position, so they
-//! are refused outright.
+//! reported; inch reports (`$13=1`) would corrupt every position, and a
+//! zero, negative or NaN steps/unit, max rate or acceleration makes every
+//! jog a silent no-op (its feed would be zero), so those are refused
+//! outright.
 
 use std::collections::BTreeMap;
 
@@ -20,6 +22,31 @@ pub struct SettingsCheck {
 
 const AXES: [&str; 3] = ["X (q1)", "Y (q2)", "Z (q3)"];
 
+/// The per-axis settings without which no motion is possible: the first
+/// number of each group of three (`$100..$102`), and what it is.
+const MOTION_SETTINGS: [(u16, &str); 3] = [
+    (100, "steps per unit"),
+    (110, "max rate"),
+    (120, "acceleration"),
+];
+
+/// Refuses a `$10x`, `$11x` or `$12x` that is not a positive number.
+fn motion_possible(settings: &BTreeMap<u16, f64>) -> Result<(), MotorError> {
+    for (first, what) in MOTION_SETTINGS {
+        for (i, axis) in AXES.iter().enumerate() {
+            let n = first + i as u16;
+            if let Some(v) = settings.get(&n)
+                && !(v.is_finite() && *v > 0.0)
+            {
+                return Err(MotorError::Refused(format!(
+                    "controller reports ${n}={v} ({what} of {axis}): no motion is possible; set a positive value (see docs/grbl.md)"
+                )));
+            }
+        }
+    }
+    Ok(())
+}
+
 /// Compares `$100..$102`, `$110..$112`, `$13` and `$10` with the config.
 pub fn check_settings(
     settings: &BTreeMap<u16, f64>,
@@ -30,6 +57,7 @@ pub fn check_settings(
             "controller reports in inches ($13=1); set $13=0".into(),
         ));
     }
+    motion_possible(settings)?;
     let mut warnings = Vec::new();
     if settings.is_empty() {
         warnings.push("no $$ settings read; steps/unit and rates unchecked".into());
@@ -80,6 +108,18 @@ mod tests {
         assert_eq!(c.warnings.len(), 2, "{:?}", c.warnings);
         assert_eq!(c.max_rate[0], 300.0);
         assert_eq!(c.max_rate[1], g.max_rate_per_min[1]);
+    }
+
+    #[test]
+    fn settings_that_forbid_motion_are_refused() {
+        for (n, v) in [(110, 0.0), (111, -5.0), (112, f64::NAN), (101, 0.0), (122, -1.0)] {
+            let s: BTreeMap<u16, f64> = [(n, v)].into_iter().collect();
+            let e = check_settings(&s, &GrblConfig::default())
+                .err()
+                .map(|e| e.to_string())
+                .unwrap_or_default();
+            assert!(e.contains(&format!("${n}={v}")), "${n}={v}: {e}");
+        }
     }
 
     #[test]
