@@ -403,3 +403,15 @@ fn mock_camera_renders_frames_with_truth() {
     let (u, v) = frame.sim_marker.unwrap_or_default();
     assert!((u - truth.u).abs() < 1e-9 && (v - truth.v).abs() < 1e-9);
 }
+
+/// Issue #9 row 3: `noise_px = 1e308` panicked the capture thread inside
+/// the plant (`random_range` on a non-finite width). Validation refuses the
+/// value; a plant built without validation loses the marker instead.
+#[test]
+fn unsampleable_noise_loses_the_marker_instead_of_panicking() {
+    let mut config = Config::default();
+    config.plant.noise_px = 1e308;
+    let mut plant = Plant::new(&config);
+    assert!(plant.view().visible, "the default marker is in view");
+    assert_eq!(plant.noisy_observation(), None);
+}

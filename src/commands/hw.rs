@@ -40,7 +40,7 @@ pub enum HwAction {
     /// Run the controller's homing cycle (GRBL `$H`, needs `$22=1`).
     Home {
         /// Longest the cycle may take, seconds (1..3600).
-        #[arg(long, default_value_t = 60.0, value_parser = homing_timeout_s)]
+        #[arg(long, default_value_t = 60.0, allow_negative_numbers = true, value_parser = homing_timeout_s)]
         timeout_s: f64,
     },
 }
@@ -377,5 +377,27 @@ fn stop_on_interrupt(m: &dyn Motors) {
         });
     if let Err(e) = spawned {
         eprintln!("ctrvs hw: no Ctrl-C handler ({e}); Ctrl-C will not send STOP");
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn unusable_seconds_are_an_error_not_a_panic() {
+        for s in [1e20, 1e308, -1.0, f64::NAN, f64::INFINITY] {
+            let got = seconds("the step timeout", s);
+            assert_eq!(got.as_ref().err().map(|e| e.0), Some(EXIT_BAD_INPUT), "{s}");
+        }
+        assert_eq!(seconds("x", 2.5), Ok(Duration::from_millis(2500)));
+    }
+
+    #[test]
+    fn homing_timeout_parser_bounds_the_seconds() {
+        assert_eq!(homing_timeout_s("60"), Ok(60.0));
+        for bad in ["1e20", "0", "-5", "nan", "inf", "soon"] {
+            assert!(homing_timeout_s(bad).is_err(), "{bad}");
+        }
     }
 }

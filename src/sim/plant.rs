@@ -6,7 +6,8 @@
 //! `Motors` and `Camera` traits of `hw::mock`.
 
 use nalgebra::Vector3;
-use rand::{Rng, SeedableRng};
+use rand::SeedableRng;
+use rand::distr::uniform::{UniformFloat, UniformSampler};
 use rand_chacha::ChaCha8Rng;
 
 use super::camera::Pinhole;
@@ -236,9 +237,15 @@ impl Plant {
             return Some((u, v));
         }
         let e = self.noise_px;
-        Some((
-            u + self.rng.random_range(-e..=e),
-            v + self.rng.random_range(-e..=e),
-        ))
+        Some((u + self.noise(e)?, v + self.noise(e)?))
+    }
+
+    /// One draw of U(-e, e), the same draw as `random_range(-e..=e)` but
+    /// without its panic: a width 2e that is not finite (`noise_px = 1e308`)
+    /// cannot be sampled. Validation bounds `plant.noise_px`, so only an
+    /// unvalidated plant gets `None` here: it loses the marker (which
+    /// latches STOP while servoing) instead of panicking the capture thread.
+    fn noise(&mut self, e: f64) -> Option<f64> {
+        UniformFloat::<f64>::sample_single_inclusive(-e, e, &mut self.rng).ok()
     }
 }
