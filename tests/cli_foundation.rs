@@ -131,5 +131,5 @@ fn bad_arguments_fail_with_exit_2() {
         "/tmp/ctrvs-never",
     ]);
     assert_eq!(out.status.code(), Some(2));
-    assert!(text(&out.stderr).contains("camera.fy: must be a positive number"));
+    assert!(text(&out.stderr).contains("camera.fy: must be between 1 and 100000"));
 }

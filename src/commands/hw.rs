@@ -204,9 +204,6 @@ fn jog(config: &Config, joint: &str, delta: f64) -> Outcome {
             format!("unknown joint `{joint}`; expected q1, q2 or q3"),
         ));
     };
-    if !delta.is_finite() {
-        return Err((EXIT_BAD_INPUT, "DELTA must be a finite number".into()));
-    }
     let poll_every = seconds("the grbl poll period", 1.0 / config.motors.grbl.poll_hz)?;
     let timeout = seconds(
         "the step timeout",
@@ -293,7 +290,8 @@ fn stop(config: &Config) -> Outcome {
             for n in m.notes() {
                 eprintln!("  {n}");
             }
-            let bound = Duration::from_millis(config.motors.grbl.stop_confirm_ms * 2 + 1000);
+            let confirm_ms = config.motors.grbl.stop_confirm_ms;
+            let bound = Duration::from_millis(confirm_ms.saturating_mul(2).saturating_add(1000));
             m.wait_stop_confirmed(bound).map_err(motors_err)?;
             let s = m.poll().map_err(motors_err)?;
             println!("stop confirmed");

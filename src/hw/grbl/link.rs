@@ -140,6 +140,14 @@ struct Shared {
     expect_banner: AtomicBool,
 }
 
+/// `now + timeout`, saturating at a year: a huge timeout (a caller's
+/// `--timeout-s`) waits long instead of panicking on `Instant` overflow.
+pub(crate) fn deadline_after(timeout: Duration) -> Instant {
+    const YEAR: Duration = Duration::from_secs(365 * 24 * 3600);
+    let now = Instant::now();
+    now.checked_add(timeout.min(YEAR)).unwrap_or(now)
+}
+
 fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
     m.lock().unwrap_or_else(|p| p.into_inner())
 }
@@ -242,7 +250,7 @@ impl Link {
                 line.len()
             ));
         }
-        let deadline = Instant::now() + timeout;
+        let deadline = deadline_after(timeout);
         let id = {
             let mut s = self.state();
             loop {
@@ -292,7 +300,7 @@ impl Link {
     /// Waits for the reply to line `id`. A missing reply latches a fault:
     /// the character count is wrong from then on.
     pub fn wait_line(&self, id: u64, line: &str, timeout: Duration) -> LineResult {
-        let deadline = Instant::now() + timeout;
+        let deadline = deadline_after(timeout);
         let mut s = self.state();
         loop {
             if let Some(r) = s.done.remove(&id) {
@@ -329,7 +337,7 @@ impl Link {
     /// Waits until `pred` holds on the state or `timeout` passes; returns
     /// whether it held.
     pub fn wait_until(&self, timeout: Duration, pred: impl Fn(&LinkState) -> bool) -> bool {
-        let deadline = Instant::now() + timeout;
+        let deadline = deadline_after(timeout);
         let mut s = self.state();
         loop {
             if pred(&s) {

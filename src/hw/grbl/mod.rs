@@ -77,8 +77,11 @@ impl GrblMotors {
             .map_err(link_err)?;
         // Polling is not on yet: ask for the reports the confirmation needs.
         let g = &config.motors.grbl;
-        let bound = Duration::from_millis(g.banner_timeout_ms + 2 * g.stop_confirm_ms);
-        let deadline = Instant::now() + bound;
+        let bound = Duration::from_millis(
+            g.banner_timeout_ms
+                .saturating_add(g.stop_confirm_ms.saturating_mul(2)),
+        );
+        let deadline = link::deadline_after(bound);
         while Instant::now() < deadline {
             let s = me.link.state();
             if s.stop_confirmed_at.is_some() || s.fault.is_some() {
@@ -113,7 +116,7 @@ impl GrblMotors {
         let g = &m.grbl;
         let silence = Duration::from_millis(config.safety.link_timeout_ms);
         let options = LinkOptions {
-            poll_period: Duration::from_secs_f64(1.0 / g.poll_hz),
+            poll_period: poll_period(g)?,
             silence_timeout: silence,
             max_garbage_lines: g.max_garbage_lines,
             stop_confirm: Duration::from_millis(g.stop_confirm_ms),
@@ -334,6 +337,17 @@ impl GrblMotors {
     }
 }
 
+/// The background status period, 1 / `poll_hz` (validated to 1..100 Hz;
+/// refused rather than panicking for a config that skipped validation).
+fn poll_period(g: &GrblConfig) -> Result<Duration, MotorError> {
+    Duration::try_from_secs_f64(1.0 / g.poll_hz).map_err(|_| {
+        MotorError::Refused(format!(
+            "motors.grbl.poll_hz = {} gives no usable poll period",
+            g.poll_hz
+        ))
+    })
+}
+
 fn open_port(path: &str, baud: u32, g: &GrblConfig) -> Result<Box<dyn SerialPort>, MotorError> {
     serialport::new(path, baud)
         .timeout(Duration::from_millis(g.write_timeout_ms))
@@ -449,7 +463,7 @@ impl Motors for GrblMotors {
         // Close the old port first: it is opened exclusively.
         self.link.close();
         let port = open_port(&path, baud, &self.grbl)?;
-        let options = self.link_options();
+        let options = self.link_options()?;
         self.link = Link::start(
             port,
             &path,
@@ -493,13 +507,13 @@ impl GrblMotors {
         ))
     }
 
-    fn link_options(&self) -> LinkOptions {
-        LinkOptions {
-            poll_period: Duration::from_secs_f64(1.0 / self.grbl.poll_hz),
+    fn link_options(&self) -> Result<LinkOptions, MotorError> {
+        Ok(LinkOptions {
+            poll_period: poll_period(&self.grbl)?,
             silence_timeout: self.silence,
             max_garbage_lines: self.grbl.max_garbage_lines,
             stop_confirm: Duration::from_millis(self.grbl.stop_confirm_ms),
-        }
+        })
     }
 }
 
