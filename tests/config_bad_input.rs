@@ -98,9 +98,16 @@ fn sim_and_hw_jog_refuse_the_values_that_panicked_them() {
     ]);
     refused(&o, "plant.noise_px: must be between 0 and 100, got 1e308");
 
-    let slow = write(dir.path(), "slow.toml", "[motors]\nstep_duration_s = 1e18\n");
+    let slow = write(
+        dir.path(),
+        "slow.toml",
+        "[motors]\nstep_duration_s = 1e18\n",
+    );
     let o = ctrvs(&["--config", &slow.to_string_lossy(), "hw", "jog", "q1", "1"]);
-    refused(&o, "motors.step_duration_s: must be between 0.001 and 10, got 1e18");
+    refused(
+        &o,
+        "motors.step_duration_s: must be between 0.001 and 10, got 1e18",
+    );
 }
 
 /// Row 6: `--timeout-s 1e20` panicked `hw home`; clap now bounds it.

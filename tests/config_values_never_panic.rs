@@ -4,8 +4,9 @@
 //! One numeric key of config/default.toml at a time is set to a value across
 //! and beyond its range (0, negatives, huge, tiny, scaled defaults). A value
 //! the validator refuses must be refused in one line; a value it accepts
-//! drives the real binary through `sim --runs 1 --geometry-only` (the full
-//! rendering pipeline takes ~10 s per run in a debug build), `render` (one
+//! drives the real binary through `sim --runs 1 --geometry-only` (the
+//! noise, singular3 and confined studies in turn; the full rendering
+//! pipeline takes ~10 s per run in a debug build), `render` (one
 //! frame), `detect` (one frame) and `hw jog` on the mock driver, none of
 //! which may panic or abort.
 
@@ -139,29 +140,36 @@ fn reference_frame() -> &'static Path {
         let config = scratch().join("default.toml");
         std::fs::write(&config, TEMPLATE).unwrap_or_else(|e| panic!("{e}"));
         let out = scratch().join("reference");
-        let o = run(&config, &["render", "--out", &out.to_string_lossy(), "--n", "1"]);
+        let o = run(
+            &config,
+            &["render", "--out", &out.to_string_lossy(), "--n", "1"],
+        );
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         out.join("frame_0000.png")
     })
 }
 
+/// The studies, one per case in turn: noise uses its own levels, singular3
+/// and confined the config's `plant.noise_px` and obstacles.
+const STUDIES: [&str; 3] = ["noise", "singular3", "confined"];
+
 /// The commands an accepted config must survive.
-fn commands(out: &str, frame: &str) -> [Vec<String>; 4] {
+fn commands(out: &str, frame: &str, study: &str) -> [Vec<String>; 4] {
     let v = |a: &[&str]| a.iter().map(|s| s.to_string()).collect::<Vec<_>>();
     [
-        v(&["sim", "--study", "noise", "--runs", "1", "--geometry-only"]),
+        v(&["sim", "--study", study, "--runs", "1", "--geometry-only"]),
         v(&["render", "--out", out, "--n", "1"]),
         v(&["detect", frame]),
         v(&["hw", "jog", "q1", "1"]),
     ]
 }
 
-fn check_no_panic(text: &str) -> Result<(), TestCaseError> {
+fn check_no_panic(text: &str, study: &str) -> Result<(), TestCaseError> {
     let config = scratch().join("case.toml");
     std::fs::write(&config, text).map_err(|e| TestCaseError::fail(e.to_string()))?;
     let out = scratch().join("frames").to_string_lossy().into_owned();
     let frame = reference_frame().to_string_lossy().into_owned();
-    for args in commands(&out, &frame) {
+    for args in commands(&out, &frame, study) {
         let args: Vec<&str> = args.iter().map(String::as_str).collect();
         let o = run(&config, &args);
         let stderr = String::from_utf8_lossy(&o.stderr);
@@ -184,8 +192,8 @@ fn case(index: usize, pick: usize, scale: f64) -> Result<(), TestCaseError> {
     let text = mutated(leaf, value_for(leaf, pick, scale));
     match parse_config(&text, Path::new("case.toml")) {
         Ok(_) => {
-            ACCEPTED.fetch_add(1, Ordering::SeqCst);
-            check_no_panic(&text)
+            let n = ACCEPTED.fetch_add(1, Ordering::SeqCst);
+            check_no_panic(&text, STUDIES[n % STUDIES.len()])
         }
         Err(e) => {
             prop_assert!(!e.to_string().contains('\n'), "{e}");
@@ -215,11 +223,50 @@ fn any_value_check_config_accepts_panics_no_command() {
     ];
     let mut runner = TestRunner::new(config);
     runner
-        .run(&(0usize..1000, 0usize..14, scale), |(index, pick, scale)| {
-            case(index, pick, scale)
-        })
+        .run(
+            &(0usize..1000, 0usize..14, scale),
+            |(index, pick, scale)| case(index, pick, scale),
+        )
         .unwrap_or_else(|e| panic!("{e}"));
     let accepted = ACCEPTED.load(Ordering::SeqCst);
     eprintln!("{accepted} of 150 mutated configs accepted and run");
-    assert!(accepted >= 45, "only {accepted} accepted cases: the test would prove little");
+    assert!(
+        accepted >= 45,
+        "only {accepted} accepted cases: the test would prove little"
+    );
+}
+
+/// Keys whose every value is meaningful: any seed is a seed.
+const UNBOUNDED: &[&str] = &["seed"];
+
+/// Every numeric key of the template has an upper and a lower bound (not
+/// merely "finite"): huge and hugely negative values are refused, naming
+/// the key.
+#[test]
+fn every_numeric_key_of_the_template_is_bounded() {
+    for leaf in numeric_leaves() {
+        if UNBOUNDED.contains(&leaf.key.as_str()) {
+            continue;
+        }
+        let extremes = match leaf.default {
+            Value::Integer(_) => [Value::Integer(i64::MAX), Value::Integer(i64::MIN)],
+            _ => [Value::Float(1e300), Value::Float(-1e300)],
+        };
+        for value in extremes {
+            let shown = match &value {
+                Value::Float(f) => format!("{f:e}"),
+                other => other.to_string(),
+            };
+            let text = mutated(leaf, value);
+            let err = parse_config(&text, Path::new("case.toml"))
+                .err()
+                .map(|e| e.to_string())
+                .unwrap_or_else(|| panic!("{leaf:?} = {shown} accepted"));
+            assert!(!err.contains('\n'), "{err}");
+            assert!(
+                err.contains(&format!("{}: ", leaf.key)),
+                "{leaf:?} = {shown}: the error names another key: {err}"
+            );
+        }
+    }
 }

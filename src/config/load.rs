@@ -186,11 +186,17 @@ fn reason_with_hint(message: &str) -> String {
 const TYPE_WORDS: &[(&str, &str)] = &[
     ("expected usize", "expected a whole number >= 0"),
     ("expected u64", "expected a whole number >= 0"),
-    ("expected u32", "expected a whole number from 0 to 4294967295"),
+    (
+        "expected u32",
+        "expected a whole number from 0 to 4294967295",
+    ),
     ("expected u16", "expected a whole number from 0 to 65535"),
     ("expected u8", "expected a whole number from 0 to 255"),
     ("expected i64", "expected a whole number"),
-    ("expected i32", "expected a whole number from -2147483648 to 2147483647"),
+    (
+        "expected i32",
+        "expected a whole number from -2147483648 to 2147483647",
+    ),
     ("expected f64", "expected a number"),
     ("expected a sequence", "expected an array"),
     ("floating point `", "number `"),
@@ -206,11 +212,7 @@ fn in_plain_words(message: &str) -> String {
         let name_len = rest
             .find(|c: char| !c.is_alphanumeric() && c != '_')
             .unwrap_or(rest.len());
-        text = format!(
-            "{}expected a table{}",
-            &text[..at],
-            &rest[name_len..]
-        );
+        text = format!("{}expected a table{}", &text[..at], &rest[name_len..]);
     }
     for (rust, words) in TYPE_WORDS {
         text = text.replace(rust, words);

@@ -112,7 +112,13 @@ mod tests {
 
     #[test]
     fn settings_that_forbid_motion_are_refused() {
-        for (n, v) in [(110, 0.0), (111, -5.0), (112, f64::NAN), (101, 0.0), (122, -1.0)] {
+        for (n, v) in [
+            (110, 0.0),
+            (111, -5.0),
+            (112, f64::NAN),
+            (101, 0.0),
+            (122, -1.0),
+        ] {
             let s: BTreeMap<u16, f64> = [(n, v)].into_iter().collect();
             let e = check_settings(&s, &GrblConfig::default())
                 .err()
