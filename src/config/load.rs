@@ -73,6 +73,12 @@ pub fn parse_config(text: &str, path: &Path) -> Result<Config, ConfigError> {
             reason: reason_with_hint(e.message()),
         }
     })?;
+    sections_are_tables(text).map_err(|key| ConfigError {
+        path: path.to_path_buf(),
+        line: line_of_key(text, key),
+        key: key.into(),
+        reason: "must be a table ([section] with key = value lines), not an array".into(),
+    })?;
     validate(&config).map_err(|(key, reason)| ConfigError {
         path: path.to_path_buf(),
         line: line_of_key(text, &key),
@@ -80,6 +86,42 @@ pub fn parse_config(text: &str, path: &Path) -> Result<Config, ConfigError> {
         reason,
     })?;
     Ok(config)
+}
+
+/// Every section of the config, as a dotted path.
+const SECTIONS: &[&str] = &[
+    "camera",
+    "plant",
+    "plant.target_motion",
+    "motors",
+    "motors.grbl",
+    "detector",
+    "servo",
+    "safety",
+    "record",
+    "console",
+];
+
+/// serde fills a struct from an array field by field, in declaration
+/// order, so `camera = [0, 720]` would silently set `source` and `width`:
+/// returns the first section written as an array. (Called on text that
+/// already parsed, so a parse failure here cannot happen; it passes.)
+fn sections_are_tables(text: &str) -> Result<(), &'static str> {
+    let Ok(root) = text.parse::<toml::Table>() else {
+        return Ok(());
+    };
+    let section = |dotted: &str| {
+        let mut parts = dotted.split('.');
+        let first = root.get(parts.next()?)?;
+        parts.try_fold(first, |v, p| v.get(p))
+    };
+    match SECTIONS
+        .iter()
+        .find(|s| section(s).is_some_and(|v| !v.is_table()))
+    {
+        Some(bad) => Err(bad),
+        None => Ok(()),
+    }
 }
 
 /// 1-based line number of a byte offset.
