@@ -124,7 +124,7 @@ pub fn move_and_wait(
     timeout: Duration,
 ) -> Result<(JointVector, MotorStatus), MotorError> {
     let commanded = motors.start_move(dq_rad)?;
-    let deadline = Instant::now() + timeout;
+    let deadline = Instant::now().checked_add(timeout);
     loop {
         let status = motors.poll()?;
         match &status.state {
@@ -132,7 +132,7 @@ pub fn move_and_wait(
             MotorState::Alarm(a) => return Err(MotorError::Alarm(a.clone())),
             MotorState::Moving | MotorState::Hold => {}
         }
-        if Instant::now() >= deadline {
+        if deadline.is_some_and(|d| Instant::now() >= d) {
             return Err(MotorError::Link(format!(
                 "move did not finish within {} ms",
                 timeout.as_millis()

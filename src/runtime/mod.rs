@@ -240,7 +240,9 @@ impl Runtime {
         threads.push(
             capture::CaptureTask {
                 camera: parts.camera,
-                period: Duration::from_secs_f64(1.0 / config.camera.fps),
+                period: Duration::try_from_secs_f64(1.0 / config.camera.fps).map_err(|_| {
+                    anyhow::anyhow!("camera.fps = {} gives no frame period", config.camera.fps)
+                })?,
                 out: frame_tx,
                 stats: stats.clone(),
                 events: sink.clone(),
@@ -402,12 +404,12 @@ impl Runtime {
     pub fn shutdown(mut self, timeout: Duration) {
         self.latch.trip("console shut down");
         self.quit.store(true, Ordering::SeqCst);
-        let deadline = Instant::now() + timeout;
+        let deadline = Instant::now().checked_add(timeout);
         // Dropping the command senders ends the control and motor loops.
         let threads = std::mem::take(&mut self.threads);
         drop(self);
         for t in threads {
-            while !t.is_finished() && Instant::now() < deadline {
+            while !t.is_finished() && deadline.is_none_or(|d| Instant::now() < d) {
                 std::thread::sleep(Duration::from_millis(2));
             }
             if t.is_finished() {

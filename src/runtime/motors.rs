@@ -227,7 +227,8 @@ impl MotorTask {
     /// the wait (the stop itself is handled on the next turn of the loop);
     /// an alarm, a link fault or a move that takes too long trips the STOP.
     fn wait_until_done(&mut self) -> Result<(), String> {
-        let deadline = Instant::now() + self.move_timeout;
+        // No deadline at all if the timeout reaches past the clock's range.
+        let deadline = Instant::now().checked_add(self.move_timeout);
         loop {
             if self.latch.is_stopped() {
                 return Err("move ended by STOP".into());
@@ -251,7 +252,7 @@ impl MotorTask {
                     return Err(reason);
                 }
             }
-            if Instant::now() >= deadline {
+            if deadline.is_some_and(|d| Instant::now() >= d) {
                 let reason = format!(
                     "move did not finish within {:.1} s",
                     self.move_timeout.as_secs_f64()

@@ -2,7 +2,8 @@
 //! bench: through the `Motors` and `Camera` traits, the same
 //! [`JacobianInit`] and [`Servo`], one step per frame.
 
-use rand::{Rng, SeedableRng};
+use rand::SeedableRng;
+use rand::distr::uniform::{UniformFloat, UniformSampler};
 use rand_chacha::ChaCha8Rng;
 
 use crate::config::{Config, LawName};
@@ -181,15 +182,15 @@ impl MarkerSource for Detected {
         let marker = self.detector.detect(&frame.image)?;
         let ms = t0.elapsed().as_secs_f64() * 1e3;
         let e = self.noise_px;
+        // A noise range no sampler can draw from loses the marker (as in
+        // the plant) instead of panicking; validation keeps it far away.
+        let mut noise = || UniformFloat::<f64>::sample_single_inclusive(-e, e, &mut self.rng).ok();
         Ok((
-            marker.map(|m| {
+            marker.and_then(|m| {
                 if e > 0.0 {
-                    Pixel::new(
-                        m.u + self.rng.random_range(-e..=e),
-                        m.v + self.rng.random_range(-e..=e),
-                    )
+                    Some(Pixel::new(m.u + noise()?, m.v + noise()?))
                 } else {
-                    Pixel::new(m.u, m.v)
+                    Some(Pixel::new(m.u, m.v))
                 }
             }),
             ms,

@@ -263,7 +263,7 @@ impl Console {
         let mut dirty = true;
         let panic_at = self
             .inject_panic_after
-            .map(|d| std::time::Instant::now() + d);
+            .and_then(|d| std::time::Instant::now().checked_add(d));
         let mut failures = self.runtime.failures.clone();
         loop {
             // A failure reported before the loop started (or between turns).
