@@ -5,19 +5,20 @@
 # docs/grbl.md says how to build grbl_sim.exe outside this repository.
 #
 # Usage: scripts/grbl-sim-pty.sh PATH/TO/grbl_sim.exe [PORT]
-#   PORT defaults to $TMPDIR/ctrvs-grbl-sim/ttyGRBL. The simulator runs in a
-#   scratch folder (it writes EEPROM.DAT there, never in the repository),
-#   pinned to one core (it can freeze when it competes for a core).
-#   Stop it with: kill "$(cat "$(dirname PORT)/socat.pid")"
+#   PORT defaults to /tmp/ctrvs-grbl-sim/ttyGRBL (config/grbl-sim.toml uses
+#   it). The simulator runs in PORT's folder (it writes EEPROM.DAT there,
+#   never in the repository), pinned to one core (it can freeze when it
+#   competes for a core). One simulator per folder; starting again restarts
+#   it. Stop it with: kill "$(cat "$(dirname PORT)/socat.pid")"
 set -euo pipefail
 
 sim=${1:?usage: scripts/grbl-sim-pty.sh PATH/TO/grbl_sim.exe [PORT]}
 [ -x "$sim" ] || { echo "grbl-sim-pty: $sim is not an executable" >&2; exit 2; }
 sim=$(realpath "$sim")
 command -v socat >/dev/null || { echo "grbl-sim-pty: socat is not installed (apt-get install socat)" >&2; exit 2; }
-scratch=${TMPDIR:-/tmp}/ctrvs-grbl-sim
-port=${2:-$scratch/ttyGRBL}
-mkdir -p "$scratch" "$(dirname "$port")"
+port=${2:-/tmp/ctrvs-grbl-sim/ttyGRBL}
+scratch=$(dirname "$port")
+mkdir -p "$scratch"
 cd "$scratch"
 
 if [ -f "$scratch/socat.pid" ] && kill -0 "$(cat "$scratch/socat.pid")" 2>/dev/null; then

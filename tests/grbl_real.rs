@@ -7,6 +7,16 @@
 //!
 //! It moves q1 by +0.5 mm and back, and stops a 5 mm jog midway: clear the
 //! workspace first. Without CTRVS_GRBL_PORT it prints why and returns.
+//!
+//! The `hil_*` tests run the whole console (runtime, laws, detector) in
+//! hardware-in-the-loop mode (config/grbl-sim.toml: real motors, simulated
+//! tube and camera) against grbl-sim, the GRBL 1.1h firmware built for the
+//! host (docs/grbl.md). Each starts its own simulator when
+//! `CTRVS_GRBL_SIM=PATH/TO/grbl_sim.exe` is set (required by the link-loss
+//! test, which kills it), else uses the one on `CTRVS_GRBL_PORT`:
+//!
+//!   CTRVS_GRBL_SIM=PATH/TO/grbl_sim.exe \
+//!     cargo test --test grbl_real -- --ignored --nocapture
 
 use std::path::Path;
 use std::time::{Duration, Instant};
@@ -79,4 +89,363 @@ fn real_controller_jog_and_stop() {
     );
     let back = s.position_rad.unwrap_or_default() - start;
     move_and_wait(&mut m, &-back, poll, timeout).unwrap_or_else(|e| panic!("{e}"));
+}
+
+// ---- hardware in the loop against grbl-sim ---------------------------------
+
+use std::path::PathBuf;
+
+use crossterm::event::Event;
+use ctrvs::commands::console::rig_parts;
+use ctrvs::config::Config;
+use ctrvs::keymap::{Key, Keymap};
+use ctrvs::runtime::telemetry::MotorTelemetry;
+use ctrvs::runtime::{Runtime, open_run_log};
+use ctrvs::tui::app::{Mode, next_law};
+use ctrvs::tui::event::{CONFIRM_MIN_DELAY, Console, Exit, Signal};
+use ctrvs::tui::ui::Theme;
+use futures::channel::mpsc::{UnboundedSender, unbounded};
+use ratatui::Terminal;
+use ratatui::backend::TestBackend;
+
+const HIL_WAIT: Duration = Duration::from_secs(120);
+
+/// A grbl-sim this test started (killed on drop), or the one on CTRVS_GRBL_PORT.
+struct Controller {
+    port: String,
+    pid_file: Option<PathBuf>,
+}
+
+impl Controller {
+    /// None (with the reason printed) when neither variable is set.
+    fn get(test: &str, must_own: bool) -> Option<Controller> {
+        if let Ok(sim) = std::env::var("CTRVS_GRBL_SIM") {
+            let port = std::env::temp_dir()
+                .join(format!("ctrvs-grbl-sim-{test}-{}", std::process::id()))
+                .join("ttyGRBL");
+            let out = std::process::Command::new("bash")
+                .arg("scripts/grbl-sim-pty.sh")
+                .arg(&sim)
+                .arg(&port)
+                .output()
+                .expect("run scripts/grbl-sim-pty.sh");
+            assert!(
+                out.status.success(),
+                "grbl-sim did not start: {}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+            let pid_file = port.with_file_name("socat.pid");
+            return Some(Controller {
+                port: port.display().to_string(),
+                pid_file: Some(pid_file),
+            });
+        }
+        match std::env::var("CTRVS_GRBL_PORT") {
+            Ok(port) if !must_own => Some(Controller {
+                port,
+                pid_file: None,
+            }),
+            _ => {
+                eprintln!(
+                    "SKIPPED {test}: set CTRVS_GRBL_SIM=PATH/TO/grbl_sim.exe{}; nothing was tested",
+                    if must_own { "" } else { " or CTRVS_GRBL_PORT" }
+                );
+                None
+            }
+        }
+    }
+
+    /// Kills the simulator (the link-loss test).
+    fn kill(&mut self) {
+        if let Some(pid) = self
+            .pid_file
+            .take()
+            .and_then(|f| std::fs::read_to_string(f).ok())
+        {
+            let _ = std::process::Command::new("kill").arg(pid.trim()).status();
+        }
+    }
+}
+
+impl Drop for Controller {
+    fn drop(&mut self) {
+        self.kill();
+    }
+}
+
+/// config/grbl-sim.toml on `port`, recording into `dir`.
+fn hil_config(port: &str, dir: &Path) -> Config {
+    let mut c = load_config(Path::new("config/grbl-sim.toml")).unwrap_or_else(|e| panic!("{e}"));
+    c.motors.port = port.to_string();
+    c.record.enabled = true;
+    c.record.dir = dir.to_path_buf();
+    c
+}
+
+/// The console on the HIL rig, keys injected, drawn on a TestBackend.
+struct Hil {
+    keys: UnboundedSender<std::io::Result<Event>>,
+    signals: tokio::sync::mpsc::Sender<Signal>,
+    handle: tokio::task::JoinHandle<(Exit, Console)>,
+    mode: tokio::sync::watch::Receiver<Mode>,
+    log: PathBuf,
+    position: tokio::sync::watch::Receiver<MotorTelemetry>,
+    _dir: tempfile::TempDir,
+}
+
+impl Hil {
+    fn start(port: &str) -> Hil {
+        let dir = tempfile::tempdir().expect("tmp");
+        let config = hil_config(port, dir.path());
+        let parts = rig_parts(&config).unwrap_or_else(|e| panic!("HIL rig: {e}"));
+        let log = open_run_log(&config, None).expect("run log");
+        let path = PathBuf::from(log.path().expect("recording"));
+        let runtime = Runtime::start(&config, parts, log).expect("runtime");
+        let position = runtime.motor_telemetry();
+        let keymap = Keymap::default_keymap().expect("keymap");
+        let mut console = Console::new(&config, keymap, runtime, Theme::PLAIN);
+        let mode = console.watch_mode();
+        let (keys, key_rx) = unbounded();
+        let (signals, sig_rx) = tokio::sync::mpsc::channel(4);
+        let handle = tokio::spawn(async move {
+            let mut terminal = Terminal::new(TestBackend::new(120, 40)).expect("terminal");
+            let exit = console.run(&mut terminal, key_rx, sig_rx).await;
+            (exit, console)
+        });
+        Hil {
+            keys,
+            signals,
+            handle,
+            mode,
+            log: path,
+            position,
+            _dir: dir,
+        }
+    }
+
+    fn press(&self, key: &str) {
+        let ev = Key::parse(key).expect(key).to_event();
+        let _ = self.keys.unbounded_send(Ok(Event::Key(ev)));
+    }
+
+    fn log_text(&self) -> String {
+        std::fs::read_to_string(&self.log).unwrap_or_default()
+    }
+
+    async fn wait_log(&self, pred: impl Fn(&str) -> bool) -> bool {
+        let deadline = Instant::now() + HIL_WAIT;
+        while Instant::now() < deadline {
+            if pred(&self.log_text()) {
+                return true;
+            }
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        }
+        false
+    }
+
+    async fn wait_mode(&mut self, mode: Mode) -> bool {
+        tokio::time::timeout(HIL_WAIT, self.mode.wait_for(|m| *m == mode))
+            .await
+            .is_ok_and(|r| r.is_ok())
+    }
+
+    async fn arm(&mut self) {
+        self.press("R");
+        std::thread::sleep(CONFIRM_MIN_DELAY * 2);
+        self.press("y");
+        self.press("a");
+        assert!(self.wait_mode(Mode::Idle).await, "armed");
+    }
+
+    async fn init(&mut self) {
+        self.press("i");
+        assert!(
+            self.wait_log(|t| t.contains("init ok") || t.contains("init failed"))
+                .await,
+            "{}",
+            self.log_text()
+        );
+        assert!(self.log_text().contains("init ok"), "{}", self.log_text());
+        assert!(self.wait_mode(Mode::Idle).await);
+    }
+}
+
+/// Waits until the reported position has stayed put for half a second
+/// (motion ended) and returns it; None if it never settles or is unknown.
+async fn settled(position: &tokio::sync::watch::Receiver<MotorTelemetry>) -> Option<JointVector> {
+    let deadline = Instant::now() + HIL_WAIT;
+    let mut last = position.borrow().position_rad?;
+    let mut since = Instant::now();
+    while Instant::now() < deadline {
+        tokio::time::sleep(Duration::from_millis(50)).await;
+        let now = position.borrow().position_rad?;
+        if (now - last).norm() > 1e-9 {
+            last = now;
+            since = Instant::now();
+        } else if since.elapsed() >= Duration::from_millis(500) {
+            return Some(now);
+        }
+    }
+    None
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+#[ignore = "needs grbl-sim or a GRBL 1.1 controller: set CTRVS_GRBL_SIM or CTRVS_GRBL_PORT, run with --ignored"]
+async fn hil_every_law_reaches_the_target_on_real_firmware() {
+    let Some(ctl) = Controller::get("hil_every_law", false) else {
+        return;
+    };
+    let mut s = Hil::start(&ctl.port);
+    s.arm().await;
+    s.init().await;
+    // Every law in the console's `l` order, starting from the configured one.
+    let first = load_config(Path::new("config/grbl-sim.toml"))
+        .unwrap_or_else(|e| panic!("{e}"))
+        .servo
+        .law;
+    let mut law = first;
+    let mut n = 0;
+    loop {
+        let side = if n % 2 == 0 { "left" } else { "right" };
+        for _ in 0..4 {
+            s.press(side);
+        }
+        s.press("s");
+        let t0 = Instant::now();
+        assert!(
+            s.wait_log(|t| t.matches("target reached").count() > n || t.contains("servo failed"))
+                .await,
+            "{law:?}: {}",
+            s.log_text()
+        );
+        assert!(!s.log_text().contains("servo failed"), "{}", s.log_text());
+        assert!(s.wait_mode(Mode::Done).await);
+        eprintln!(
+            "HIL {law:?}: target reached in {:.1} s",
+            t0.elapsed().as_secs_f64()
+        );
+        n += 1;
+        law = next_law(law);
+        if law == first {
+            break;
+        }
+        s.press("l");
+    }
+    let steps = s.log_text().matches("\nstep,").count();
+    eprintln!("HIL: {n} laws reached the target, {steps} servo steps on grbl-sim");
+    s.press("q");
+    std::thread::sleep(CONFIRM_MIN_DELAY * 2);
+    s.press("y");
+    let (exit, _) = tokio::time::timeout(HIL_WAIT, s.handle)
+        .await
+        .expect("ended")
+        .expect("task");
+    assert_eq!(exit, Exit::Quit);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+#[ignore = "needs grbl-sim or a GRBL 1.1 controller: set CTRVS_GRBL_SIM or CTRVS_GRBL_PORT, run with --ignored"]
+async fn hil_stop_mid_servo_ends_motion_on_the_wire() {
+    let Some(ctl) = Controller::get("hil_stop", false) else {
+        return;
+    };
+    let mut s = Hil::start(&ctl.port);
+    s.arm().await;
+    s.init().await;
+    for _ in 0..10 {
+        s.press("left");
+    }
+    s.press("s");
+    assert!(s.wait_log(|t| t.matches("\nstep,").count() >= 3).await);
+    s.press("space");
+    assert!(s.wait_mode(Mode::Stopped).await);
+    let at = settled(&s.position).await;
+    assert!(
+        at.is_some(),
+        "motion did not end, or the position was lost, after STOP: {}",
+        s.log_text()
+    );
+    let steps_then = s.log_text().matches("\nstep,").count();
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    assert_eq!(
+        s.log_text().matches("\nstep,").count(),
+        steps_then,
+        "servo went on"
+    );
+    assert!(s.log_text().contains("STOP: operator STOP key"));
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+#[ignore = "needs grbl-sim or a GRBL 1.1 controller: set CTRVS_GRBL_SIM or CTRVS_GRBL_PORT, run with --ignored"]
+async fn hil_sighup_mid_jog_ends_motion_on_the_wire() {
+    let Some(ctl) = Controller::get("hil_sighup", false) else {
+        return;
+    };
+    let mut s = Hil::start(&ctl.port);
+    s.arm().await;
+    let before = s.position.borrow().position_rad.expect("position known");
+    s.press("tab"); // coarse: a jog of ~2.5 mm, about a second on grbl-sim
+    s.press("2");
+    tokio::time::sleep(Duration::from_millis(250)).await;
+    s.signals.send(Signal::Hup).await.expect("signal");
+    let (exit, console) = tokio::time::timeout(HIL_WAIT, s.handle)
+        .await
+        .expect("ended")
+        .expect("task");
+    assert_eq!(exit, Exit::Signal(Signal::Hup));
+    // The console returned its runtime: the motor thread still reports.
+    let position = console.runtime.motor_telemetry();
+    let b = settled(&position).await.unwrap_or_else(|| {
+        panic!(
+            "motion did not end, or the position was lost, after SIGHUP: {}",
+            std::fs::read_to_string(&s.log).unwrap_or_default()
+        )
+    });
+    let coarse = JointVector::from(
+        load_config(Path::new("config/grbl-sim.toml"))
+            .unwrap_or_else(|e| panic!("{e}"))
+            .console
+            .jog_coarse_rad,
+    );
+    let moved = (b - before)[0];
+    eprintln!(
+        "SIGHUP 250 ms into a {:.2} rad jog: moved {moved:.3} rad",
+        coarse[0]
+    );
+    assert!(
+        moved < coarse[0] * 0.9,
+        "the jog ran to its end ({moved} rad)"
+    );
+    assert!(
+        std::fs::read_to_string(&s.log)
+            .unwrap_or_default()
+            .contains("STOP: signal: SIGHUP")
+    );
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+#[ignore = "needs grbl-sim: set CTRVS_GRBL_SIM (the test kills the simulator), run with --ignored"]
+async fn hil_link_loss_latches_stop_with_a_readable_reason() {
+    let Some(mut ctl) = Controller::get("hil_link_loss", true) else {
+        return;
+    };
+    let mut s = Hil::start(&ctl.port);
+    s.arm().await;
+    ctl.kill();
+    assert!(
+        s.wait_mode(Mode::Stopped).await,
+        "no STOP after the link died"
+    );
+    assert!(
+        s.wait_log(|t| t.contains("STOP: motor link")).await,
+        "{}",
+        s.log_text()
+    );
+    let line = s
+        .log_text()
+        .lines()
+        .find(|l| l.contains("STOP: motor link"))
+        .map(str::to_owned)
+        .unwrap_or_default();
+    eprintln!("link loss: {line}");
 }

@@ -317,6 +317,11 @@ impl Runtime {
         self.workers.clone()
     }
 
+    /// Follows what the motor task reports (position, link state).
+    pub fn motor_telemetry(&self) -> watch::Receiver<MotorTelemetry> {
+        self.motors.clone()
+    }
+
     /// Trips the STOP (the input path calls this first, before the app).
     pub fn stop(&self, reason: &str) {
         self.latch.trip(reason);

@@ -164,7 +164,8 @@ impl MotorTask {
                 self.telemetry
                     .send_modify(|t| t.last_error = Some(msg.clone()));
                 if first && self.latch.is_armed() {
-                    self.latch.trip(&format!("motor link: {msg}"));
+                    // The error names its kind ("motor link: ...").
+                    self.latch.trip(&msg);
                 }
             }
         }
@@ -175,7 +176,7 @@ impl MotorTask {
             return Err("move refused: not armed or STOP latched".into());
         }
         let status = self.motors.poll().map_err(|e| {
-            self.latch.trip(&format!("motor link: {e}"));
+            self.latch.trip(&e.to_string());
             e.to_string()
         })?;
         let at = status
@@ -209,7 +210,7 @@ impl MotorTask {
             .with_motion_permit(|| self.motors.start_move(dq))
             .ok_or_else(|| "move refused: STOP latched".to_string())?;
         let applied = sent.map_err(|e| {
-            self.latch.trip(&format!("motor: {e}"));
+            self.latch.trip(&e.to_string());
             e.to_string()
         })?;
         if self.latch.is_stopped() {
@@ -247,7 +248,7 @@ impl MotorTask {
                     }
                 }
                 Err(e) => {
-                    let reason = format!("motor link: {e}");
+                    let reason = e.to_string();
                     self.latch.trip(&reason);
                     return Err(reason);
                 }

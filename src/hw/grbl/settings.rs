@@ -91,7 +91,39 @@ pub fn check_settings(
     {
         warnings.push("$10 reports WPos; positions use WPos + WCO (set $10=1 for MPos)".into());
     }
+    warnings.extend(stop_confirm_too_short(
+        settings,
+        &max_rate,
+        g.stop_confirm_ms,
+    ));
     Ok(SettingsCheck { max_rate, warnings })
+}
+
+/// A STOP is confirmed when motion has ended; past `stop_confirm_ms` the
+/// link escalates to a soft reset, which loses the position. The controller
+/// needs `rate / acceleration` to brake from its jog feed cap, so a shorter
+/// bound turns every STOP at full speed into a reset (found against
+/// grbl-sim, whose default acceleration is 10 mm/s^2).
+fn stop_confirm_too_short(
+    settings: &BTreeMap<u16, f64>,
+    max_rate: &[f64; 3],
+    stop_confirm_ms: u64,
+) -> Option<String> {
+    let (axis, braking_ms) = (0..3)
+        .filter_map(|i| {
+            let accel = settings.get(&(120 + i as u16))?;
+            Some((i, max_rate[i] / 60.0 / accel * 1e3))
+        })
+        .max_by(|a, b| a.1.total_cmp(&b.1))?;
+    (braking_ms > stop_confirm_ms as f64).then(|| {
+        format!(
+            "motors.grbl.stop_confirm_ms = {stop_confirm_ms} is shorter than the {braking_ms:.0} ms {} needs to brake from {} units/min (${}): a STOP at full speed would end in a soft reset and an unknown position; set it to at least {:.0}",
+            AXES[axis],
+            max_rate[axis],
+            120 + axis,
+            (braking_ms * 1.5 / 100.0).ceil() * 100.0
+        )
+    })
 }
 
 #[cfg(test)]
@@ -126,6 +158,31 @@ mod tests {
                 .unwrap_or_default();
             assert!(e.contains(&format!("${n}={v}")), "${n}={v}: {e}");
         }
+    }
+
+    #[test]
+    fn a_stop_bound_shorter_than_braking_is_reported() {
+        // grbl-sim's defaults: 500 mm/min, 10 mm/s^2: 833 ms to brake.
+        let s: BTreeMap<u16, f64> = (110..=112)
+            .map(|n| (n, 500.0))
+            .chain((120..=122).map(|n| (n, 10.0)))
+            .collect();
+        let mut g = GrblConfig {
+            max_rate_per_min: [500.0; 3],
+            ..GrblConfig::default()
+        };
+        g.stop_confirm_ms = 500;
+        let c = check_settings(&s, &g).unwrap_or_else(|e| panic!("{e}"));
+        assert!(
+            c.warnings
+                .iter()
+                .any(|w| w.contains("stop_confirm_ms = 500") && w.contains("833 ms")),
+            "{:?}",
+            c.warnings
+        );
+        g.stop_confirm_ms = 1300;
+        let c = check_settings(&s, &g).unwrap_or_else(|e| panic!("{e}"));
+        assert!(!c.warnings.iter().any(|w| w.contains("stop_confirm_ms")));
     }
 
     #[test]
