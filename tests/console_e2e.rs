@@ -173,6 +173,8 @@ async fn arm_init_servo_reaches_the_target_with_each_of_the_four_laws() {
         "{}",
         s.log_text()
     );
+    // The app takes the init report on its own turn; `s` waits for IDLE.
+    assert!(s.wait_mode(Mode::Idle).await);
     let targets = [
         [320.0, 240.0],
         [300.0, 240.0],

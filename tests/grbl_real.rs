@@ -449,3 +449,151 @@ async fn hil_link_loss_latches_stop_with_a_readable_reason() {
         .unwrap_or_default();
     eprintln!("link loss: {line}");
 }
+
+/// A pty between the console and the controller that timestamps every
+/// real-time stop byte going out and can hold back what comes in (so the
+/// motor thread is left waiting on a reply).
+struct WireTap {
+    port: String,
+    stops: std::sync::Arc<std::sync::Mutex<Vec<Instant>>>,
+    reply_delay_ms: std::sync::Arc<std::sync::atomic::AtomicU64>,
+}
+
+impl WireTap {
+    fn between(controller: &str) -> WireTap {
+        use serialport::SerialPort;
+        use std::io::{ErrorKind, Read, Write};
+        use std::sync::atomic::Ordering;
+        let (mut master, slave) = serialport::TTYPort::pair().expect("pty pair");
+        let port = slave.name().expect("slave name");
+        // Closed, so the driver can open it exclusively; until it does, the
+        // master reads EIO, which the forwarders below wait out.
+        drop(slave);
+        let mut ctl = serialport::new(controller, 115_200)
+            .timeout(Duration::from_millis(5))
+            .open_native()
+            .expect("open the controller");
+        master
+            .set_timeout(Duration::from_millis(5))
+            .expect("timeout");
+        let stops = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+        let delay = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
+        let mut console_rx = master.try_clone_native().expect("clone");
+        let mut ctl_tx = ctl.try_clone_native().expect("clone");
+        let seen = stops.clone();
+        std::thread::spawn(move || {
+            let mut buf = [0u8; 256];
+            loop {
+                match console_rx.read(&mut buf) {
+                    Ok(n) if n > 0 => {
+                        let at = Instant::now();
+                        if buf[..n].iter().any(|b| matches!(b, 0x85 | b'!' | 0x18)) {
+                            seen.lock().unwrap_or_else(|p| p.into_inner()).push(at);
+                        }
+                        if ctl_tx.write_all(&buf[..n]).is_err() {
+                            return;
+                        }
+                    }
+                    Ok(_) => {}
+                    Err(e) if e.kind() == ErrorKind::TimedOut => {}
+                    Err(_) => std::thread::sleep(Duration::from_millis(5)),
+                }
+            }
+        });
+        let held = delay.clone();
+        std::thread::spawn(move || {
+            let mut buf = [0u8; 256];
+            loop {
+                match ctl.read(&mut buf) {
+                    Ok(n) if n > 0 => {
+                        let d = held.load(Ordering::SeqCst);
+                        if d > 0 {
+                            std::thread::sleep(Duration::from_millis(d));
+                        }
+                        if master.write_all(&buf[..n]).is_err() {
+                            return;
+                        }
+                    }
+                    Ok(_) => {}
+                    Err(e) if e.kind() == ErrorKind::TimedOut => {}
+                    Err(_) => return,
+                }
+            }
+        });
+        WireTap {
+            port,
+            stops,
+            reply_delay_ms: delay,
+        }
+    }
+
+    /// The first stop byte seen at or after `since`.
+    fn first_stop_after(&self, since: Instant) -> Option<Instant> {
+        let stops = self.stops.lock().unwrap_or_else(|p| p.into_inner());
+        stops.iter().copied().find(|t| *t >= since)
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+#[ignore = "needs grbl-sim or a GRBL 1.1 controller: set CTRVS_GRBL_SIM or CTRVS_GRBL_PORT, run with --ignored"]
+async fn hil_stop_reaches_the_wire_at_once_while_the_motor_thread_waits_on_a_reply() {
+    let Some(ctl) = Controller::get("hil_stop_wire", false) else {
+        return;
+    };
+    let tap = WireTap::between(&ctl.port);
+    let mut s = Hil::start(&tap.port);
+    s.arm().await;
+    s.init().await;
+    let held = Duration::from_millis(300);
+    let mut latencies = Vec::new();
+    for round in 0..12 {
+        for _ in 0..3 {
+            s.press(if round % 2 == 0 { "left" } else { "right" });
+        }
+        let steps = s.log_text().matches("\nstep,").count();
+        s.press("s");
+        assert!(
+            s.wait_log(
+                |t| t.matches("\nstep,").count() >= steps + 2 || t.contains("target reached")
+            )
+            .await
+        );
+        // Replies now come 300 ms late: the motor thread is left waiting
+        // on one (the ok of its jog, or the status after it).
+        tap.reply_delay_ms
+            .store(held.as_millis() as u64, std::sync::atomic::Ordering::SeqCst);
+        tokio::time::sleep(Duration::from_millis(100)).await;
+        let pressed = Instant::now();
+        s.press("space");
+        let deadline = Instant::now() + HIL_WAIT;
+        while tap.first_stop_after(pressed).is_none() && Instant::now() < deadline {
+            tokio::time::sleep(Duration::from_millis(1)).await;
+        }
+        let on_wire = tap
+            .first_stop_after(pressed)
+            .expect("a stop byte on the wire");
+        tap.reply_delay_ms
+            .store(0, std::sync::atomic::Ordering::SeqCst);
+        let latency = on_wire - pressed;
+        assert!(
+            latency < held,
+            "round {round}: the STOP waited for the held reply ({latency:?})"
+        );
+        latencies.push(latency.as_secs_f64() * 1e3);
+        assert!(s.wait_mode(Mode::Stopped).await);
+        assert!(
+            settled(&s.position).await.is_some(),
+            "position lost after STOP"
+        );
+        s.arm().await;
+    }
+    latencies.sort_by(f64::total_cmp);
+    let p = |q: f64| latencies[((latencies.len() - 1) as f64 * q).round() as usize];
+    eprintln!(
+        "STOP key event -> first stop byte on the wire, motor thread waiting on a held reply, {} STOPs (debug build): p50 {:.3} ms, p99 {:.3} ms, max {:.3} ms",
+        latencies.len(),
+        p(0.5),
+        p(0.99),
+        p(1.0)
+    );
+}

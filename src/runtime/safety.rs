@@ -21,6 +21,10 @@ use crate::tui::app::STARTUP_REASON;
 /// it; the wait is bounded so that a move stuck in a slow reply never holds
 /// the stop back (then the motor thread stops again once the move returns).
 const GATE_WAIT: Duration = Duration::from_millis(1);
+/// A move that has held the gate longer than this is waiting on the
+/// controller (its reply), not handing bytes to the OS: a trip then does not
+/// wait at all, so the stop byte leaves at once.
+const GATE_BUSY_SENDING: Duration = Duration::from_micros(200);
 
 /// A request on the stop channel; carries the reason for the motor log.
 #[derive(Debug, Clone, PartialEq)]
@@ -38,6 +42,9 @@ struct Inner {
     stopper: Mutex<Option<Stopper>>,
     /// Held while a move is checked against the latch and sent.
     motion_gate: Mutex<()>,
+    /// When the gate was last taken, µs after `epoch`; 0 while free.
+    gate_taken_us: AtomicU64,
+    epoch: Instant,
 }
 
 /// The STOP latch, shared by every task. Cheap to clone.
@@ -59,6 +66,8 @@ impl StopLatch {
                 stop_tx: Mutex::new(tx),
                 stopper: Mutex::new(None),
                 motion_gate: Mutex::new(()),
+                gate_taken_us: AtomicU64::new(0),
+                epoch: Instant::now(),
             }),
         };
         (latch, rx)
@@ -87,7 +96,11 @@ impl StopLatch {
         // Cloned out so that a slow write never holds the lock.
         let stopper = lock(&self.inner.stopper).clone();
         if let Some(stop_now) = stopper {
-            let gate = wait_briefly(&self.inner.motion_gate, GATE_WAIT);
+            let gate = if self.gate_held_for() < GATE_BUSY_SENDING {
+                wait_briefly(&self.inner.motion_gate, GATE_WAIT)
+            } else {
+                None
+            };
             if let Err(e) = stop_now() {
                 // The motor thread's own stop reports and escalates the fault.
                 tracing::warn!("direct stop ({reason}): {e}");
@@ -116,7 +129,23 @@ impl StopLatch {
     /// before the check (the move is refused) or its stop follows the move.
     pub fn with_motion_permit<R>(&self, send: impl FnOnce() -> R) -> Option<R> {
         let _gate = lock(&self.inner.motion_gate);
-        self.may_move().then(send)
+        let now_us = self.micros_since_epoch().max(1);
+        self.inner.gate_taken_us.store(now_us, Ordering::SeqCst);
+        let sent = self.may_move().then(send);
+        self.inner.gate_taken_us.store(0, Ordering::SeqCst);
+        sent
+    }
+
+    fn micros_since_epoch(&self) -> u64 {
+        u64::try_from(self.inner.epoch.elapsed().as_micros()).unwrap_or(u64::MAX)
+    }
+
+    /// How long the current move has held the gate (zero when free).
+    fn gate_held_for(&self) -> Duration {
+        match self.inner.gate_taken_us.load(Ordering::SeqCst) {
+            0 => Duration::ZERO,
+            taken => Duration::from_micros(self.micros_since_epoch().saturating_sub(taken)),
+        }
     }
 
     /// Why the latch is set (empty when clear).

@@ -64,6 +64,8 @@ pub struct Workers {
     log: SharedLog,
     quit: Arc<AtomicBool>,
     failure: Arc<watch::Sender<Option<WorkerFailure>>>,
+    /// Set by the first failure; later ones are only logged.
+    failed: Arc<AtomicBool>,
     fault: Option<WorkerFault>,
 }
 
@@ -79,6 +81,7 @@ impl Workers {
             log,
             quit,
             failure: Arc::new(watch::Sender::new(None)),
+            failed: Arc::new(AtomicBool::new(false)),
             fault,
         }
     }
@@ -134,9 +137,9 @@ impl Workers {
         });
     }
 
-    /// Records a failure: the first one trips the latch with its reason,
-    /// is written to the run log and reaches the UI; later ones are only
-    /// logged (the console is already ending).
+    /// Records a failure: every one trips the latch (motors first); the
+    /// first is written to the run log and then reaches the UI, so the run
+    /// log holds it before the console ends; later ones are only logged.
     pub fn fail(&self, worker: &str, message: String) {
         let failure = WorkerFailure {
             worker: worker.to_string(),
@@ -145,16 +148,9 @@ impl Workers {
         let reason = failure.reason();
         tracing::error!("{reason}");
         self.latch.trip(&reason);
-        let first = self.failure.send_if_modified(|slot| {
-            if slot.is_none() {
-                *slot = Some(failure);
-                true
-            } else {
-                false
-            }
-        });
-        if first {
+        if !self.failed.swap(true, Ordering::SeqCst) {
             self.log.event("STOPPED", &reason);
+            self.failure.send_replace(Some(failure));
         }
     }
 
