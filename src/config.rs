@@ -541,6 +541,23 @@ pub struct ConsoleConfig {
     pub jog_coarse_rad: [f64; 3],
     /// Pixels the target moves per arrow key.
     pub target_step_px: f64,
+    /// Colour depth of the camera image.
+    pub camera_colors: CameraColors,
+}
+
+/// `[console] camera_colors`: how many colours the camera image may use.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+pub enum CameraColors {
+    /// 24-bit when `COLORTERM` says the terminal has it, else 256.
+    #[default]
+    #[serde(rename = "auto")]
+    Auto,
+    #[serde(rename = "truecolor")]
+    TrueColor,
+    #[serde(rename = "256")]
+    Ansi256,
+    #[serde(rename = "16")]
+    Basic16,
 }
 
 impl Default for ConsoleConfig {
@@ -552,6 +569,7 @@ impl Default for ConsoleConfig {
             jog_fine_rad: [0.2, 0.2, 0.02],
             jog_coarse_rad: [1.0, 1.0, 0.1],
             target_step_px: 10.0,
+            camera_colors: CameraColors::Auto,
         }
     }
 }

@@ -236,7 +236,12 @@ async fn session(
     let mut terminal = Terminal::new(CrosstermBackend::new(stdout))?;
     terminal.clear()?;
 
-    let mut console = Console::new(config, keymap, runtime, Theme::from_env());
+    let mut console = Console::new(
+        config,
+        keymap,
+        runtime,
+        Theme::from_env(config.console.camera_colors),
+    );
     console.inject_panic_after = std::env::var("CTRVS_FAULT")
         .ok()
         .and_then(|f| f.strip_prefix("panic-after-ms:")?.parse().ok())

@@ -1,21 +1,65 @@
-//! A 16-colour-safe theme (only the basic ANSI colours, which every SSH
-//! terminal has) that honours NO_COLOR by falling back to modifiers alone.
+//! A 16-colour-safe theme for the panels (only the basic ANSI colours,
+//! which every SSH terminal has) that honours NO_COLOR by falling back to
+//! modifiers alone, and the colour depth of the camera image, which needs
+//! far more than 16 colours for tissue to be told apart.
 
 use ratatui::style::{Color, Modifier, Style};
+
+use crate::config::CameraColors;
+
+/// How the camera image is coloured.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ImageDepth {
+    /// 24-bit RGB cells.
+    TrueColor,
+    /// The xterm 256-colour palette (6x6x6 cube and grey ramp).
+    Ansi256,
+    /// The 16 basic colours.
+    Basic16,
+}
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Theme {
     pub color: bool,
+    pub image: ImageDepth,
 }
 
 impl Theme {
-    /// Colour unless NO_COLOR is set (to anything non-empty, per no-color.org).
-    pub fn from_env() -> Self {
-        let no_color = std::env::var_os("NO_COLOR").is_some_and(|v| !v.is_empty());
-        Theme { color: !no_color }
+    /// Colour unless NO_COLOR is set (to anything non-empty, per
+    /// no-color.org); the image depth from `setting`, where `auto` means
+    /// 24-bit when the terminal says so (`COLORTERM` = `truecolor` or
+    /// `24bit`, as xterm, tmux, kitty, WezTerm, Windows Terminal and iTerm2
+    /// set it) and 256 colours otherwise.
+    pub fn from_env(setting: CameraColors) -> Self {
+        let var = |k: &str| std::env::var(k).ok().filter(|v| !v.is_empty());
+        Self::new(
+            var("NO_COLOR").is_some(),
+            var("COLORTERM").as_deref(),
+            setting,
+        )
     }
 
-    pub const PLAIN: Theme = Theme { color: false };
+    /// [`Theme::from_env`] on given values (tests).
+    pub fn new(no_color: bool, colorterm: Option<&str>, setting: CameraColors) -> Self {
+        let image = match setting {
+            CameraColors::TrueColor => ImageDepth::TrueColor,
+            CameraColors::Ansi256 => ImageDepth::Ansi256,
+            CameraColors::Basic16 => ImageDepth::Basic16,
+            CameraColors::Auto => match colorterm {
+                Some("truecolor" | "24bit") => ImageDepth::TrueColor,
+                _ => ImageDepth::Ansi256,
+            },
+        };
+        Theme {
+            color: !no_color,
+            image,
+        }
+    }
+
+    pub const PLAIN: Theme = Theme {
+        color: false,
+        image: ImageDepth::Basic16,
+    };
 
     fn fg(self, c: Color) -> Style {
         if self.color {
