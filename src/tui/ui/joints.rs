@@ -42,7 +42,12 @@ pub fn draw(f: &mut Frame, area: Rect, v: &View) {
                 let color = if near { Color::Yellow } else { Color::Blue };
                 let g = Gauge::default()
                     .ratio(ratio)
-                    .label(label)
+                    // White on the bar and off it: a label in the bar's own
+                    // colour disappears where the bar covers it.
+                    .label(ratatui::text::Span::styled(
+                        label,
+                        ratatui::style::Style::default().fg(t.color_of(Color::White)),
+                    ))
                     .gauge_style(ratatui::style::Style::default().fg(t.color_of(color)));
                 f.render_widget(g, *row);
             }
