@@ -14,6 +14,9 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 
 command -v tmux >/dev/null || { echo "bad-input: tmux is not installed" >&2; exit 2; }
+# A tmux server of our own: scripts run in parallel (cargo test) must not
+# race to start, or stop, the same default server.
+tmux() { command tmux -L "ctrvs-bad-$$" "$@"; }
 BIN=${CTRVS_BIN:-target/debug/ctrvs}
 if [ ! -x "$BIN" ]; then cargo build --quiet; fi
 BIN=$(realpath "$BIN")
@@ -23,6 +26,7 @@ S="ctrvs-bad-$$"
 SESSIONS=()
 cleanup() {
   for s in "${SESSIONS[@]}"; do tmux kill-session -t "$s" 2>/dev/null || true; done
+  tmux kill-server 2>/dev/null || true
   rm -rf "$WORK"
 }
 trap cleanup EXIT

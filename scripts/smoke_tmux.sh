@@ -12,6 +12,9 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 
 command -v tmux >/dev/null || { echo "smoke: tmux is not installed" >&2; exit 2; }
+# A tmux server of our own: scripts run in parallel (cargo test) must not
+# race to start, or stop, the same default server.
+tmux() { command tmux -L "ctrvs-smoke-$$" "$@"; }
 BIN=${CTRVS_BIN:-target/debug/ctrvs}
 if [ ! -x "$BIN" ]; then cargo build --quiet; fi
 BIN=$(realpath "$BIN")
@@ -22,6 +25,7 @@ cleanup() {
   tmux kill-session -t "$S" 2>/dev/null || true
   tmux kill-session -t "$S-hup" 2>/dev/null || true
   tmux kill-session -t "$S-panic" 2>/dev/null || true
+  tmux kill-server 2>/dev/null || true
   rm -rf "$WORK"
 }
 trap cleanup EXIT
