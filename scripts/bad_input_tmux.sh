@@ -34,7 +34,10 @@ trap cleanup EXIT
 fail() { # fail SESSION MESSAGE
   echo "bad-input: FAIL: $2" >&2
   echo "---- screen ----" >&2
-  tmux capture-pane -p -t "$1" 2>/dev/null >&2 || true
+  tmux capture-pane -p -t "$1" >&2 || true
+  for f in "$WORK/$1".err "$WORK/$1".exit; do
+    [ -s "$f" ] && { echo "---- $(basename "$f") ----" >&2; cat "$f" >&2; }
+  done
   exit 1
 }
 

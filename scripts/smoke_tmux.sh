@@ -35,7 +35,10 @@ sed "s|^dir = \"runs\"|dir = \"$WORK/runs\"|" config/default.toml > "$WORK/confi
 fail() {
   echo "smoke: FAIL: $*" >&2
   echo "---- screen ----" >&2
-  tmux capture-pane -p -t "$1" 2>/dev/null >&2 || true
+  tmux capture-pane -p -t "$1" >&2 || true
+  for f in "$WORK/$1".err "$WORK/$1".exit; do
+    [ -s "$f" ] && { echo "---- $(basename "$f") ----" >&2; cat "$f" >&2; }
+  done
   exit 1
 }
 

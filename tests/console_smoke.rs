@@ -3,9 +3,15 @@
 //! `.ci/run` installs tmux so CI always runs it.
 
 use std::process::Command;
+use std::sync::Mutex;
+
+/// The scripts start consoles in debug builds; one at a time, so that two
+/// never compete for the two cores and their timeouts.
+static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
 
 #[test]
 fn real_binary_in_tmux_starts_stopped_takes_keys_quits_and_restores_the_terminal() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
     let have_tmux = Command::new("tmux")
         .arg("-V")
         .output()
@@ -33,6 +39,7 @@ fn real_binary_in_tmux_starts_stopped_takes_keys_quits_and_restores_the_terminal
 /// and each worker failing (scripts/bad_input_tmux.sh says what it checks).
 #[test]
 fn real_binary_in_tmux_survives_hostile_keys_pastes_and_worker_failures() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
     let out = Command::new("bash")
         .arg("scripts/bad_input_tmux.sh")
         .env("CTRVS_BIN", env!("CARGO_BIN_EXE_ctrvs"))
