@@ -1,6 +1,6 @@
 //! Runs scripts/smoke_tmux.sh against the binary cargo just built: the real
-//! console in a real (tmux) terminal. Skipped, loudly, when tmux is missing;
-//! `.ci/run` installs tmux so CI always runs it.
+//! console in a real (tmux) terminal. Fails when tmux is missing:
+//! `scripts/setup.sh` (and so `.ci/run`) installs it.
 
 use std::process::Command;
 use std::sync::Mutex;
@@ -16,10 +16,10 @@ fn real_binary_in_tmux_starts_stopped_takes_keys_quits_and_restores_the_terminal
         .arg("-V")
         .output()
         .is_ok_and(|o| o.status.success());
-    if !have_tmux {
-        eprintln!("SKIPPED: tmux is not installed (CI installs it in .ci/run)");
-        return;
-    }
+    assert!(
+        have_tmux,
+        "tmux is not installed: scripts/setup.sh installs it (CI runs it first)"
+    );
     let out = Command::new("bash")
         .arg("scripts/smoke_tmux.sh")
         .env("CTRVS_BIN", env!("CARGO_BIN_EXE_ctrvs"))

@@ -17,12 +17,12 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use tokio::sync::watch;
 
+use super::api::RuntimeEvent;
 use crate::config::{Config, LawName};
 use crate::servo::{
     self, FailReason, InitResult, Jacobian, JacobianInit, Pixel, Servo, StepStatus,
 };
 use crate::trace::StepRecord;
-use crate::tui::app::RuntimeEvent;
 use crate::units::JointVector;
 
 use super::motors::{MoveCmd, MoveResult};

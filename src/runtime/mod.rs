@@ -7,6 +7,7 @@
 //! never block, when full. The STOP travels on its own channel
 //! ([`safety::StopLatch`]) straight to the motor thread.
 
+pub mod api;
 pub mod capture;
 pub mod control;
 pub mod detect;
@@ -30,8 +31,8 @@ use crate::config::Config;
 use crate::hw::{Camera, LimitedMotors, MockRig, Motors, RigKind, StepLimits};
 use crate::record::RunLog;
 use crate::sim::RenderStyle;
-use crate::tui::app::{Command, RuntimeEvent};
 use crate::vision::Detector;
+use api::{Command, RuntimeEvent};
 
 use control::{ControlCmd, ControlTask};
 use safety::{Heartbeat, StopLatch, lock};

@@ -13,8 +13,8 @@ use std::sync::mpsc::{Receiver, Sender, channel};
 use std::sync::{Arc, Mutex, MutexGuard, TryLockError};
 use std::time::{Duration, Instant};
 
+use super::api::STARTUP_REASON;
 use crate::hw::Stopper;
-use crate::tui::app::STARTUP_REASON;
 
 /// How long a trip waits for a move that is leaving the process right now.
 /// Waiting puts the stop byte after the move on the wire, so the stop ends

@@ -13,6 +13,8 @@
 
 use std::collections::VecDeque;
 
+pub use crate::runtime::api::{Command, RuntimeEvent, STARTUP_REASON};
+
 use crate::config::{Config, LawName};
 use crate::keymap::{Action, Scope};
 use crate::units::JointVector;
@@ -97,38 +99,6 @@ impl Question {
     }
 }
 
-/// What the runtime reports back to the app.
-#[derive(Debug, Clone, PartialEq)]
-pub enum RuntimeEvent {
-    /// The STOP latch was set (watchdog, signal, motor fault, operator).
-    Stopped(String),
-    JogDone,
-    InitDone(Result<(), String>),
-    ServoReached,
-    ServoFailed(String),
-    Log(String),
-}
-
-/// What the app asks the runtime to do.
-#[derive(Debug, Clone, PartialEq)]
-pub enum Command {
-    /// Trip the STOP latch with this reason.
-    Stop(String),
-    /// Clear the STOP latch (the operator confirmed); leaves the motors disarmed.
-    ClearStop,
-    Arm,
-    Disarm,
-    /// A relative jog, motor radians (clamped again in the motor task).
-    Jog(JointVector),
-    InitJacobian,
-    ServoStart(LawName),
-    ServoPause,
-    SetLaw(LawName),
-    SetTarget([f64; 2]),
-    Record(bool),
-    Quit,
-}
-
 /// Either a key's action or a runtime report.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Input {
@@ -178,9 +148,6 @@ pub struct App {
     pub log: VecDeque<String>,
     pub settings: AppSettings,
 }
-
-/// The reason the console starts with (invariant 1: it starts stopped).
-pub const STARTUP_REASON: &str = "console started (safe start)";
 
 impl App {
     pub fn new(config: &Config) -> Self {
