@@ -13,6 +13,7 @@ pub mod commands;
 pub mod config;
 pub mod hw;
 pub mod keymap;
+pub mod locks;
 pub mod record;
 pub mod report;
 pub mod runtime;

@@ -6,9 +6,12 @@
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
+use std::time::Instant;
 
 use anyhow::{Context, Result, anyhow, bail};
 
+use crate::locks::lock;
 use crate::textfile::{DATA_MAX_BYTES, read_bounded};
 use crate::trace::StepRecord;
 
@@ -224,6 +227,64 @@ pub fn read_run(path: &Path) -> Result<RunFile> {
         }
     }
     Ok(run)
+}
+
+/// The run log shared by the tasks (absent when recording is disabled in the
+/// config or the file could not be created).
+#[derive(Clone)]
+pub struct SharedLog {
+    log: Arc<Mutex<Option<RunLog>>>,
+    started: Instant,
+}
+
+impl SharedLog {
+    pub fn none() -> Self {
+        Self {
+            log: Arc::new(Mutex::new(None)),
+            started: Instant::now(),
+        }
+    }
+
+    pub fn new(log: Option<RunLog>) -> Self {
+        Self {
+            log: Arc::new(Mutex::new(log)),
+            started: Instant::now(),
+        }
+    }
+
+    /// Seconds since the runtime started.
+    pub fn t_s(&self) -> f64 {
+        self.started.elapsed().as_secs_f64()
+    }
+
+    pub fn event(&self, mode: &str, text: &str) {
+        let t = self.t_s();
+        if let Some(l) = lock(&self.log).as_mut()
+            && let Err(e) = l.event(t, mode, text)
+        {
+            tracing::error!("run log: {e:#}");
+        }
+    }
+
+    pub fn step(&self, mode: &str, law: &str, r: &crate::trace::StepRecord) {
+        if let Some(l) = lock(&self.log).as_mut()
+            && let Err(e) = l.step(mode, law, r)
+        {
+            tracing::error!("run log: {e:#}");
+        }
+    }
+
+    pub fn set_enabled(&self, on: bool) {
+        if let Some(l) = lock(&self.log).as_mut() {
+            l.enabled = on;
+        }
+    }
+
+    pub fn path(&self) -> Option<String> {
+        lock(&self.log)
+            .as_ref()
+            .map(|l| l.path().display().to_string())
+    }
 }
 
 #[cfg(test)]

@@ -14,6 +14,7 @@ use super::camera::{Camera, CameraError, Frame};
 use super::mock::{MockCamera, MockRig};
 use super::motors::{MotorError, MotorStatus, Motors, Stopper};
 use crate::config::Config;
+use crate::locks::lock;
 use crate::sim::RenderStyle;
 use crate::units::JointVector;
 
@@ -44,13 +45,12 @@ impl RigKind {
 pub struct PositionTap(Arc<Mutex<Option<JointVector>>>);
 
 impl PositionTap {
-    // A panicked holder leaves a position that is still the last one reported.
     fn set(&self, p: Option<JointVector>) {
-        *self.0.lock().unwrap_or_else(|e| e.into_inner()) = p;
+        *lock(&self.0) = p;
     }
 
     fn get(&self) -> Option<JointVector> {
-        *self.0.lock().unwrap_or_else(|e| e.into_inner())
+        *lock(&self.0)
     }
 }
 

@@ -48,10 +48,7 @@ pub struct MotorEvent {
 
 type Shared<T> = Arc<Mutex<T>>;
 
-fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
-    // A panic elsewhere must not take the mock down with it.
-    m.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
-}
+use crate::locks::lock;
 
 /// Handles shared by the mock motors, the mock camera and the test or study
 /// that built them.

@@ -17,10 +17,13 @@ pub mod supervisor;
 pub mod telemetry;
 pub mod workers;
 
+pub use crate::record::SharedLog;
+pub use telemetry::EventSink;
+
 use std::path::Path;
+use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::mpsc::{SyncSender, TrySendError, sync_channel};
-use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
@@ -35,7 +38,7 @@ use crate::vision::Detector;
 use api::{Command, RuntimeEvent};
 
 use control::{ControlCmd, ControlTask};
-use safety::{Heartbeat, StopLatch, lock};
+use safety::{Heartbeat, StopLatch};
 use telemetry::{
     CaptureStats, ControlTelemetry, MotorTelemetry, Observation, RateWindow, Ring, Snapshot,
     Thumbnail,
@@ -47,85 +50,6 @@ const HISTORY: usize = 600;
 /// The loop rate shown is measured over this recent window, so a stall
 /// shows at once instead of being averaged away since the start.
 const RATE_WINDOW: Duration = Duration::from_secs(2);
-
-/// Reports to the UI; a full queue drops the report (and counts it) rather
-/// than blocking a task.
-#[derive(Clone)]
-pub struct EventSink {
-    tx: mpsc::Sender<RuntimeEvent>,
-    dropped: Arc<AtomicU64>,
-}
-
-impl EventSink {
-    pub fn send(&self, ev: RuntimeEvent) {
-        if self.tx.try_send(ev).is_err() {
-            self.dropped.fetch_add(1, Ordering::Relaxed);
-        }
-    }
-
-    pub fn log(&self, line: String) {
-        tracing::info!("{line}");
-        self.send(RuntimeEvent::Log(line));
-    }
-}
-
-/// The run log shared by the tasks (absent when recording is disabled in the
-/// config or the file could not be created).
-#[derive(Clone)]
-pub struct SharedLog {
-    log: Arc<Mutex<Option<RunLog>>>,
-    started: Instant,
-}
-
-impl SharedLog {
-    pub fn none() -> Self {
-        Self {
-            log: Arc::new(Mutex::new(None)),
-            started: Instant::now(),
-        }
-    }
-
-    pub fn new(log: Option<RunLog>) -> Self {
-        Self {
-            log: Arc::new(Mutex::new(log)),
-            started: Instant::now(),
-        }
-    }
-
-    /// Seconds since the runtime started.
-    pub fn t_s(&self) -> f64 {
-        self.started.elapsed().as_secs_f64()
-    }
-
-    pub fn event(&self, mode: &str, text: &str) {
-        let t = self.t_s();
-        if let Some(l) = lock(&self.log).as_mut()
-            && let Err(e) = l.event(t, mode, text)
-        {
-            tracing::error!("run log: {e:#}");
-        }
-    }
-
-    pub fn step(&self, mode: &str, law: &str, r: &crate::trace::StepRecord) {
-        if let Some(l) = lock(&self.log).as_mut()
-            && let Err(e) = l.step(mode, law, r)
-        {
-            tracing::error!("run log: {e:#}");
-        }
-    }
-
-    pub fn set_enabled(&self, on: bool) {
-        if let Some(l) = lock(&self.log).as_mut() {
-            l.enabled = on;
-        }
-    }
-
-    pub fn path(&self) -> Option<String> {
-        lock(&self.log)
-            .as_ref()
-            .map(|l| l.path().display().to_string())
-    }
-}
 
 /// The hardware (or mock) the runtime drives, injected so tests run the real
 /// loop on fakes.
@@ -195,10 +119,7 @@ impl Runtime {
         heartbeat.beat();
         let quit = Arc::new(AtomicBool::new(false));
         let (ev_tx, ev_rx) = mpsc::channel(256);
-        let sink = EventSink {
-            tx: ev_tx,
-            dropped: Arc::new(AtomicU64::new(0)),
-        };
+        let sink = EventSink::new(ev_tx);
         let (obs_tx, obs_rx) = watch::channel(Observation::default());
         let (thumb_tx, thumb_rx) = watch::channel(None);
         let (mot_tx, mot_rx) = watch::channel(MotorTelemetry::default());

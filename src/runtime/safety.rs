@@ -225,10 +225,7 @@ fn wait_briefly<T>(m: &Mutex<T>, patience: Duration) -> Option<MutexGuard<'_, T>
     }
 }
 
-pub(crate) fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
-    // A panicked holder must not disable the STOP path.
-    m.lock().unwrap_or_else(|p| p.into_inner())
-}
+pub(crate) use crate::locks::lock;
 
 #[cfg(test)]
 mod tests {

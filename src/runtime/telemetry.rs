@@ -10,6 +10,9 @@ use std::time::{Duration, Instant};
 use crate::servo::Pixel;
 use crate::units::JointVector;
 
+use tokio::sync::mpsc;
+
+use super::api::RuntimeEvent;
 use super::safety::lock;
 
 /// A bounded ring buffer shared between one writer and the UI.
@@ -193,6 +196,34 @@ impl RateWindow {
             }
             _ => 0.0,
         }
+    }
+}
+
+/// Reports to the UI; a full queue drops the report (and counts it) rather
+/// than blocking a task.
+#[derive(Clone)]
+pub struct EventSink {
+    tx: mpsc::Sender<RuntimeEvent>,
+    dropped: Arc<AtomicU64>,
+}
+
+impl EventSink {
+    pub fn new(tx: mpsc::Sender<RuntimeEvent>) -> Self {
+        Self {
+            tx,
+            dropped: Arc::new(AtomicU64::new(0)),
+        }
+    }
+
+    pub fn send(&self, ev: RuntimeEvent) {
+        if self.tx.try_send(ev).is_err() {
+            self.dropped.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+
+    pub fn log(&self, line: String) {
+        tracing::info!("{line}");
+        self.send(RuntimeEvent::Log(line));
     }
 }
 
