@@ -13,65 +13,9 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-command -v tmux >/dev/null || { echo "bad-input: tmux is not installed" >&2; exit 2; }
-# A tmux server of our own: scripts run in parallel (cargo test) must not
-# race to start, or stop, the same default server.
-tmux() { command tmux -L "ctrvs-bad-$$" "$@"; }
-BIN=${CTRVS_BIN:-target/debug/ctrvs}
-if [ ! -x "$BIN" ]; then cargo build --quiet; fi
-BIN=$(realpath "$BIN")
-
-WORK=$(mktemp -d)
+NAME=bad-input
+. scripts/tmux_console.sh
 S="ctrvs-bad-$$"
-SESSIONS=()
-cleanup() {
-  for s in "${SESSIONS[@]}"; do tmux kill-session -t "$s" 2>/dev/null || true; done
-  tmux kill-server 2>/dev/null || true
-  rm -rf "$WORK"
-}
-trap cleanup EXIT
-
-fail() { # fail SESSION MESSAGE
-  echo "bad-input: FAIL: $2" >&2
-  echo "---- screen ----" >&2
-  tmux capture-pane -p -t "$1" >&2 || true
-  for f in "$WORK/$1".err "$WORK/$1".exit; do
-    [ -s "$f" ] && { echo "---- $(basename "$f") ----" >&2; cat "$f" >&2; }
-  done
-  exit 1
-}
-
-wait_for() { # wait_for SESSION TEXT [SECONDS]
-  local s=$1 text=$2 secs=${3:-30} i
-  for ((i = 0; i < secs * 10; i++)); do
-    if tmux capture-pane -p -t "$s" 2>/dev/null | grep -qF -- "$text"; then return 0; fi
-    sleep 0.1
-  done
-  fail "$s" "did not see '$text' within ${secs}s"
-}
-
-start() { # start SESSION CONFIG [ENV...]: the console, its exit code and tty state kept
-  local s=$1 config=$2
-  shift 2
-  SESSIONS+=("$s")
-  tmux new-session -d -s "$s" -x 100 -y 30 \
-    "env $* $BIN --config $config 2>$WORK/$s.err; code=\$?; stty -a > $WORK/$s.stty; echo CTRVS_EXIT=\$code > $WORK/$s.exit; sleep 120"
-}
-
-wait_exit() { # wait_exit SESSION -> prints the exit code
-  local i
-  for ((i = 0; i < 300; i++)); do
-    if [ -s "$WORK/$1.exit" ]; then sed 's/CTRVS_EXIT=//' "$WORK/$1.exit"; return 0; fi
-    sleep 0.1
-  done
-  fail "$1" "the console did not exit"
-}
-
-cooked() { # cooked SESSION: the terminal was handed back in cooked mode with echo
-  [ -s "$WORK/$1.stty" ] || fail "$1" "no terminal state recorded"
-  grep -q -- "-icanon" "$WORK/$1.stty" && fail "$1" "terminal left in raw mode"
-  grep -qw "echo" "$WORK/$1.stty" || fail "$1" "terminal echo left off"
-}
 
 config_with() { # config_with NAME RUNS_DIR [KEYMAP] -> path of a config file
   local path="$WORK/$1-config.toml"

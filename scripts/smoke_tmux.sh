@@ -11,63 +11,13 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-command -v tmux >/dev/null || { echo "smoke: tmux is not installed" >&2; exit 2; }
-# A tmux server of our own: scripts run in parallel (cargo test) must not
-# race to start, or stop, the same default server.
-tmux() { command tmux -L "ctrvs-smoke-$$" "$@"; }
-BIN=${CTRVS_BIN:-target/debug/ctrvs}
-if [ ! -x "$BIN" ]; then cargo build --quiet; fi
-BIN=$(realpath "$BIN")
-
-WORK=$(mktemp -d)
+NAME=smoke
+. scripts/tmux_console.sh
 S="ctrvs-smoke-$$"
-cleanup() {
-  tmux kill-session -t "$S" 2>/dev/null || true
-  tmux kill-session -t "$S-hup" 2>/dev/null || true
-  tmux kill-session -t "$S-panic" 2>/dev/null || true
-  tmux kill-server 2>/dev/null || true
-  rm -rf "$WORK"
-}
-trap cleanup EXIT
-
 sed "s|^dir = \"runs\"|dir = \"$WORK/runs\"|" config/default.toml > "$WORK/config.toml"
 
-fail() {
-  echo "smoke: FAIL: $*" >&2
-  echo "---- screen ----" >&2
-  tmux capture-pane -p -t "$1" >&2 || true
-  for f in "$WORK/$1".err "$WORK/$1".exit; do
-    [ -s "$f" ] && { echo "---- $(basename "$f") ----" >&2; cat "$f" >&2; }
-  done
-  exit 1
-}
-
-# wait_for SESSION TEXT [SECONDS]
-wait_for() {
-  local s=$1 text=$2 secs=${3:-30} i
-  for ((i = 0; i < secs * 10; i++)); do
-    if tmux capture-pane -p -t "$s" 2>/dev/null | grep -qF -- "$text"; then return 0; fi
-    sleep 0.1
-  done
-  fail "$s" "did not see '$text' within ${secs}s"
-}
-
-start() { # start SESSION
-  tmux new-session -d -s "$1" -x 100 -y 30 \
-    "$BIN --config $WORK/config.toml; echo CTRVS_EXIT=\$? > $WORK/$1.exit; stty -a > $WORK/$1.stty; sleep 120"
-}
-
-wait_exit() { # wait_exit SESSION -> prints the exit code
-  local i
-  for ((i = 0; i < 300; i++)); do
-    if [ -s "$WORK/$1.exit" ]; then sed 's/CTRVS_EXIT=//' "$WORK/$1.exit"; return 0; fi
-    sleep 0.1
-  done
-  fail "$1" "the console did not exit"
-}
-
 # 1. Start, STOPPED, help, reset + confirm, arm, STOP, quit.
-start "$S"
+start "$S" "$WORK/config.toml"
 wait_for "$S" "STOPPED" 60
 wait_for "$S" "MOCK"
 tmux send-keys -t "$S" '?'
@@ -84,8 +34,7 @@ wait_for "$S" "operator STOP key"
 tmux send-keys -t "$S" q
 code=$(wait_exit "$S")
 [ "$code" = 0 ] || fail "$S" "quit exited with $code, expected 0"
-grep -q -- "-icanon" "$WORK/$S.stty" && fail "$S" "terminal left in raw mode"
-grep -qw "echo" "$WORK/$S.stty" || fail "$S" "terminal echo left off"
+cooked "$S"
 tmux send-keys -t "$S" C-c
 log=$(ls "$WORK"/runs/run-*.csv | head -1)
 grep -q "STOP: operator STOP key" "$log" || { echo "smoke: no STOP row in $log" >&2; exit 1; }
@@ -94,7 +43,7 @@ echo "smoke: start/STOPPED/help/reset/arm/STOP/quit ok (exit 0, terminal restore
 # 2. SIGHUP while armed: motors stop, recorded, exit 129.
 H="$S-hup"
 rm -rf "$WORK/runs"
-start "$H"
+start "$H" "$WORK/config.toml"
 wait_for "$H" "STOPPED" 60
 tmux send-keys -t "$H" R
 wait_for "$H" "Clear the STOP latch?"
@@ -110,13 +59,12 @@ code=$(wait_exit "$H")
 [ "$code" = 129 ] || fail "$H" "SIGHUP exited with $code, expected 129"
 log=$(ls "$WORK"/runs/run-*.csv | head -1)
 grep -q "STOP: signal: SIGHUP" "$log" || { echo "smoke: SIGHUP STOP not recorded in $log" >&2; cat "$log" >&2; exit 1; }
-grep -q -- "-icanon" "$WORK/$H.stty" && fail "$H" "terminal left in raw mode after SIGHUP"
+cooked "$H"
 echo "smoke: SIGHUP while armed ok (motors stopped, recorded, exit 129)"
 # 3. A panic while armed (injected): motors stop first, terminal restored, exit 70.
 P="$S-panic"
 rm -rf "$WORK/runs"
-tmux new-session -d -s "$P" -x 100 -y 30 \
-  "CTRVS_FAULT=panic-after-ms:3000 $BIN --config $WORK/config.toml 2>$WORK/$P.err; echo CTRVS_EXIT=\$? > $WORK/$P.exit; stty -a > $WORK/$P.stty; sleep 120"
+start "$P" "$WORK/config.toml" CTRVS_FAULT=panic-after-ms:3000
 wait_for "$P" "STOPPED" 60
 tmux send-keys -t "$P" R
 wait_for "$P" "Clear the STOP latch?"
@@ -125,10 +73,9 @@ wait_for "$P" "DISARMED"
 tmux send-keys -t "$P" a
 wait_for "$P" " IDLE "
 code=$(wait_exit "$P")
-tmux kill-session -t "$P" 2>/dev/null || true
 [ "$code" = 70 ] || { echo "smoke: panic exited with $code, expected 70" >&2; cat "$WORK/$P.err" >&2; exit 1; }
 log=$(ls "$WORK"/runs/run-*.csv | head -1)
 grep -q "STOP: worker ui panicked" "$log" || { echo "smoke: panic STOP not recorded in $log" >&2; cat "$log" >&2; exit 1; }
-grep -q -- "-icanon" "$WORK/$P.stty" && { echo "smoke: terminal left in raw mode after the panic" >&2; exit 1; }
+cooked "$P"
 echo "smoke: panic while armed ok (motors stopped, recorded, terminal restored, exit 70)"
 echo "smoke: PASS"
