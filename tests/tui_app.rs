@@ -301,3 +301,34 @@ fn help_popup_swallows_keys_until_closed() {
     act(&mut a, Action::Cancel);
     assert!(!a.help);
 }
+
+#[test]
+fn messages_name_the_keys_of_the_live_keymap() {
+    use ctrvs::keymap::Keymap;
+    use ctrvs::tui::app::KeyHints;
+    let default = Keymap::default_keymap().expect("default keymap");
+    assert_eq!(KeyHints::from_keymap(&default), KeyHints::default());
+    let vim = Keymap::load(std::path::Path::new("keymaps/vim.toml")).expect("vim");
+    let custom = Keymap::from_layers(&[
+        ("keymaps/default.toml", ctrvs::keymap::DEFAULT_KEYMAP),
+        ("user.toml", "stopped = [{ key = \"R\", action = \"none\" }, { key = \"x\", action = \"reset_stop\" }]"),
+    ])
+    .expect("custom");
+    for km in [vim, custom] {
+        let keys = KeyHints::from_keymap(&km);
+        let app = App::with_keys(&Config::default(), keys.clone());
+        let first = app.log.front().cloned().unwrap_or_default();
+        assert!(
+            first.contains(&format!(
+                "{} then {} to clear, {} to arm",
+                keys.reset, keys.confirm, keys.arm
+            )),
+            "{first}"
+        );
+    }
+    let keys = KeyHints::from_keymap(&Keymap::from_layers(&[
+        ("keymaps/default.toml", ctrvs::keymap::DEFAULT_KEYMAP),
+        ("user.toml", "stopped = [{ key = \"R\", action = \"none\" }, { key = \"x\", action = \"reset_stop\" }]"),
+    ]).expect("custom"));
+    assert_eq!(keys.reset, "x");
+}

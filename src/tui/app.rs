@@ -16,7 +16,7 @@ use std::collections::VecDeque;
 pub use crate::runtime::api::{Command, RuntimeEvent, STARTUP_REASON};
 
 use crate::config::{Config, LawName};
-use crate::keymap::{Action, Scope};
+use crate::keymap::{Action, Keymap, Scope};
 use crate::units::JointVector;
 
 /// Lines of the event log kept for the log panel.
@@ -114,6 +114,45 @@ pub struct AppSettings {
     pub target_step_px: f64,
     pub image_size: [f64; 2],
     pub target_home: [f64; 2],
+    /// The keys the event log names, from the live keymap.
+    pub keys: KeyHints,
+}
+
+/// Keys the app names in its messages ("R then y to clear"), taken from the
+/// live keymap so the messages cannot drift from what the keys do.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct KeyHints {
+    pub reset: String,
+    pub confirm: String,
+    pub arm: String,
+    pub servo: String,
+}
+
+impl Default for KeyHints {
+    /// The keys of keymaps/default.toml (a test holds them to it).
+    fn default() -> Self {
+        Self {
+            reset: "R".into(),
+            confirm: "y".into(),
+            arm: "a".into(),
+            servo: "s".into(),
+        }
+    }
+}
+
+impl KeyHints {
+    pub fn from_keymap(k: &Keymap) -> Self {
+        let key = |scope, action| {
+            k.key_for(scope, action)
+                .map_or_else(|| "(unbound)".to_string(), |key| key.to_string())
+        };
+        Self {
+            reset: key(Scope::Stopped, Action::ResetStop),
+            confirm: key(Scope::Stopped, Action::Confirm),
+            arm: key(Scope::Disarmed, Action::Arm),
+            servo: key(Scope::Idle, Action::ServoToggle),
+        }
+    }
 }
 
 impl AppSettings {
@@ -124,6 +163,7 @@ impl AppSettings {
             target_step_px: c.console.target_step_px,
             image_size: [f64::from(c.camera.width), f64::from(c.camera.height)],
             target_home: c.servo.target_px,
+            keys: KeyHints::default(),
         }
     }
 }
@@ -150,8 +190,17 @@ pub struct App {
 }
 
 impl App {
+    /// The app with the default keymap's key names in its messages.
     pub fn new(config: &Config) -> Self {
-        let settings = AppSettings::from_config(config);
+        Self::with_keys(config, KeyHints::default())
+    }
+
+    /// The app naming `keys` in its messages.
+    pub fn with_keys(config: &Config, keys: KeyHints) -> Self {
+        let settings = AppSettings {
+            keys,
+            ..AppSettings::from_config(config)
+        };
         let mut app = Self {
             mode: Mode::Stopped,
             reason: STARTUP_REASON.into(),
@@ -168,7 +217,12 @@ impl App {
             log: VecDeque::new(),
             settings,
         };
-        app.note("STOPPED: console started; R then y to clear, a to arm");
+        let k = &app.settings.keys;
+        let hello = format!(
+            "STOPPED: console started; {} then {} to clear, {} to arm",
+            k.reset, k.confirm, k.arm
+        );
+        app.note(hello);
         app
     }
 
@@ -216,7 +270,11 @@ impl App {
                 if self.mode == Mode::Init {
                     self.mode = Mode::Idle;
                     self.jacobian_ready = true;
-                    self.note("Jacobian initialised; s starts servoing");
+                    let line = format!(
+                        "Jacobian initialised; {} starts servoing",
+                        self.settings.keys.servo
+                    );
+                    self.note(line);
                 }
                 Vec::new()
             }
@@ -265,7 +323,11 @@ impl App {
                             if self.mode == Mode::Stopped {
                                 self.mode = Mode::Disarmed;
                                 self.reason.clear();
-                                self.note("STOP cleared; DISARMED (a arms)");
+                                let line = format!(
+                                    "STOP cleared; DISARMED ({} arms)",
+                                    self.settings.keys.arm
+                                );
+                                self.note(line);
                                 vec![Command::ClearStop]
                             } else {
                                 Vec::new()

@@ -117,7 +117,7 @@ impl Console {
             (l.q_min[2].to_degrees(), l.q_max[2].to_degrees()),
         ];
         Self {
-            app: App::new(config),
+            app: App::with_keys(config, crate::tui::app::KeyHints::from_keymap(&keymap)),
             keymap,
             runtime,
             theme,
