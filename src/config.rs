@@ -405,7 +405,8 @@ impl Default for DetectorConfig {
     }
 }
 
-/// The four servo laws.
+/// The servo laws: the paper's four and ours (`jo-robust`, see
+/// `servo::law`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum LawName {
@@ -413,6 +414,7 @@ pub enum LawName {
     Gp,
     JoCn,
     JoCnd,
+    JoRobust,
 }
 
 /// `[servo]`: the control loop (Sections IV and V).
@@ -453,6 +455,24 @@ pub struct ServoConfig {
     pub noise_floor_px: f64,
     /// Give up after this many steps.
     pub max_steps: usize,
+    /// Motor radians per scaled joint unit, per joint. The laws estimate,
+    /// condition, optimise and invert J in scaled units (px per unit), so
+    /// that cond compares joints that move the spot comparably instead of
+    /// millimetre-lead screws against a direct-drive rotation. 0 = the
+    /// joint's `init_step_rad` (the increment the operator chose to move
+    /// the spot visibly).
+    #[serde(deserialize_with = "arrays::exact")]
+    pub joint_scale_rad: [f64; 3],
+    /// `jo-robust`: initial standard deviation of each entry of J0, as a
+    /// fraction of J0's rms entry (how much the 6-move initialisation is
+    /// trusted).
+    pub robust_initial_sd: f64,
+    /// `jo-robust`: random-walk drift of each entry of J per step, as a
+    /// fraction of J0's rms entry (how fast the true Jacobian may change).
+    pub robust_drift: f64,
+    /// `jo-robust`: smoothing factor of the running estimate of the
+    /// detection-noise variance from the innovations, 0..1.
+    pub robust_noise_alpha: f64,
 }
 
 impl Default for ServoConfig {
@@ -478,7 +498,24 @@ impl Default for ServoConfig {
             min_dq_rad: 1e-4,
             noise_floor_px: 0.5,
             max_steps: 300,
+            joint_scale_rad: [0.0; 3],
+            robust_initial_sd: 0.5,
+            robust_drift: 0.02,
+            robust_noise_alpha: 0.1,
         }
+    }
+}
+
+impl ServoConfig {
+    /// Motor radians per scaled joint unit (`joint_scale_rad`, a zero or
+    /// unusable entry falling back to `init_step_rad`, then to 1).
+    pub fn joint_scale(&self) -> JointVector {
+        JointVector::from_fn(|i, _| {
+            [self.joint_scale_rad[i], self.init_step_rad[i], 1.0]
+                .into_iter()
+                .find(|v| v.is_finite() && *v > 0.0)
+                .unwrap_or(1.0)
+        })
     }
 }
 

@@ -37,8 +37,8 @@ pub struct SimArgs {
     /// and running the detector.
     #[arg(long)]
     pub geometry_only: bool,
-    /// Laws to run, comma-separated: mfvs,gp,jo-cn,jo-cnd.
-    #[arg(long, value_delimiter = ',', value_parser = parse_law, default_value = "mfvs,gp,jo-cn,jo-cnd")]
+    /// Laws to run, comma-separated: mfvs,gp,jo-cn,jo-cnd,jo-robust.
+    #[arg(long, value_delimiter = ',', value_parser = parse_law, default_value = "mfvs,gp,jo-cn,jo-cnd,jo-robust")]
     pub laws: Vec<LawName>,
 }
 
@@ -49,7 +49,7 @@ fn parse_study(s: &str) -> Result<StudyKind, String> {
 
 fn parse_law(s: &str) -> Result<LawName, String> {
     LawName::from_key(s)
-        .ok_or_else(|| format!("unknown law '{s}' (expected mfvs, gp, jo-cn or jo-cnd)"))
+        .ok_or_else(|| format!("unknown law '{s}' (expected mfvs, gp, jo-cn, jo-cnd or jo-robust)"))
 }
 
 /// Runs the study and prints/writes its results. An unusable `--out` is

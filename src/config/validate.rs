@@ -170,6 +170,10 @@ const RANGES: &[Range] = &[
     Range { key: "servo.min_dq_rad", lo: 0.0, hi: 1.0, why: "motor rad", get: |c| vec![c.servo.min_dq_rad] },
     Range { key: "servo.noise_floor_px", lo: 0.0, hi: 100.0, why: "pixels", get: |c| vec![c.servo.noise_floor_px] },
     Range { key: "servo.max_steps", lo: 1.0, hi: 100_000.0, why: "control steps", get: |c| vec![c.servo.max_steps as f64] },
+    Range { key: "servo.joint_scale_rad", lo: 0.0, hi: TURN, why: "motor rad per scaled unit; 0 = init_step_rad", get: |c| c.servo.joint_scale_rad.to_vec() },
+    Range { key: "servo.robust_initial_sd", lo: 1e-3, hi: 10.0, why: "a fraction of J0's rms entry", get: |c| vec![c.servo.robust_initial_sd] },
+    Range { key: "servo.robust_drift", lo: 0.0, hi: 1.0, why: "a fraction of J0's rms entry per step", get: |c| vec![c.servo.robust_drift] },
+    Range { key: "servo.robust_noise_alpha", lo: 1e-3, hi: 1.0, why: "a smoothing factor", get: |c| vec![c.servo.robust_noise_alpha] },
     // [safety]
     Range { key: "safety.marker_lost_frames", lo: 1.0, hi: 1000.0, why: "frames; 1000 is half a minute at 30 fps", get: |c| vec![f64::from(c.safety.marker_lost_frames)] },
     Range { key: "safety.heartbeat_timeout_ms", lo: 50.0, hi: 60_000.0, why: "ms", get: |c| vec![c.safety.heartbeat_timeout_ms as f64] },

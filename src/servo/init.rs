@@ -20,7 +20,10 @@ use crate::units::{JOINT_NAMES, JointVector};
 /// J0 and its condition number.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct InitResult {
+    /// Pixels per motor radian.
     pub j0: Jacobian,
+    /// cond of J0 in scaled joint units (`ServoConfig::joint_scale`), the
+    /// cond the laws work with.
     pub cond: f64,
 }
 
@@ -62,6 +65,7 @@ enum Phase {
 #[derive(Debug, Clone)]
 pub struct JacobianInit {
     step_rad: JointVector,
+    scale: JointVector,
     noise_floor_px: f64,
     phase: Phase,
     before: Pixel,
@@ -76,6 +80,7 @@ impl JacobianInit {
     pub fn new(cfg: &ServoConfig) -> Self {
         Self {
             step_rad: JointVector::from(cfg.init_step_rad),
+            scale: cfg.joint_scale(),
             noise_floor_px: cfg.noise_floor_px,
             phase: Phase::Base,
             before: Pixel::zeros(),
@@ -180,7 +185,7 @@ impl JacobianInit {
                     self.phase = Phase::Out(i + 1);
                 } else {
                     let j0 = Jacobian::from_columns(&self.columns);
-                    let c = cond(&j0);
+                    let c = cond(&(j0 * nalgebra::Matrix3::from_diagonal(&self.scale)));
                     self.finish(Ok(InitResult { j0, cond: c }));
                 }
             }

@@ -1,4 +1,4 @@
-//! The four servo laws (Secs. IV-V), each split into the two halves of a
+//! The paper's four servo laws (Secs. IV-V), each split into the two halves of a
 //! control step:
 //!
 //! 1. [`update_jacobian`]: fold the last motion `(dq, dx)` into the estimate,
@@ -10,6 +10,13 @@
 //!    increment, `dq = J^+ dx_d` (Eq. 6), or for SRVS-GP the gradient
 //!    projection step of Eq. 19 when the estimated cond gradient says the
 //!    plain step would raise cond (Sec. V.B).
+//!
+//! Our fifth law, `jo-robust`, plans like MFVS (Eq. 6) but updates with the
+//! Kalman estimator of [`super::robust`], which keeps state between steps;
+//! [`super::Servo`] dispatches to it.
+//!
+//! All of this works in scaled joint units (`ServoConfig::joint_scale`): J
+//! in px per scaled unit, dq in scaled units.
 //!
 //! Clamping to the maximum step and the joint limits is applied by the
 //! caller ([`super::Servo`]) for every law alike.
@@ -29,8 +36,14 @@ use crate::units::JointVector;
 pub use crate::config::LawName as Law;
 
 impl LawName {
-    /// All laws in the paper's table order.
-    pub const ALL: [LawName; 4] = [LawName::Mfvs, LawName::Gp, LawName::JoCn, LawName::JoCnd];
+    /// All laws: the paper's four in its table order, then ours.
+    pub const ALL: [LawName; 5] = [
+        LawName::Mfvs,
+        LawName::Gp,
+        LawName::JoCn,
+        LawName::JoCnd,
+        LawName::JoRobust,
+    ];
 
     /// The short name used on the CLI, in JSON and in file names.
     pub fn key(self) -> &'static str {
@@ -39,6 +52,7 @@ impl LawName {
             LawName::Gp => "gp",
             LawName::JoCn => "jo-cn",
             LawName::JoCnd => "jo-cnd",
+            LawName::JoRobust => "jo-robust",
         }
     }
 
@@ -49,10 +63,11 @@ impl LawName {
             LawName::Gp => "SRVS-GP",
             LawName::JoCn => "SRVS-JO-CN",
             LawName::JoCnd => "SRVS-JO-CND",
+            LawName::JoRobust => "JO-robust",
         }
     }
 
-    /// Parses a CLI/JSON key (`mfvs`, `gp`, `jo-cn`, `jo-cnd`).
+    /// Parses a CLI/JSON key (`mfvs`, `gp`, `jo-cn`, `jo-cnd`, `jo-robust`).
     pub fn from_key(s: &str) -> Option<LawName> {
         LawName::ALL.into_iter().find(|l| l.key() == s.trim())
     }
@@ -83,14 +98,14 @@ pub struct JacobianUpdate {
 
 /// The JO objective for rate `kappa`, from precomputed Gram terms:
 /// `(J + k B)(J + k B)^T = G0 + k G1 + k^2 G2`.
-struct GramPencil {
+pub(crate) struct GramPencil {
     g0: Matrix2<f64>,
     g1: Matrix2<f64>,
     g2: Matrix2<f64>,
 }
 
 impl GramPencil {
-    fn new(j: &Jacobian, b: &Jacobian) -> Self {
+    pub(crate) fn new(j: &Jacobian, b: &Jacobian) -> Self {
         let jb = j * b.transpose();
         Self {
             g0: j * j.transpose(),
@@ -99,7 +114,7 @@ impl GramPencil {
         }
     }
 
-    fn cond(&self, kappa: f64) -> f64 {
+    pub(crate) fn cond(&self, kappa: f64) -> f64 {
         cond_of_gram(&(self.g0 + self.g1 * kappa + self.g2 * (kappa * kappa)))
     }
 }
@@ -110,7 +125,7 @@ pub fn jo_objective(law: LawName, cond_next: f64, cond_now: f64) -> Option<f64> 
     match law {
         LawName::JoCn => Some(cond_next),
         LawName::JoCnd => Some((cond_next - cond_now).abs()),
-        LawName::Mfvs | LawName::Gp => None,
+        LawName::Mfvs | LawName::Gp | LawName::JoRobust => None,
     }
 }
 
@@ -145,7 +160,9 @@ pub fn optimise_kappa<R: Rng + ?Sized>(
     }
 }
 
-/// Step 1 of a control step: fold the last motion into the estimate.
+/// Step 1 of a control step: fold the last motion into the estimate
+/// (`jo-robust` keeps state and is updated by [`super::robust`] instead;
+/// given here it gets the constant-kappa update of MFVS).
 pub fn update_jacobian<R: Rng + ?Sized>(
     law: LawName,
     cfg: &ServoConfig,

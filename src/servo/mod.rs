@@ -31,14 +31,16 @@ pub mod law;
 pub mod metrics;
 pub mod pso;
 pub mod reference;
+pub mod robust;
 
-use nalgebra::RowVector3;
+use nalgebra::{Matrix3, RowVector3};
 use rand::Rng;
 
 pub use init::{InitRefusal, InitResult, JacobianInit};
 pub use jacobian::{Ellipse, Jacobian, Pixel, SkipReason, cond, ellipse};
 pub use law::{JacobianUpdate, Law};
 pub use metrics::{Outcome, RunMetrics};
+pub use robust::RobustEstimator;
 
 use crate::config::{Config, LawName, ServoConfig};
 use crate::hw::StepLimits;
@@ -115,11 +117,16 @@ pub struct StepOutcome {
     pub reference: Pixel,
     /// |marker - target|, pixels (NaN when lost).
     pub error_px: f64,
-    /// The estimate this step planned with (after folding in the last motion).
+    /// The estimate this step planned with (after folding in the last
+    /// motion), pixels per motor radian (what the run log stores).
     pub jacobian: Jacobian,
-    /// cond of `jacobian` (Eq. 20).
+    /// The same estimate in pixels per scaled joint unit, the one the law
+    /// conditions and inverts (see `ServoConfig::joint_scale`).
+    pub jacobian_scaled: Jacobian,
+    /// cond of `jacobian_scaled` (Eq. 20): the cond shown, logged,
+    /// optimised and limited.
     pub cond: f64,
-    /// cond before this step's update.
+    /// cond (scaled) before this step's update.
     pub cond_before: f64,
     /// Rate used by this step's update (0 when skipped).
     pub kappa: f64,
@@ -177,14 +184,24 @@ impl StepOutcome {
 /// A per-law controller, stepped once per observation.
 #[derive(Debug, Clone)]
 pub struct Servo {
+    /// `config.servo` with `min_dq_rad` = 0 (that guard is `min_dq_rad`).
     cfg: ServoConfig,
+    min_dq_rad: f64,
     law: LawName,
     limits: StepLimits,
     cond_hard_limit: f64,
     marker_lost_frames: u32,
     target: Pixel,
+    /// Motor radians per scaled unit, per joint.
+    scale: JointVector,
+    /// The estimate, pixels per scaled unit.
     j: Jacobian,
+    /// The same estimate, pixels per motor radian.
+    j_motor: Jacobian,
+    /// SRVS-GP's cond gradient, per scaled unit.
     cond_gradient: RowVector3<f64>,
+    /// `jo-robust`'s Kalman state.
+    robust: Option<RobustEstimator>,
     last_marker: Option<Pixel>,
     /// Motion applied since `last_marker` was seen.
     pending_dq: JointVector,
@@ -193,18 +210,29 @@ pub struct Servo {
 }
 
 impl Servo {
-    /// A controller for `law` starting from `j0` (from [`JacobianInit`]).
-    /// Uses `config.servo` (gains, target), `config.motors` (maximum step,
-    /// joint limits) and `config.safety` (cond hard limit, marker-lost count).
+    /// A controller for `law` starting from `j0` (from [`JacobianInit`]),
+    /// pixels per motor radian. Uses `config.servo` (gains, target, joint
+    /// scale), `config.motors` (maximum step, joint limits) and
+    /// `config.safety` (cond hard limit, marker-lost count).
     pub fn new(config: &Config, law: LawName, j0: Jacobian) -> Self {
+        let scale = config.servo.joint_scale();
+        let j = j0 * Matrix3::from_diagonal(&scale);
+        // The TinyStep guard is applied here on motor radians; the laws see
+        // scaled increments.
+        let mut cfg = config.servo.clone();
+        cfg.min_dq_rad = 0.0;
         Self {
-            cfg: config.servo.clone(),
+            min_dq_rad: config.servo.min_dq_rad,
+            robust: (law == LawName::JoRobust).then(|| RobustEstimator::new(&cfg, &j)),
+            cfg,
+            scale,
             law,
             limits: StepLimits::from_config(&config.motors),
             cond_hard_limit: config.safety.cond_hard_limit,
             marker_lost_frames: config.safety.marker_lost_frames,
             target: Pixel::new(config.servo.target_px[0], config.servo.target_px[1]),
-            j: j0,
+            j,
+            j_motor: j0,
             cond_gradient: RowVector3::zeros(),
             last_marker: None,
             pending_dq: JointVector::zeros(),
@@ -226,9 +254,24 @@ impl Servo {
         self.law
     }
 
-    /// The current estimate.
+    /// The current estimate, pixels per motor radian (give it to
+    /// [`Servo::new`] to continue with another law).
     pub fn jacobian(&self) -> &Jacobian {
+        &self.j_motor
+    }
+
+    /// The current estimate, pixels per scaled joint unit.
+    pub fn jacobian_scaled(&self) -> &Jacobian {
         &self.j
+    }
+
+    /// Motor radians per scaled unit, per joint.
+    pub fn joint_scale(&self) -> JointVector {
+        self.scale
+    }
+
+    fn to_motor(&self, j: &Jacobian) -> Jacobian {
+        j * Matrix3::from_diagonal(&self.scale.map(|s| 1.0 / s))
     }
 
     /// Control steps taken (marker-lost steps included).
@@ -271,26 +314,27 @@ impl Servo {
         let mut update = None;
         if let Some(prev) = self.last_marker {
             let dx = x - prev;
-            let mut u =
-                law::update_jacobian(self.law, &self.cfg, &self.j, &self.pending_dq, &dx, rng);
+            let dq_s = self.pending_dq.component_div(&self.scale);
+            let mut u = self.update(&self.cfg.clone(), &dq_s, &dx, rng);
             if u.skipped == Some(SkipReason::BelowNoiseFloor)
-                && (self.j * self.pending_dq).norm() > STUCK_FACTOR * self.cfg.eta_px
+                && (self.j * dq_s).norm() > STUCK_FACTOR * self.cfg.eta_px
             {
                 // The estimate predicted a clearly visible motion that did
                 // not happen (a tube held by a wall): that is a measurement,
                 // not noise, so it is folded in despite the noise floor.
                 let mut cfg = self.cfg.clone();
                 cfg.noise_floor_px = 0.0;
-                u = law::update_jacobian(self.law, &cfg, &self.j, &self.pending_dq, &dx, rng);
+                u = self.update(&cfg, &dq_s, &dx, rng);
             }
             if u.skipped.is_none() && self.law == LawName::Gp {
                 self.cond_gradient = law::update_cond_gradient(
                     &self.cond_gradient,
-                    &self.pending_dq,
+                    &dq_s,
                     u.cond_after - u.cond_before,
                 );
             }
             self.j = u.jacobian;
+            self.j_motor = self.to_motor(&self.j);
             update = Some(u);
         }
         // Motion skipped as below the noise floor is kept: small steps add
@@ -317,9 +361,11 @@ impl Servo {
             return out;
         }
 
-        // 2. Plan and clamp.
+        // 2. Plan in scaled units, command in motor radians, clamp.
         let dx_d = reference::desired_displacement(&x, &reference);
-        let (dq, gp) = law::plan_step(self.law, &self.cfg, &self.j, &dx_d, &self.cond_gradient);
+        let (dq_s, gp) =
+            law::plan_step(self.law, &self.cfg, &self.j, &dx_d, &self.cond_gradient);
+        let dq = dq_s.component_mul(&self.scale);
         let clamped = self.limits.clamp(motor_position, &dq);
         out.used_gradient_projection = gp;
         out.clamped = (clamped - dq).norm() > 1e-12;
@@ -329,12 +375,38 @@ impl Servo {
             .map(|i| dq[i].abs() / self.limits.max_step_rad[i])
             .fold(1.0_f64, f64::max);
         let wanted = dq / scale;
-        if clamped.norm() < self.cfg.min_dq_rad && wanted.norm() >= self.cfg.min_dq_rad {
+        if clamped.norm() < self.min_dq_rad && wanted.norm() >= self.min_dq_rad {
             out.status = StepStatus::Failed(FailReason::JointLimit);
             return out;
         }
         out.dq = clamped;
         out
+    }
+
+    /// One law update of the scaled estimate from scaled motion `dq_s`.
+    fn update<R: Rng + ?Sized>(
+        &mut self,
+        cfg: &ServoConfig,
+        dq_s: &JointVector,
+        dx: &Pixel,
+        rng: &mut R,
+    ) -> JacobianUpdate {
+        if self.pending_dq.norm() < self.min_dq_rad.max(f64::MIN_POSITIVE) {
+            let c = cond(&self.j);
+            return JacobianUpdate {
+                jacobian: self.j,
+                kappa: 0.0,
+                pso_iterations: 0,
+                cond_before: c,
+                cond_candidate: c,
+                cond_after: c,
+                skipped: Some(SkipReason::TinyStep),
+            };
+        }
+        match &mut self.robust {
+            Some(est) => est.update(cfg, &self.j, dq_s, dx),
+            None => law::update_jacobian(self.law, cfg, &self.j, dq_s, dx, rng),
+        }
     }
 
     fn idle(
@@ -353,7 +425,8 @@ impl Servo {
             target: self.target,
             reference,
             error_px,
-            jacobian: self.j,
+            jacobian: self.j_motor,
+            jacobian_scaled: self.j,
             cond: cond_now,
             cond_before: update.map_or(cond_now, |u| u.cond_before),
             kappa: update.map_or(0.0, |u| u.kappa),

@@ -465,13 +465,14 @@ impl App {
     }
 }
 
-/// The law after `l` in the order MFVS, GP, JO-CN, JO-CND.
+/// The law after `l` in the order MFVS, GP, JO-CN, JO-CND, JO-robust (ours).
 pub fn next_law(l: LawName) -> LawName {
     match l {
         LawName::Mfvs => LawName::Gp,
         LawName::Gp => LawName::JoCn,
         LawName::JoCn => LawName::JoCnd,
-        LawName::JoCnd => LawName::Mfvs,
+        LawName::JoCnd => LawName::JoRobust,
+        LawName::JoRobust => LawName::Mfvs,
     }
 }
 
@@ -482,5 +483,6 @@ pub fn law_name(l: LawName) -> &'static str {
         LawName::Gp => "SRVS-GP",
         LawName::JoCn => "SRVS-JO-CN",
         LawName::JoCnd => "SRVS-JO-CND",
+        LawName::JoRobust => "JO-robust",
     }
 }

@@ -1,0 +1,183 @@
+//! `jo-robust`, our law beside the paper's four: a Kalman (recursive
+//! least-squares) estimate of the Jacobian (Qian & Su 2002; the model-less
+//! control of Yip & Camarillo, IEEE T-RO 2014) with the SRVS-JO cond guard.
+//!
+//! Why: Broyden's update (Eq. 18) trusts every secant with the same rate, so
+//! under detection noise of the size of a step (eta = 10 px against U(±20)
+//! px) the estimate follows the noise; MFVS then drifts to a singular
+//! estimate, and the JO laws' PSO, picking the rate that minimises cond in
+//! every noisy step, ratchets the estimate towards an isotropic matrix far
+//! from the truth. Here:
+//!
+//! 1. The two rows of J share one 3x3 covariance `P` (both rows see the
+//!    same regressor dq). The gain `K = P dq / (dq^T P dq + R)` weighs a
+//!    secant by how much the estimate is still uncertain along dq against
+//!    the detection noise `R`, so noise averages out instead of being
+//!    fitted. `P` grows by a random walk each step (the true Jacobian changes
+//!    along the path).
+//! 2. `R` (variance of one axis of an observed displacement) is not given:
+//!    it is estimated from the innovations, `0.5 |dx - J dq|^2 - dq^T P dq`,
+//!    smoothed by `robust_noise_alpha`. No knowledge of the plant enters.
+//! 3. The cond guard of SRVS-JO, without its ratchet: if the full update
+//!    raises cond by more than `cond_rise_threshold` over cond(J_k), the
+//!    largest fraction of it that does not is taken (50 candidate rates, as
+//!    the paper's 50 particles). Unlike Eq. 24 it never *chooses* a rate to
+//!    lower cond, so noise cannot pull the estimate towards isotropy; like
+//!    Eq. 24 it never lets a stalled tube (dq without dx) make the estimate
+//!    singular. The covariance shrinks only by the fraction used, so
+//!    information that was refused is not counted as learned.
+//!
+//! Everything is in scaled joint units (see `ServoConfig::joint_scale`),
+//! which is what makes an isotropic initial covariance meaningful.
+
+use nalgebra::Matrix3;
+
+use super::jacobian::{Jacobian, Pixel, SkipReason, cond, update_guard};
+use super::law::{GramPencil, JacobianUpdate};
+use crate::config::ServoConfig;
+use crate::units::JointVector;
+
+/// Candidate fractions of the update tried by the cond guard.
+const GUARD_CANDIDATES: usize = 50;
+
+/// The Kalman state of `jo-robust`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RobustEstimator {
+    /// Covariance of each row of J, (px per scaled unit)^2.
+    p: Matrix3<f64>,
+    /// Random-walk covariance added per step.
+    q: f64,
+    /// Estimated variance of one axis of an observed displacement, px^2.
+    r: f64,
+    r_floor: f64,
+    alpha: f64,
+}
+
+impl RobustEstimator {
+    /// The state for an estimate starting at `j0` (scaled units).
+    pub fn new(cfg: &ServoConfig, j0: &Jacobian) -> Self {
+        let rms = (j0.norm_squared() / 6.0).sqrt();
+        let rms = if rms.is_finite() && rms > 0.0 {
+            rms
+        } else {
+            1.0
+        };
+        let sd0 = cfg.robust_initial_sd * rms;
+        let drift = cfg.robust_drift * rms;
+        // Observed displacements are differences of two detections, so the
+        // floor of their variance is twice the floor of one.
+        let r_floor = 2.0 * cfg.noise_floor_px.max(1e-3).powi(2);
+        Self {
+            p: Matrix3::identity() * sd0 * sd0,
+            q: drift * drift,
+            r: r_floor,
+            r_floor,
+            alpha: cfg.robust_noise_alpha.clamp(1e-3, 1.0),
+        }
+    }
+
+    /// The current estimate of the displacement noise variance, px^2.
+    pub fn noise_variance(&self) -> f64 {
+        self.r
+    }
+
+    /// Folds the motion `(dq, dx)` (scaled units, pixels) into `j`.
+    pub fn update(
+        &mut self,
+        cfg: &ServoConfig,
+        j: &Jacobian,
+        dq: &JointVector,
+        dx: &Pixel,
+    ) -> JacobianUpdate {
+        let cond_before = cond(j);
+        self.p += Matrix3::identity() * self.q;
+        if let Err(reason) = update_guard(dq, dx, cfg.min_dq_rad, cfg.noise_floor_px) {
+            return JacobianUpdate {
+                jacobian: *j,
+                kappa: 0.0,
+                pso_iterations: 0,
+                cond_before,
+                cond_candidate: cond_before,
+                cond_after: cond_before,
+                skipped: Some(reason),
+            };
+        }
+        let innovation = dx - j * dq;
+        let pdq = self.p * dq;
+        let spread = dq.dot(&pdq).max(0.0);
+        let gain = pdq / (spread + self.r);
+        let full = innovation * gain.transpose();
+        let cond_full = cond(&(j + full));
+        let limit = cond_before * (1.0 + cfg.cond_rise_threshold);
+        let fraction = if !cond_before.is_finite() || cond_full <= limit {
+            1.0
+        } else {
+            let pencil = GramPencil::new(j, &full);
+            (0..GUARD_CANDIDATES)
+                .map(|i| 1.0 - i as f64 / GUARD_CANDIDATES as f64)
+                .find(|&k| pencil.cond(k) <= limit)
+                .unwrap_or(0.0)
+        };
+        let jacobian = j + full * fraction;
+        self.p -= gain * pdq.transpose() * fraction;
+        // Keep P symmetric against rounding.
+        self.p = (self.p + self.p.transpose()) * 0.5;
+        let sample = 0.5 * innovation.norm_squared() - spread;
+        self.r = ((1.0 - self.alpha) * self.r + self.alpha * sample).max(self.r_floor);
+        JacobianUpdate {
+            jacobian,
+            kappa: fraction,
+            pso_iterations: 0,
+            cond_before,
+            cond_candidate: cond_full,
+            cond_after: cond(&jacobian),
+            skipped: None::<SkipReason>,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cfg() -> ServoConfig {
+        ServoConfig::default()
+    }
+
+    #[test]
+    fn noise_free_secants_converge_to_the_true_jacobian() {
+        let truth = Jacobian::new(10.0, -3.0, 20.0, 2.0, 12.0, -5.0);
+        let mut j = Jacobian::new(8.0, 0.0, 15.0, 0.0, 10.0, 0.0);
+        let mut est = RobustEstimator::new(&cfg(), &j);
+        let dirs = [
+            JointVector::new(1.0, 0.0, 0.0),
+            JointVector::new(0.0, 1.0, 0.0),
+            JointVector::new(0.0, 0.0, 1.0),
+            JointVector::new(0.5, -0.5, 0.3),
+        ];
+        let start = (j - truth).norm();
+        for k in 0..40 {
+            let dq = dirs[k % 4];
+            j = est.update(&cfg(), &j, &dq, &(truth * dq)).jacobian;
+        }
+        assert!((j - truth).norm() < 0.1 * start, "{j} vs {truth}");
+    }
+
+    #[test]
+    fn a_stalled_tube_never_raises_cond_past_the_guard() {
+        // The servo folds a stall in despite the noise floor (see Servo::step).
+        let cfg = || ServoConfig {
+            noise_floor_px: 0.0,
+            ..ServoConfig::default()
+        };
+        let mut j = Jacobian::new(10.0, 0.0, 3.0, 0.0, 10.0, 3.0);
+        let mut est = RobustEstimator::new(&cfg(), &j);
+        let dq = JointVector::new(1.0, 0.5, 0.0);
+        for _ in 0..30 {
+            let before = cond(&j);
+            let u = est.update(&cfg(), &j, &dq, &Pixel::zeros());
+            assert!(u.cond_after <= before * (1.0 + cfg().cond_rise_threshold) + 1e-9);
+            j = u.jacobian;
+        }
+    }
+}
