@@ -33,6 +33,7 @@ pub struct Config {
     pub safety: SafetyConfig,
     pub record: RecordConfig,
     pub console: ConsoleConfig,
+    pub study: StudyConfig,
 }
 
 impl Config {
@@ -162,6 +163,49 @@ impl Default for TargetMotionConfig {
     }
 }
 
+/// How the tube behaves when a motion would push it into an obstacle.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ContactModel {
+    /// A rigid, frictionless wall: the blocked joint components are lost at
+    /// once and the free ones slide along the wall.
+    Rigid,
+    /// Coulomb friction against the wall with the tube's compliance in
+    /// series: while pressed against the wall the tube sticks (the tip
+    /// stalls, the drive's motion is stored as bending of the tube), until
+    /// the stored motion exceeds the break-away deflection; then it slips,
+    /// the stored motion is released as far as the wall lets it (sliding),
+    /// and the rest is lost as with a rigid wall.
+    StickSlip,
+    /// The pre-curved inner tube bends against the wall: where its free
+    /// shape would cross a wall, the wall straightens it (its curvature is
+    /// reduced until the backbone just fits), so the tube keeps moving
+    /// inside the channel with a changed tip pose; while it is pressed
+    /// against the wall, friction makes it stick and slip as in
+    /// `stick-slip`. Only the outer tube meeting a wall blocks as rigid.
+    Bending,
+}
+
+/// `[plant.contact]`: the contact model of the tube with obstacles.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ContactConfig {
+    pub model: ContactModel,
+    /// Stick-slip break-away: drive motion stored while stuck before the
+    /// tube slips, per joint (mm, mm, rad).
+    #[serde(deserialize_with = "arrays::exact")]
+    pub breakaway: [f64; 3],
+}
+
+impl Default for ContactConfig {
+    fn default() -> Self {
+        Self {
+            model: ContactModel::Rigid,
+            breakaway: [1.0, 1.0, 0.013],
+        }
+    }
+}
+
 /// `[plant]`: the simulated CTR (Section II, Table 2) and its world.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -181,6 +225,7 @@ pub struct PlantConfig {
     pub deadband_rad: [f64; 3],
     pub seed: u64,
     pub target_motion: TargetMotionConfig,
+    pub contact: ContactConfig,
     pub obstacles: Vec<ObstacleConfig>,
 }
 
@@ -199,6 +244,7 @@ impl Default for PlantConfig {
             deadband_rad: [0.0; 3],
             seed: 1,
             target_motion: TargetMotionConfig::default(),
+            contact: ContactConfig::default(),
             obstacles: Vec::new(),
         }
     }
@@ -542,6 +588,101 @@ impl Default for SafetyConfig {
             cond_hard_limit: 1.0e4,
         }
     }
+}
+
+/// `[study.confined]`: the confined-channel scenario of `ctrvs sim`
+/// (Sec. VI.C, Fig. 11), so a lab can model its own phantom.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ConfinedStudyConfig {
+    /// The channel: axis in the base x-y plane, entry along z, L x W x H (mm).
+    #[serde(deserialize_with = "arrays::exact")]
+    pub center_xy_mm: [f64; 2],
+    pub entry_z_mm: f64,
+    pub length_mm: f64,
+    pub width_mm: f64,
+    pub height_mm: f64,
+    /// Contact of the tube with the channel walls in this study.
+    pub contact: ContactConfig,
+    /// Transmission backlash per motor in this study, motor rad.
+    #[serde(deserialize_with = "arrays::exact")]
+    pub backlash_rad: [f64; 3],
+    /// Uniform +- jitter of the start (mm, mm, rad) and of the marker (mm).
+    #[serde(deserialize_with = "arrays::exact")]
+    pub start_jitter: [f64; 3],
+    pub marker_jitter_mm: f64,
+    /// Detection noise U(+-e) px in this study.
+    pub noise_px: f64,
+    /// Draws tried per run until one has a start inside the channel, the
+    /// marker in view and a target reachable with the tube inside.
+    pub max_draws: usize,
+}
+
+impl Default for ConfinedStudyConfig {
+    fn default() -> Self {
+        Self {
+            center_xy_mm: [0.0, 0.0],
+            entry_z_mm: 45.0,
+            length_mm: 32.0,
+            width_mm: 16.0,
+            height_mm: 9.0,
+            contact: ContactConfig {
+                model: ContactModel::StickSlip,
+                ..ContactConfig::default()
+            },
+            backlash_rad: [0.04, 0.04, 0.009],
+            start_jitter: [2.0, 2.0, 0.05],
+            marker_jitter_mm: 5.0,
+            noise_px: 0.0,
+            max_draws: 100,
+        }
+    }
+}
+
+/// `[study.noise]`: detection noise levels of the noise study, U(+-e) px.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct NoiseStudyConfig {
+    pub levels_px: Vec<f64>,
+}
+
+impl Default for NoiseStudyConfig {
+    fn default() -> Self {
+        Self {
+            levels_px: vec![5.0, 10.0, 15.0, 20.0],
+        }
+    }
+}
+
+/// `[study.singular3]`: singular configuration 3 (Sec. VI.B.3).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Singular3StudyConfig {
+    /// Marker depth along the start camera's optical axis, mm.
+    pub depth_mm: f64,
+    /// Start offset of the marker from the principal point, px.
+    pub offset_px: f64,
+    /// Detection noise U(+-e) px.
+    pub noise_px: f64,
+}
+
+impl Default for Singular3StudyConfig {
+    fn default() -> Self {
+        Self {
+            depth_mm: 100.0,
+            offset_px: 80.0,
+            noise_px: 5.0,
+        }
+    }
+}
+
+/// `[study]`: the scenarios of `ctrvs sim`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct StudyConfig {
+    pub confined: ConfinedStudyConfig,
+    pub noise: NoiseStudyConfig,
+    pub singular3: Singular3StudyConfig,
 }
 
 /// `[record]`: where run logs go.

@@ -634,6 +634,54 @@ pub fn study_plots(dir: &Path, report: &StudyReport) -> Result<usize> {
     Ok(n)
 }
 
+/// A sweep's plots: success rate and maximum cond per value and law
+/// (`sweep_success`, `sweep_max_cond`, PNG + SVG).
+pub fn sweep_plots(dir: &Path, sweep: &crate::study::sweep::SweepReport) -> Result<usize> {
+    create_dir(dir)?;
+    let categories: Vec<String> = sweep
+        .reports
+        .iter()
+        .map(|(v, _)| format!("{v}"))
+        .collect();
+    let laws: Vec<_> = sweep
+        .reports
+        .first()
+        .map(|(_, r)| r.overall.iter().map(|s| s.law).collect())
+        .unwrap_or_default();
+    let data = |pick: &dyn Fn(&LawSummary) -> (f64, f64)| BarData {
+        categories: categories.clone(),
+        series: laws
+            .iter()
+            .map(|law| {
+                let vals = sweep
+                    .reports
+                    .iter()
+                    .map(|(_, r)| {
+                        r.overall
+                            .iter()
+                            .find(|s| s.law == *law)
+                            .map_or((f64::NAN, 0.0), pick)
+                    })
+                    .collect();
+                (law.paper_name().to_string(), vals)
+            })
+            .collect(),
+    };
+    let mut n = bar_chart(
+        &dir.join("sweep_success"),
+        &format!("Success rate vs {}", sweep.spec.key),
+        "fraction reached",
+        &data(&|s| (s.success_rate, 0.0)),
+    )?;
+    n += bar_chart(
+        &dir.join("sweep_max_cond"),
+        &format!("Maximum cond (mean ± sd) vs {}", sweep.spec.key),
+        "maximum cond",
+        &data(&|s| (s.max_cond.mean, s.max_cond.sd)),
+    )?;
+    Ok(n)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -13,7 +13,8 @@ use super::EXIT_BAD_INPUT;
 use crate::config::{Config, LawName};
 use crate::hw::camera::silence_opencv_logs;
 use crate::report::prepare_out_dir;
-use crate::study::{StudyKind, StudyOptions, levels, output, run_study};
+use crate::study::sweep::{SweepReport, SweepSpec, parse_sweep, with_value};
+use crate::study::{StudyKind, StudyOptions, levels, output, run_study, sweep};
 
 /// Arguments of `ctrvs sim`.
 #[derive(Debug, Clone, Args)]
@@ -40,6 +41,12 @@ pub struct SimArgs {
     /// Laws to run, comma-separated: mfvs,gp,jo-cn,jo-cnd,jo-robust.
     #[arg(long, value_delimiter = ',', value_parser = parse_law, default_value = "mfvs,gp,jo-cn,jo-cnd,jo-robust")]
     pub laws: Vec<LawName>,
+    /// Sensitivity sweep: run the study once per value of one numeric
+    /// config key, e.g. servo.kappa_min=0,0.1,0.2 or
+    /// study.confined.contact.breakaway[0]=0.8,1,1.2 (one summary row per
+    /// value and law, sweep.csv and plots with --out).
+    #[arg(long, value_name = "KEY=V1,V2,...", value_parser = parse_sweep)]
+    pub sweep: Option<SweepSpec>,
 }
 
 fn parse_study(s: &str) -> Result<StudyKind, String> {
@@ -85,7 +92,20 @@ fn run_inner(config: &Config, args: &SimArgs) -> anyhow::Result<()> {
         laws,
         geometry_only: args.geometry_only,
     };
-    let total = (opts.runs * opts.laws.len() * levels(opts.kind, config).len()) as u64;
+    // A sweep's configs are all built (and validated) before any study runs.
+    let configs: Vec<(f64, Config)> = match &args.sweep {
+        Some(spec) => spec
+            .values
+            .iter()
+            .map(|&v| with_value(config, spec, v).map(|c| (v, c)))
+            .collect::<Result<_, String>>()
+            .map_err(|e| anyhow::anyhow!("--sweep {e}"))?,
+        None => vec![(f64::NAN, config.clone())],
+    };
+    let total = configs
+        .iter()
+        .map(|(_, c)| (opts.runs * opts.laws.len() * levels(opts.kind, c).len()) as u64)
+        .sum();
     let bar = if std::io::stderr().is_terminal() {
         let b = ProgressBar::with_draw_target(Some(total), ProgressDrawTarget::stderr());
         if let Ok(style) =
@@ -98,6 +118,27 @@ fn run_inner(config: &Config, args: &SimArgs) -> anyhow::Result<()> {
     } else {
         ProgressBar::hidden()
     };
+    if let Some(spec) = &args.sweep {
+        let mut reports = Vec::new();
+        for (v, c) in &configs {
+            reports.push((*v, run_study(c, &opts, &|| bar.inc(1))?));
+        }
+        bar.finish_and_clear();
+        let sw = SweepReport {
+            spec: spec.clone(),
+            reports,
+        };
+        print!("{}", sweep::table(&sw));
+        if let Some(dir) = &args.out {
+            crate::report::write_output(&dir.join("sweep.csv"), sweep::csv(&sw).as_bytes())?;
+            let plots = crate::report::sweep_plots(dir, &sw)?;
+            println!("\nwrote sweep.csv and {plots} plots to {}", dir.display());
+        }
+        if args.json {
+            println!("{}", sweep::json_summary(&sw));
+        }
+        return Ok(());
+    }
     let report = run_study(config, &opts, &|| bar.inc(1))?;
     bar.finish_and_clear();
     print!("{}", output::table(&report));

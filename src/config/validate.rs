@@ -123,6 +123,7 @@ const RANGES: &[Range] = &[
     Range { key: "plant.backlash_rad", lo: 0.0, hi: TURN, why: "motor rad; more play than one turn is a broken transmission", get: |c| c.plant.backlash_rad.to_vec() },
     Range { key: "plant.deadband_rad", lo: 0.0, hi: TURN, why: "motor rad; more than one turn and the motor never moves", get: |c| c.plant.deadband_rad.to_vec() },
     Range { key: "plant.target_motion.amplitude_mm", lo: -100.0, hi: 100.0, why: "mm; respiration moves tissue by tens of mm", get: |c| c.plant.target_motion.amplitude_mm.to_vec() },
+    Range { key: "plant.contact.breakaway", lo: 0.0, hi: 100.0, why: "mm, mm, rad of drive motion stored before a stuck tube slips; 0 = no sticking", get: |c| c.plant.contact.breakaway.to_vec() },
     Range { key: "plant.target_motion.frequency_hz", lo: 0.0, hi: 10.0, why: "Hz; breathing and heartbeat are below 3 Hz", get: |c| vec![c.plant.target_motion.frequency_hz] },
     // [motors]
     Range { key: "motors.baud", lo: 1200.0, hi: 4_000_000.0, why: "serial baud rate, e.g. 115200", get: |c| vec![f64::from(c.motors.baud)] },
@@ -184,6 +185,22 @@ const RANGES: &[Range] = &[
     Range { key: "console.jog_fine_rad", lo: 1e-6, hi: TURN, why: "motor rad", get: |c| c.console.jog_fine_rad.to_vec() },
     Range { key: "console.jog_coarse_rad", lo: 1e-6, hi: TURN, why: "motor rad", get: |c| c.console.jog_coarse_rad.to_vec() },
     Range { key: "console.target_step_px", lo: 0.1, hi: 1000.0, why: "pixels", get: |c| vec![c.console.target_step_px] },
+    // [study]
+    Range { key: "study.confined.center_xy_mm", lo: -REACH_MM, hi: REACH_MM, why: "mm from the base", get: |c| c.study.confined.center_xy_mm.to_vec() },
+    Range { key: "study.confined.entry_z_mm", lo: -REACH_MM, hi: REACH_MM, why: "mm from the base", get: |c| vec![c.study.confined.entry_z_mm] },
+    Range { key: "study.confined.length_mm", lo: 0.1, hi: REACH_MM, why: "mm", get: |c| vec![c.study.confined.length_mm] },
+    Range { key: "study.confined.width_mm", lo: 0.1, hi: REACH_MM, why: "mm", get: |c| vec![c.study.confined.width_mm] },
+    Range { key: "study.confined.height_mm", lo: 0.1, hi: REACH_MM, why: "mm", get: |c| vec![c.study.confined.height_mm] },
+    Range { key: "study.confined.contact.breakaway", lo: 0.0, hi: 100.0, why: "mm, mm, rad of drive motion stored before a stuck tube slips", get: |c| c.study.confined.contact.breakaway.to_vec() },
+    Range { key: "study.confined.backlash_rad", lo: 0.0, hi: TURN, why: "motor rad; more play than one turn is a broken transmission", get: |c| c.study.confined.backlash_rad.to_vec() },
+    Range { key: "study.confined.start_jitter", lo: 0.0, hi: 100.0, why: "mm, mm, rad", get: |c| c.study.confined.start_jitter.to_vec() },
+    Range { key: "study.confined.marker_jitter_mm", lo: 0.0, hi: 100.0, why: "mm", get: |c| vec![c.study.confined.marker_jitter_mm] },
+    Range { key: "study.confined.noise_px", lo: 0.0, hi: 100.0, why: "pixels; more noise than that is no detection at all", get: |c| vec![c.study.confined.noise_px] },
+    Range { key: "study.confined.max_draws", lo: 1.0, hi: 10_000.0, why: "draws per run; each runs a feasibility search", get: |c| vec![c.study.confined.max_draws as f64] },
+    Range { key: "study.noise.levels_px", lo: 0.0, hi: 100.0, why: "pixels; more noise than that is no detection at all", get: |c| c.study.noise.levels_px.clone() },
+    Range { key: "study.singular3.depth_mm", lo: 1.0, hi: REACH_MM, why: "mm in front of the camera", get: |c| vec![c.study.singular3.depth_mm] },
+    Range { key: "study.singular3.offset_px", lo: 0.0, hi: 1000.0, why: "pixels from the principal point", get: |c| vec![c.study.singular3.offset_px] },
+    Range { key: "study.singular3.noise_px", lo: 0.0, hi: 100.0, why: "pixels", get: |c| vec![c.study.singular3.noise_px] },
 ];
 
 /// Runs every check, returning the first failure.

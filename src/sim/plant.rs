@@ -13,7 +13,7 @@ use rand_chacha::ChaCha8Rng;
 use super::camera::Pinhole;
 use super::ctr::{CtrKinematics, Pose};
 use super::obstacles::{Obstacle, collides};
-use crate::config::Config;
+use crate::config::{Config, ContactModel};
 use crate::units::{JointMap, JointVector};
 
 /// Backbone sampling for contact checks, mm.
@@ -48,6 +48,11 @@ pub struct Plant {
     noise_px: f64,
     backlash_rad: JointVector,
     deadband_rad: JointVector,
+    contact: ContactModel,
+    breakaway: JointVector,
+    /// Drive motion stored as bending of the tube while it sticks to a wall
+    /// (stick-slip contact), joint units.
+    stored: JointVector,
     /// Where the motors are, motor radians from zero.
     motor_rad: JointVector,
     /// Motor position after the backlash in the transmission, motor radians.
@@ -83,6 +88,9 @@ impl Plant {
             noise_px: p.noise_px,
             backlash_rad: Vector3::from(p.backlash_rad),
             deadband_rad: Vector3::from(p.deadband_rad),
+            contact: p.contact.model,
+            breakaway: Vector3::from(p.contact.breakaway),
+            stored: JointVector::zeros(),
             motor_rad: JointVector::zeros(),
             transmitted_rad: JointVector::zeros(),
             q: start,
@@ -115,10 +123,19 @@ impl Plant {
         self.move_joints(&joint_delta);
     }
 
-    /// Moves the physical configuration in small sub-steps; a sub-step that
-    /// would push the backbone into an obstacle keeps only the joint
-    /// components that stay free (the tube slides along the wall), and the
-    /// blocked part of the motion is lost, as when a real tube is stopped.
+    /// Moves the physical configuration in small sub-steps.
+    ///
+    /// A sub-step that would push the backbone into an obstacle is contact:
+    ///
+    /// * rigid: only the joint components that stay free are kept (the tube
+    ///   slides along the wall) and the blocked part is lost, as when a real
+    ///   tube is stopped;
+    /// * stick-slip: the tube sticks (nothing moves: the tip stalls) and the
+    ///   drive's motion is stored as bending of the tube; once the stored
+    ///   motion exceeds the break-away deflection on any joint, friction
+    ///   lets go and the stored motion is released as a rigid slide. A free
+    ///   sub-step (the drive pulls away from the wall) first releases what
+    ///   was stored, as the bent tube springs back.
     fn move_joints(&mut self, delta: &JointVector) {
         let n = (0..3)
             .map(|i| (delta[i].abs() / SUBSTEP[i]).ceil())
@@ -127,19 +144,76 @@ impl Plant {
         let sub = delta / n as f64;
         for _ in 0..n {
             let candidate = self.physical_limits(self.q + sub);
-            if self.is_free(&candidate) {
-                self.q = candidate;
-                continue;
-            }
-            for i in 0..3 {
-                let mut partial = self.q;
-                partial[i] += sub[i];
-                let partial = self.physical_limits(partial);
-                if self.is_free(&partial) {
-                    self.q = partial;
+            let free = self.is_free(&candidate);
+            match self.contact {
+                ContactModel::Rigid => {
+                    if free {
+                        self.q = candidate;
+                    } else {
+                        self.slide(&sub);
+                    }
+                }
+                ContactModel::StickSlip | ContactModel::Bending => {
+                    // Stick-slip acts while the tube is pressed against a
+                    // wall: blocked (stick-slip) or bent by it (bending).
+                    let pressed = match self.contact {
+                        ContactModel::Bending => !free || self.straightening(&candidate) < 1.0,
+                        _ => !free,
+                    };
+                    if !pressed && self.stored == JointVector::zeros() {
+                        self.q = candidate;
+                        continue;
+                    }
+                    self.stored += sub;
+                    let broke = (0..3).any(|i| self.stored[i].abs() >= self.breakaway[i]);
+                    if !pressed || broke {
+                        let stored = self.stored;
+                        self.stored = JointVector::zeros();
+                        self.release(&stored);
+                    }
                 }
             }
         }
+    }
+
+    /// A rigid slide by `sub`: the free joint components, one by one.
+    fn slide(&mut self, sub: &JointVector) {
+        for i in 0..3 {
+            let mut partial = self.q;
+            partial[i] += sub[i];
+            let partial = self.physical_limits(partial);
+            if self.is_free(&partial) {
+                self.q = partial;
+            }
+        }
+    }
+
+    /// Releases stored motion as a rigid slide, in sub-steps.
+    fn release(&mut self, stored: &JointVector) {
+        let n = (0..3)
+            .map(|i| (stored[i].abs() / SUBSTEP[i]).ceil())
+            .fold(1.0_f64, f64::max)
+            .min(10_000.0) as usize;
+        let sub = stored / n as f64;
+        for _ in 0..n {
+            let candidate = self.physical_limits(self.q + sub);
+            if self.is_free(&candidate) {
+                self.q = candidate;
+            } else {
+                self.slide(&sub);
+            }
+        }
+    }
+
+    /// Whether the tube is sticking to a wall with stored drive motion.
+    pub fn is_stuck(&self) -> bool {
+        self.stored != JointVector::zeros()
+    }
+
+    /// Whether the backbone at `q` is inside every channel and clear of
+    /// every obstacle (for feasibility searches).
+    pub fn is_free_at(&self, q: &JointVector) -> bool {
+        self.is_free(q)
     }
 
     /// The inner tube cannot retract behind the outer tube's tip, and the
@@ -151,11 +225,58 @@ impl Plant {
     }
 
     fn is_free(&self, q: &JointVector) -> bool {
-        self.obstacles.is_empty()
-            || !collides(
-                &self.obstacles,
-                &self.kinematics.backbone(q, BACKBONE_SPACING_MM),
-            )
+        match self.contact {
+            ContactModel::Bending => self.shape_factor(q).is_some(),
+            _ => self.nominal_free(q, &self.kinematics),
+        }
+    }
+
+    fn nominal_free(&self, q: &JointVector, k: &CtrKinematics) -> bool {
+        self.obstacles.is_empty() || !collides(&self.obstacles, &k.backbone(q, BACKBONE_SPACING_MM))
+    }
+
+    /// Bending contact: the fraction of its pre-curvature the inner tube
+    /// keeps at `q` (1 = free shape; less = straightened by a wall; `None`
+    /// = even straight it would cross a wall, i.e. the outer tube does).
+    /// Bisection to 1/256 of the curvature.
+    fn shape_factor(&self, q: &JointVector) -> Option<f64> {
+        if self.nominal_free(q, &self.kinematics) {
+            return Some(1.0);
+        }
+        if !self.nominal_free(q, &self.with_factor(0.0)) {
+            return None;
+        }
+        let (mut lo, mut hi) = (0.0, 1.0);
+        for _ in 0..8 {
+            let mid = 0.5 * (lo + hi);
+            if self.nominal_free(q, &self.with_factor(mid)) {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        Some(lo)
+    }
+
+    /// 1 unless the bending contact straightens the tube at `q`.
+    fn straightening(&self, q: &JointVector) -> f64 {
+        match self.contact {
+            ContactModel::Bending => self.shape_factor(q).unwrap_or(0.0),
+            _ => 1.0,
+        }
+    }
+
+    fn with_factor(&self, f: f64) -> CtrKinematics {
+        CtrKinematics {
+            inner_curvature: self.kinematics.inner_curvature * f,
+            ..self.kinematics
+        }
+    }
+
+    /// The kinematics that hold at `q`: the free shape, or under bending
+    /// contact the shape the walls leave the tube.
+    fn kinematics_at(&self, q: &JointVector) -> CtrKinematics {
+        self.with_factor(self.straightening(q))
     }
 
     /// Motor positions, radians from zero (what encoders would report).
@@ -170,7 +291,7 @@ impl Plant {
 
     /// The tip (camera) pose.
     pub fn tip_pose(&self) -> Pose {
-        self.kinematics.tip_pose(&self.q)
+        self.kinematics_at(&self.q).tip_pose(&self.q)
     }
 
     /// The kinematics, for tests and studies that need closed-form checks.
@@ -211,7 +332,7 @@ impl Plant {
 
     /// The noise-free view of the marker from configuration `q`.
     pub fn view_at(&self, q: &JointVector) -> MarkerView {
-        let local = self.kinematics.tip_pose(q).to_local(&self.marker_world());
+        let local = self.kinematics_at(q).tip_pose(q).to_local(&self.marker_world());
         let pixel = self.pinhole.project(&local);
         let depth_mm = local.z;
         let radius_px = if depth_mm > 1e-6 {

@@ -7,9 +7,11 @@
 //! `(seed, level, run, law)` (the PSO), so the results do not depend on how
 //! rayon schedules the runs or on the thread count.
 
+pub mod feasibility;
 pub mod output;
 pub mod run;
 pub mod scenarios;
+pub mod sweep;
 
 use std::collections::BTreeMap;
 
@@ -63,13 +65,6 @@ pub struct StudyOptions {
     pub geometry_only: bool,
 }
 
-/// Singular3: marker depth and start offset from the principal point.
-pub const SINGULAR3_DEPTH_MM: f64 = 100.0;
-pub const SINGULAR3_OFFSET_PX: f64 = 80.0;
-/// Singular3 observes with this detection noise unless the config sets one,
-/// so that the R runs differ (the paper's simulation had noise too).
-pub const SINGULAR3_DEFAULT_NOISE_PX: f64 = 5.0;
-
 /// SplitMix64 over the parts: a cheap, well-mixed seed per run.
 pub fn derive_seed(seed: u64, parts: &[u64]) -> u64 {
     let mut z = seed;
@@ -121,6 +116,11 @@ pub struct LawSummary {
     pub max_error_jump_px: Stat,
     /// Peak cond over all runs.
     pub peak_cond: f64,
+    /// Per-run mean and per-run maximum of the relative Jacobian error
+    /// (estimate vs the plant's true Jacobian, scaled units; steps without
+    /// a view left out).
+    pub jacobian_error: Stat,
+    pub jacobian_error_max: Stat,
     /// Mean PSO iterations per PSO call (0 when it never ran).
     pub pso_iterations_per_call: f64,
     /// Outcome counts by key (`reached`, `joint_limit`, ...).
@@ -168,6 +168,8 @@ impl LawSummary {
                 .iter()
                 .map(|r| r.metrics.max_cond)
                 .fold(f64::NAN, f64::max),
+            jacobian_error: Stat::of(runs.iter().map(|r| finite_stats(&r.jacobian_error).0)),
+            jacobian_error_max: Stat::of(runs.iter().map(|r| finite_stats(&r.jacobian_error).1)),
             pso_iterations_per_call: if calls == 0 {
                 0.0
             } else {
@@ -179,6 +181,16 @@ impl LawSummary {
                 .find_map(|r| r.init.as_ref().err().map(ToString::to_string)),
         }
     }
+}
+
+/// Mean and maximum of the finite values (NaN, NaN when there are none).
+fn finite_stats(values: &[f64]) -> (f64, f64) {
+    let finite: Vec<f64> = values.iter().copied().filter(|v| v.is_finite()).collect();
+    if finite.is_empty() {
+        return (f64::NAN, f64::NAN);
+    }
+    let mean = finite.iter().sum::<f64>() / finite.len() as f64;
+    (mean, finite.iter().copied().fold(f64::NAN, f64::max))
 }
 
 /// One run of a study, with where it belongs.
@@ -207,41 +219,54 @@ pub struct StudyReport {
     /// Pooled over levels, per law (equal to `levels[0]` for single-level studies).
     pub overall: Vec<LawSummary>,
     pub runs: Vec<StudyRun>,
+    /// Confined study: draws rejected because the start was in a wall, the
+    /// marker out of view or the target unreachable with the tube inside
+    /// the channel (see [`feasibility`]).
+    pub redraws: usize,
+    /// Runs for which no acceptable draw was found within `max_draws`
+    /// (they still run, and are counted here).
+    pub unreachable: usize,
 }
 
-/// The config of run `run` at level `level`.
-pub fn run_config(base: &Config, opts: &StudyOptions, level: usize, run: usize) -> Config {
+/// The config of run `run` at level `level`, and how its draw went
+/// (confined study; a default `Draw` for the others).
+pub fn run_config(
+    base: &Config,
+    opts: &StudyOptions,
+    level: usize,
+    run: usize,
+) -> (Config, scenarios::Draw) {
     let plant_seed = derive_seed(opts.seed, &[level as u64, run as u64]);
+    let fixed = scenarios::Draw {
+        redraws: 0,
+        reachable: true,
+    };
     match opts.kind {
         StudyKind::Noise => {
-            let noise = scenarios::NOISE_LEVELS_PX[level.min(scenarios::NOISE_LEVELS_PX.len() - 1)];
-            scenarios::noise_config(base, noise, plant_seed)
+            let noise = levels(opts.kind, base).get(level).copied().unwrap_or(0.0);
+            (scenarios::noise_config(base, noise, plant_seed), fixed)
         }
         StudyKind::Confined => {
             let mut rng = ChaCha8Rng::seed_from_u64(derive_seed(plant_seed, &[1]));
             scenarios::confined_config(base, plant_seed, &mut rng)
         }
         StudyKind::Singular3 => {
-            let mut c = scenarios::singular3_config(base, SINGULAR3_DEPTH_MM, SINGULAR3_OFFSET_PX);
-            if c.plant.noise_px <= 0.0 {
-                c.plant.noise_px = SINGULAR3_DEFAULT_NOISE_PX;
-            }
+            let s3 = &base.study.singular3;
+            let mut c = scenarios::singular3_config(base, s3.depth_mm, s3.offset_px);
+            c.plant.noise_px = s3.noise_px;
             c.plant.seed = plant_seed;
-            c
+            (c, fixed)
         }
     }
 }
 
-/// Noise levels of a study.
+/// Noise levels of a study (`[study.noise] levels_px`; one level for the
+/// other studies, their `[study.*] noise_px`).
 pub fn levels(kind: StudyKind, base: &Config) -> Vec<f64> {
     match kind {
-        StudyKind::Noise => scenarios::NOISE_LEVELS_PX.to_vec(),
-        StudyKind::Confined => vec![base.plant.noise_px],
-        StudyKind::Singular3 => vec![if base.plant.noise_px > 0.0 {
-            base.plant.noise_px
-        } else {
-            SINGULAR3_DEFAULT_NOISE_PX
-        }],
+        StudyKind::Noise => base.study.noise.levels_px.clone(),
+        StudyKind::Confined => vec![base.study.confined.noise_px],
+        StudyKind::Singular3 => vec![base.study.singular3.noise_px],
     }
 }
 
@@ -253,21 +278,31 @@ pub fn run_study(
     on_run_done: &(dyn Fn() + Sync),
 ) -> Result<StudyReport> {
     let noise_levels = levels(opts.kind, base);
-    let jobs: Vec<(usize, usize, LawName)> = (0..noise_levels.len())
-        .flat_map(|l| {
-            (0..opts.runs).flat_map(move |r| opts.laws.iter().map(move |&law| (l, r, law)))
-        })
+    // One config per (level, run), shared by the laws (the draws, with
+    // their feasibility search, are made once).
+    let slots: Vec<(usize, usize)> = (0..noise_levels.len())
+        .flat_map(|l| (0..opts.runs).map(move |r| (l, r)))
+        .collect();
+    let configs: Vec<(Config, scenarios::Draw)> = slots
+        .par_iter()
+        .map(|&(level, run)| run_config(base, opts, level, run))
+        .collect();
+    let redraws = configs.iter().map(|(_, d)| d.redraws).sum();
+    let unreachable = configs.iter().filter(|(_, d)| !d.reachable).count();
+    let jobs: Vec<(usize, LawName)> = (0..slots.len())
+        .flat_map(|i| opts.laws.iter().map(move |&law| (i, law)))
         .collect();
     let results: Vec<Result<StudyRun>> = jobs
         .par_iter()
-        .map(|&(level, run, law)| {
-            let config = run_config(base, opts, level, run);
+        .map(|&(slot, law)| {
+            let (level, run) = slots[slot];
+            let config = &configs[slot].0;
             let law_index = LawName::ALL.iter().position(|l| *l == law).unwrap_or(0) as u64;
             let rng_seed = derive_seed(opts.seed, &[level as u64, run as u64, 100 + law_index]);
             let result = if opts.geometry_only {
-                run::run_geometry(&config, law, rng_seed)
+                run::run_geometry(config, law, rng_seed)
             } else {
-                run::run_full_pipeline(&config, law, rng_seed)
+                run::run_full_pipeline(config, law, rng_seed)
             }?;
             on_run_done();
             Ok(StudyRun { level, run, result })
@@ -303,5 +338,7 @@ pub fn run_study(
         levels,
         overall,
         runs,
+        redraws,
+        unreachable,
     })
 }

@@ -11,8 +11,13 @@ use super::{LawSummary, StudyKind, StudyReport};
 use crate::report::{file_name_part, write_output};
 use crate::trace::StepRecord;
 
-/// The CSV header of a step file: the [`StepRecord`] fields in order.
+/// The CSV header of a step file: the [`StepRecord`] fields in order (J in
+/// px per motor radian, cond in scaled units).
 pub const STEP_CSV_HEADER: &str = "step,t_s,u,v,target_u,target_v,ref_u,ref_v,error_px,dq1,dq2,dq3,q1,q2,q3,j11,j12,j13,j21,j22,j23,cond,kappa,pso_iterations,detect_ms";
+
+/// A study's step file: [`STEP_CSV_HEADER`] plus the simulation-only
+/// relative Jacobian error (see `RunResult::jacobian_error`).
+pub const STUDY_CSV_HEADER: &str = "step,t_s,u,v,target_u,target_v,ref_u,ref_v,error_px,dq1,dq2,dq3,q1,q2,q3,j11,j12,j13,j21,j22,j23,cond,kappa,pso_iterations,detect_ms,jacobian_error";
 
 /// One CSV line (no newline) for a step record, in [`STEP_CSV_HEADER`] order.
 pub fn step_csv_line(r: &StepRecord) -> String {
@@ -28,11 +33,13 @@ pub fn step_csv_line(r: &StepRecord) -> String {
     s
 }
 
-/// Writes step records as CSV (an error names the path).
-pub fn write_step_csv(path: &Path, rows: &[StepRecord]) -> Result<()> {
-    let mut text = format!("{STEP_CSV_HEADER}\n");
-    for r in rows {
-        let _ = writeln!(text, "{}", step_csv_line(r));
+/// Writes a study run's step records and Jacobian errors as CSV (an error
+/// names the path).
+pub fn write_step_csv(path: &Path, rows: &[StepRecord], jacobian_error: &[f64]) -> Result<()> {
+    let mut text = format!("{STUDY_CSV_HEADER}\n");
+    for (i, r) in rows.iter().enumerate() {
+        let e = jacobian_error.get(i).copied().unwrap_or(f64::NAN);
+        let _ = writeln!(text, "{},{e}", step_csv_line(r));
     }
     write_output(path, text.as_bytes())
 }
@@ -45,11 +52,24 @@ fn fmt_stat(mean: f64, sd: f64) -> String {
     }
 }
 
+/// Mean / max relative Jacobian error, percent.
+fn fmt_jerr(s: &LawSummary) -> String {
+    if s.jacobian_error.mean.is_finite() {
+        format!(
+            "{:.0}/{:.0}%",
+            100.0 * s.jacobian_error.mean,
+            100.0 * s.jacobian_error_max.mean
+        )
+    } else {
+        "—".into()
+    }
+}
+
 fn row(s: &LawSummary, kind: StudyKind) -> String {
     let outcomes: Vec<String> = s.outcomes.iter().map(|(k, n)| format!("{k}:{n}")).collect();
     match kind {
         StudyKind::Singular3 => format!(
-            "{:<12} {:>5} {:>7.0}% {:>12.3e} {:>18} {:>16} {:>14}  {}",
+            "{:<12} {:>5} {:>7.0}% {:>12.3e} {:>18} {:>16} {:>14} {:>12}  {}",
             s.law.paper_name(),
             s.runs,
             100.0 * s.success_rate,
@@ -57,10 +77,11 @@ fn row(s: &LawSummary, kind: StudyKind) -> String {
             fmt_stat(s.max_cond.mean, s.max_cond.sd),
             fmt_stat(s.max_error_jump_px.mean, s.max_error_jump_px.sd),
             fmt_stat(s.steps.mean, s.steps.sd),
+            fmt_jerr(s),
             outcomes.join(" ")
         ),
         _ => format!(
-            "{:<12} {:>5} {:>7.0}% {:>16} {:>14} {:>18} {:>20} {:>16}  {}",
+            "{:<12} {:>5} {:>7.0}% {:>16} {:>14} {:>18} {:>20} {:>16} {:>12}  {}",
             s.law.paper_name(),
             s.runs,
             100.0 * s.success_rate,
@@ -69,6 +90,7 @@ fn row(s: &LawSummary, kind: StudyKind) -> String {
             fmt_stat(s.avg_cond.mean, s.avg_cond.sd),
             fmt_stat(s.max_cond.mean, s.max_cond.sd),
             fmt_stat(s.steps.mean, s.steps.sd),
+            fmt_jerr(s),
             outcomes.join(" ")
         ),
     }
@@ -80,12 +102,12 @@ pub fn table(report: &StudyReport) -> String {
     let kind = report.kind;
     let header = match kind {
         StudyKind::Singular3 => format!(
-            "{:<12} {:>5} {:>8} {:>12} {:>18} {:>16} {:>14}  outcomes",
-            "law", "runs", "success", "peak cond", "max cond", "error jump px", "steps"
+            "{:<12} {:>5} {:>8} {:>12} {:>18} {:>16} {:>14} {:>12}  outcomes",
+            "law", "runs", "success", "peak cond", "max cond", "error jump px", "steps", "J err mn/mx"
         ),
         _ => format!(
-            "{:<12} {:>5} {:>8} {:>16} {:>14} {:>18} {:>20} {:>16}  outcomes",
-            "law", "runs", "success", "distance px", "quality", "avg cond", "max cond", "steps"
+            "{:<12} {:>5} {:>8} {:>16} {:>14} {:>18} {:>20} {:>16} {:>12}  outcomes",
+            "law", "runs", "success", "distance px", "quality", "avg cond", "max cond", "steps", "J err mn/mx"
         ),
     };
     let _ = writeln!(
@@ -108,7 +130,8 @@ pub fn table(report: &StudyReport) -> String {
     if kind == StudyKind::Confined {
         let _ = writeln!(
             out,
-            "(distance and quality over successful runs, as Table 3)"
+            "(distance and quality over successful runs, as Table 3; {} draws redrawn for a start outside the channel, the marker out of view or a target unreachable with the tube inside; {} runs without a reachable draw)",
+            report.redraws, report.unreachable
         );
     }
     for level in &report.levels {
@@ -147,6 +170,8 @@ fn law_json(s: &LawSummary) -> Value {
         "steps_sd": num(s.steps.sd),
         "max_error_jump_px": num(s.max_error_jump_px.mean),
         "pso_iterations_per_call": num(s.pso_iterations_per_call),
+        "jacobian_error": num(s.jacobian_error.mean),
+        "jacobian_error_max": num(s.jacobian_error_max.mean),
         "runs": s.runs,
         "outcomes": s.outcomes,
     })
@@ -168,6 +193,8 @@ pub fn json_summary(report: &StudyReport) -> Value {
         "seed": report.options.seed,
         "geometry_only": report.options.geometry_only,
         "laws": laws_json(&report.overall),
+        "redraws": report.redraws,
+        "unreachable": report.unreachable,
     });
     if report.kind == StudyKind::Noise
         && let Some(obj) = v.as_object_mut()
@@ -187,13 +214,13 @@ pub fn write_summary_csv(path: &Path, report: &StudyReport) -> Result<()> {
     let mut w = String::new();
     let _ = writeln!(
         w,
-        "study,noise_px,law,runs,success_rate,distance_px,distance_px_sd,quality,quality_sd,avg_cond,avg_cond_sd,max_cond,max_cond_sd,peak_cond,steps,steps_sd,max_error_jump_px,pso_iterations_per_call"
+        "study,noise_px,law,runs,success_rate,distance_px,distance_px_sd,quality,quality_sd,avg_cond,avg_cond_sd,max_cond,max_cond_sd,peak_cond,steps,steps_sd,max_error_jump_px,pso_iterations_per_call,jacobian_error,jacobian_error_max"
     );
     for l in &report.levels {
         for s in &l.laws {
             let _ = writeln!(
                 w,
-                "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+                "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
                 report.kind.key(),
                 l.noise_px,
                 s.law.key(),
@@ -211,7 +238,9 @@ pub fn write_summary_csv(path: &Path, report: &StudyReport) -> Result<()> {
                 s.steps.mean,
                 s.steps.sd,
                 s.max_error_jump_px.mean,
-                s.pso_iterations_per_call
+                s.pso_iterations_per_call,
+                s.jacobian_error.mean,
+                s.jacobian_error_max.mean
             );
         }
     }
@@ -235,7 +264,7 @@ pub fn write_csvs(dir: &Path, report: &StudyReport) -> Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     for r in &report.runs {
         let name = run_file_name(report, r.level, r.run, r.result.law.key());
-        write_step_csv(&dir.join(name), &r.result.rows)?;
+        write_step_csv(&dir.join(name), &r.result.rows, &r.result.jacobian_error)?;
     }
     write_summary_csv(&dir.join("summary.csv"), report)
 }

@@ -12,7 +12,8 @@ use crate::servo::metrics::run_metrics;
 use crate::servo::{
     FailReason, InitRefusal, InitResult, JacobianInit, Outcome, Pixel, RunMetrics, Servo,
 };
-use crate::sim::RenderStyle;
+use crate::servo::Jacobian;
+use crate::sim::{Plant, RenderStyle};
 use crate::trace::StepRecord;
 use crate::units::JointVector;
 use crate::vision::{Detector, detector_from_config};
@@ -41,6 +42,11 @@ pub struct RunResult {
     pub law: LawName,
     /// One row per control step.
     pub rows: Vec<StepRecord>,
+    /// Per row: relative error of the estimate the step planned with
+    /// against the plant's true Jacobian there, both in scaled units
+    /// (`|J_est - J_true|_F / |J_true|_F`, see [`true_jacobian`]); NaN when
+    /// the marker was not in view.
+    pub jacobian_error: Vec<f64>,
     pub metrics: RunMetrics,
     /// J0 and its cond, or why initialisation refused.
     pub init: Result<InitResult, InitRefusal>,
@@ -106,6 +112,7 @@ pub fn run_on_rig(
             return Ok(RunResult {
                 law,
                 rows: Vec::new(),
+                jacobian_error: Vec::new(),
                 metrics: run_metrics(&[], Outcome::Failed(FailReason::InitRefused)),
                 init,
             });
@@ -113,12 +120,19 @@ pub fn run_on_rig(
     };
 
     let mut servo = Servo::new(config, law, j0);
+    let scale = servo.joint_scale();
     let mut applied = JointVector::zeros();
     let mut rows = Vec::new();
+    let mut jacobian_error = Vec::new();
     let outcome = loop {
         let (marker, detect_ms, index) = grab(camera.as_mut(), source)?;
         let (pos, _) = joints(&mut motors, &limits)?;
         let out = servo.step(marker, &applied, &pos, &mut rng);
+        let truth = true_jacobian(&rig.plant(), &scale);
+        jacobian_error.push(match truth {
+            Some(t) if t.norm() > 0.0 => (out.jacobian_scaled - t).norm() / t.norm(),
+            _ => f64::NAN,
+        });
         applied = if out.dq.iter().any(|v| *v != 0.0) {
             motors.start_move(&out.dq)?
         } else {
@@ -138,8 +152,32 @@ pub fn run_on_rig(
         law,
         metrics: run_metrics(&rows, outcome),
         rows,
+        jacobian_error,
         init,
     })
+}
+
+/// The plant's true image Jacobian now, pixels per scaled joint unit:
+/// central differences of the noise-free view over copies of the plant
+/// moved by +-0.1 scaled unit per motor, so contact, backlash and deadband
+/// act on them as on the real move (a tube pressed into a wall has a zero
+/// column on that side). `None` when a view is missing. For judging only:
+/// no law sees it.
+pub fn true_jacobian(plant: &Plant, scale: &JointVector) -> Option<Jacobian> {
+    let mut j = Jacobian::zeros();
+    for i in 0..3 {
+        let h = 0.1;
+        let mut dq = JointVector::zeros();
+        dq[i] = h * scale[i];
+        let view = |d: &JointVector| {
+            let mut p = plant.clone();
+            p.actuate(d);
+            let v = p.view();
+            v.pixel.filter(|_| v.visible).map(|(u, w)| Pixel::new(u, w))
+        };
+        j.set_column(i, &((view(&dq)? - view(&-dq)?) / (2.0 * h)));
+    }
+    Some(j)
 }
 
 /// A geometry-only run (no rendering, no detector): fast, for the studies'

@@ -1,33 +1,14 @@
 //! The configs of the three studies, built from the user's base config so
-//! that every other setting (limits, gains, PSO) is the user's.
+//! that every other setting (limits, gains, PSO) is the user's; the
+//! scenarios themselves (channel, contact, jitters, noise levels) are its
+//! `[study.*]` sections.
 
 use nalgebra::Vector3;
 use rand::Rng;
 
+use super::feasibility::reachable_inside;
 use crate::config::{Config, ObstacleConfig};
 use crate::sim::Plant;
-
-/// Fig. 11's channel: L = 32 mm along the insertion axis, W = 16 mm (x),
-/// H = 9 mm (y).
-pub const CHANNEL_LENGTH_MM: f64 = 32.0;
-pub const CHANNEL_WIDTH_MM: f64 = 16.0;
-pub const CHANNEL_HEIGHT_MM: f64 = 9.0;
-/// Where the channel starts along z. The Table 2 start has the outer tube's
-/// tip at z = 50 mm; a channel over z = 45..77 mm holds the first ~27 mm of
-/// the curved inner tube (x <= 4.7 mm at the exit), which is free at the
-/// start, but on the free-space path to the target q1 retracts by ~14 mm
-/// and q2 extends by ~14 mm, so ~42 mm of the bend would sit inside the
-/// channel and reach x = 10.8 mm, past the +x wall at 8 mm: the channel is
-/// "in the way" and the tube is held by the wall near the end of the path.
-pub const CHANNEL_ENTRY_Z_MM: f64 = 45.0;
-
-/// Jitter of the confined study's start, per joint (mm, mm, rad), uniform +-.
-pub const START_JITTER: [f64; 3] = [2.0, 2.0, 0.05];
-/// Jitter of the marker position, mm per axis, uniform +-.
-pub const MARKER_JITTER_MM: f64 = 5.0;
-
-/// The noise study's detection noise levels, U(+-e) pixels (Figs. 6-7).
-pub const NOISE_LEVELS_PX: [f64; 4] = [5.0, 10.0, 15.0, 20.0];
 
 /// Sets the plant start and keeps the motor map consistent with it (the
 /// mock motors read zero at the start).
@@ -46,53 +27,82 @@ pub fn noise_config(base: &Config, noise_px: f64, plant_seed: u64) -> Config {
     c
 }
 
-/// The Fig. 11 channel as an obstacle config.
-pub fn fig11_channel() -> ObstacleConfig {
+/// The `[study.confined]` channel as an obstacle config.
+pub fn study_channel(base: &Config) -> ObstacleConfig {
+    let c = &base.study.confined;
     ObstacleConfig::Channel {
-        center_xy_mm: [0.0, 0.0],
-        entry_z_mm: CHANNEL_ENTRY_Z_MM,
-        length_mm: CHANNEL_LENGTH_MM,
-        width_mm: CHANNEL_WIDTH_MM,
-        height_mm: CHANNEL_HEIGHT_MM,
+        center_xy_mm: c.center_xy_mm,
+        entry_z_mm: c.entry_z_mm,
+        length_mm: c.length_mm,
+        width_mm: c.width_mm,
+        height_mm: c.height_mm,
     }
 }
 
-/// Confined study: the channel in the way, start and marker jittered by
-/// `rng` (re-drawn until the start is free of the walls and the marker is
-/// in view, at most 100 times).
-pub fn confined_config<R: Rng + ?Sized>(base: &Config, plant_seed: u64, rng: &mut R) -> Config {
+/// How a confined run's draw went.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Draw {
+    /// Draws rejected before the one used.
+    pub redraws: usize,
+    /// Whether the draw used has a target reachable with the tube inside
+    /// the channel (false only when every draw failed).
+    pub reachable: bool,
+}
+
+/// Confined study: `[study.confined]`'s channel, contact model, backlash
+/// and noise on the base config, start and marker jittered by `rng`. A draw
+/// is used when the start is inside the channel, the marker is in view and
+/// [`reachable_inside`] finds a configuration inside the channel that puts
+/// the marker on the target; otherwise it is redrawn (at most `max_draws`).
+pub fn confined_config<R: Rng + ?Sized>(
+    base: &Config,
+    plant_seed: u64,
+    rng: &mut R,
+) -> (Config, Draw) {
+    let sc = &base.study.confined;
     let mut c = base.clone();
     c.plant.seed = plant_seed;
-    c.plant.obstacles.push(fig11_channel());
+    c.plant.obstacles.push(study_channel(base));
+    c.plant.contact = sc.contact.clone();
+    c.plant.backlash_rad = sc.backlash_rad;
+    c.plant.noise_px = sc.noise_px;
     let start = base.plant.start_joint();
     let marker = base.plant.marker_mm;
-    for _ in 0..100 {
+    let mut jitter = |w: f64| if w > 0.0 { rng.random_range(-w..=w) } else { 0.0 };
+    for draw in 0..sc.max_draws.max(1) {
         let q = [
-            start[0] + rng.random_range(-START_JITTER[0]..=START_JITTER[0]),
-            start[1] + rng.random_range(-START_JITTER[1]..=START_JITTER[1]),
-            start[2] + rng.random_range(-START_JITTER[2]..=START_JITTER[2]),
+            start[0] + jitter(sc.start_jitter[0]),
+            start[1] + jitter(sc.start_jitter[1]),
+            start[2] + jitter(sc.start_jitter[2]),
         ];
         let m = [
-            marker[0] + rng.random_range(-MARKER_JITTER_MM..=MARKER_JITTER_MM),
-            marker[1] + rng.random_range(-MARKER_JITTER_MM..=MARKER_JITTER_MM),
-            marker[2] + rng.random_range(-MARKER_JITTER_MM..=MARKER_JITTER_MM),
+            marker[0] + jitter(sc.marker_jitter_mm),
+            marker[1] + jitter(sc.marker_jitter_mm),
+            marker[2] + jitter(sc.marker_jitter_mm),
         ];
         set_start(&mut c, q);
         c.plant.marker_mm = m;
         let plant = Plant::new(&c);
-        let free = !crate::sim::obstacles::collides(
-            &c.plant
-                .obstacles
-                .iter()
-                .map(crate::sim::obstacles::Obstacle::from_config)
-                .collect::<Vec<_>>(),
-            &plant.kinematics().backbone(&plant.joints(), 1.0),
-        );
-        if free && plant.view().visible {
-            break;
+        if plant.is_free_at(&plant.joints())
+            && plant.view().visible
+            && reachable_inside(&c).is_some()
+        {
+            return (
+                c,
+                Draw {
+                    redraws: draw,
+                    reachable: true,
+                },
+            );
         }
     }
-    c
+    (
+        c,
+        Draw {
+            redraws: sc.max_draws.max(1),
+            reachable: false,
+        },
+    )
 }
 
 /// Singular configuration 3 (Sec. VI.B.3): the target is the principal
