@@ -119,7 +119,7 @@ fn joint_limits_hold_and_end_the_run_in_the_channel() {
     use rand::SeedableRng;
     let base = Config::default();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2);
-    let config = ctrvs::study::scenarios::confined_config(&base, 2, &mut rng);
+    let (config, _) = ctrvs::study::scenarios::confined_config(&base, 2, &mut rng);
     let (lo, hi) = (
         config.motors.q_min_internal(),
         config.motors.q_max_internal(),
@@ -147,4 +147,60 @@ fn joint_limits_hold_and_end_the_run_in_the_channel() {
         saw_limit,
         "the channel run should drive some law into a limit"
     );
+}
+
+/// Item 1 of issue 11: cond is computed in scaled joint units. With the
+/// default scale (init_step_rad) the cond of the initial estimate differs
+/// from the cond in motor radians, and a joint scale that multiplies q3 by
+/// k multiplies the q3 column of the scaled estimate by k.
+#[test]
+fn the_cond_the_laws_see_is_the_scaled_one() {
+    use ctrvs::servo::{Servo, cond};
+    let config = Config::default();
+    let fd = finite_difference(&config);
+    let servo = Servo::new(&config, LawName::Mfvs, fd);
+    let scaled = *servo.jacobian_scaled();
+    assert!((servo.jacobian() - fd).norm() < 1e-12 * fd.norm());
+    for i in 0..3 {
+        let s = config.servo.init_step_rad[i];
+        assert!((scaled.column(i) - fd.column(i) * s).norm() < 1e-9 * fd.norm());
+    }
+    // The motor-radian cond is dominated by the direct-drive q3 column.
+    assert!(
+        cond(&fd) > 3.0 * cond(&scaled),
+        "motor cond {} vs scaled {}",
+        cond(&fd),
+        cond(&scaled)
+    );
+    let mut other = config.clone();
+    other.servo.joint_scale_rad = [1.0, 1.0, 1.0];
+    let same_as_motor = Servo::new(&other, LawName::Mfvs, fd);
+    assert!((cond(same_as_motor.jacobian_scaled()) - cond(&fd)).abs() < 1e-9 * cond(&fd));
+}
+
+/// Our law reaches the target in free space under noise and is
+/// deterministic for a seed.
+#[test]
+fn jo_robust_reaches_in_free_space_and_repeats_for_a_seed() {
+    let mut config = Config::default();
+    config.plant.noise_px = 5.0;
+    let a = run_geometry(&config, LawName::JoRobust, 3).unwrap_or_else(|e| panic!("{e}"));
+    let b = run_geometry(&config, LawName::JoRobust, 3).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(a.metrics.outcome, Outcome::Reached, "{:?}", a.metrics);
+    assert_eq!(
+        a.rows.iter().map(ctrvs::study::output::step_csv_line).collect::<Vec<_>>(),
+        b.rows.iter().map(ctrvs::study::output::step_csv_line).collect::<Vec<_>>()
+    );
+}
+
+/// The Jacobian error a study records is small where the estimate is
+/// right: at the start of a noise-free free-space run, J0 from the
+/// initialisation is within 10 % of the plant's true Jacobian.
+#[test]
+fn the_recorded_jacobian_error_starts_small_in_free_space() {
+    let config = Config::default();
+    let r = run_geometry(&config, LawName::Mfvs, 1).unwrap_or_else(|e| panic!("{e}"));
+    let first = r.jacobian_error.first().copied().unwrap_or(f64::NAN);
+    assert!(first < 0.10, "first-step Jacobian error {first}");
+    assert_eq!(r.jacobian_error.len(), r.rows.len());
 }

@@ -30,7 +30,7 @@ fn json_is_the_last_line_with_every_law() {
     let last = stdout.lines().last().unwrap_or_default();
     let v: serde_json::Value = serde_json::from_str(last).unwrap_or_else(|e| panic!("{e}: {last}"));
     assert_eq!(v["study"], "singular3");
-    for law in ["mfvs", "gp", "jo-cn", "jo-cnd"] {
+    for law in ["mfvs", "gp", "jo-cn", "jo-cnd", "jo-robust"] {
         let l = &v["laws"][law];
         for key in [
             "success_rate",
@@ -39,6 +39,8 @@ fn json_is_the_last_line_with_every_law() {
             "distance_px",
             "quality",
             "steps",
+            "jacobian_error",
+            "jacobian_error_max",
         ] {
             assert!(l.get(key).is_some(), "{law}.{key} missing in {last}");
         }
@@ -112,7 +114,7 @@ fn out_dir_gets_run_csvs_summary_and_plots() {
     }
     let csv = std::fs::read_to_string(dir.path().join("run_mfvs_0000.csv")).unwrap_or_default();
     let mut lines = csv.lines();
-    assert_eq!(lines.next(), Some(ctrvs::study::output::STEP_CSV_HEADER));
+    assert_eq!(lines.next(), Some(ctrvs::study::output::STUDY_CSV_HEADER));
     assert!(lines.count() > 0);
 }
 
@@ -125,6 +127,18 @@ fn bad_arguments_fail_with_one_line() {
             "unknown law 'pid'",
         ),
         (vec!["sim", "--study", "noise", "--runs", "0"], "--runs"),
+        (
+            vec!["sim", "--study", "confined", "--sweep", "servo.kappa"],
+            "expected KEY=V1,V2",
+        ),
+        (
+            vec!["sim", "--study", "confined", "--sweep", "servo.nope=1,2"],
+            "no such key",
+        ),
+        (
+            vec!["sim", "--study", "confined", "--sweep", "servo.kappa_max=1,9"],
+            "servo.kappa_max",
+        ),
     ] {
         let out = ctrvs(&args);
         assert!(!out.status.success(), "{args:?} should fail");
@@ -164,4 +178,36 @@ fn full_pipeline_renders_and_detects() {
         v["laws"]["jo-cn"]["steps"].as_f64().unwrap_or(0.0) >= 1.0,
         "{stdout}"
     );
+}
+
+#[test]
+fn a_sweep_prints_one_row_per_value_and_law_and_writes_its_files() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let out = ctrvs(&[
+        "sim",
+        "--study",
+        "singular3",
+        "--runs",
+        "2",
+        "--geometry-only",
+        "--laws",
+        "mfvs,jo-robust",
+        "--sweep",
+        "servo.eta_px=8,12",
+        "--json",
+        "--out",
+        dir.path().to_str().unwrap_or_default(),
+    ]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let last = stdout.lines().last().unwrap_or_default();
+    let v: serde_json::Value = serde_json::from_str(last).unwrap_or_else(|e| panic!("{e}: {last}"));
+    assert_eq!(v["sweep"], "servo.eta_px");
+    let rows = v["rows"].as_array().cloned().unwrap_or_default();
+    assert_eq!(rows.len(), 2);
+    assert_eq!(rows[1]["value"], 12.0);
+    assert!(rows[0]["laws"]["jo-robust"]["success_rate"].is_number());
+    let csv = std::fs::read_to_string(dir.path().join("sweep.csv")).unwrap_or_default();
+    assert_eq!(csv.lines().count(), 1 + 2 * 2, "{csv}");
+    assert!(dir.path().join("sweep_success.png").exists());
 }

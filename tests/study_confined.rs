@@ -8,31 +8,41 @@ fn confined(runs: usize) -> ctrvs::study::StudyReport {
         kind: StudyKind::Confined,
         runs,
         seed: 1,
-        laws: vec![LawName::Mfvs, LawName::JoCn],
+        laws: vec![LawName::Mfvs, LawName::JoCn, LawName::JoRobust],
         geometry_only: true,
     };
     run_study(&Config::default(), &opts, &|| {}).unwrap_or_else(|e| panic!("{e}"))
 }
 
-/// The half of the paper's claim that the plant reproduces: SRVS-JO-CN keeps
-/// the condition number far lower than MFVS in the channel.
+/// The half of the paper's claim that the plant reproduces: SRVS-JO-CN and
+/// our jo-robust keep the (scaled) condition number far lower than MFVS in
+/// the channel, run by run as well as on average.
 #[test]
-fn jo_cn_keeps_a_lower_maximum_cond_than_mfvs_in_the_channel() {
+fn jo_laws_keep_a_lower_maximum_cond_than_mfvs_in_the_channel() {
     let r = confined(6);
-    let (mfvs, jo) = (&r.overall[0], &r.overall[1]);
-    assert!(
-        jo.max_cond.mean < mfvs.max_cond.mean,
-        "JO-CN max cond {} vs MFVS {}",
-        jo.max_cond.mean,
-        mfvs.max_cond.mean
-    );
+    let mfvs = &r.overall[0];
+    for jo in &r.overall[1..] {
+        assert!(
+            jo.max_cond.mean < mfvs.max_cond.mean && jo.peak_cond < mfvs.peak_cond,
+            "{:?} max cond {} (peak {}) vs MFVS {} (peak {})",
+            jo.law,
+            jo.max_cond.mean,
+            jo.peak_cond,
+            mfvs.max_cond.mean,
+            mfvs.peak_cond
+        );
+    }
+    // Every run's target was proven reachable with the tube inside.
+    assert_eq!(r.unreachable, 0);
 }
 
 /// The other half (Table 3: JO-CN 100 % vs MFVS 12.5 %) does NOT hold on
-/// this plant: with kappa_min = 0 the PSO freezes the estimate whenever the
-/// wall would make it ill-conditioned, so JO-CN keeps commanding the
-/// free-space motion into the wall until a joint limit (see docs/servo.md).
-/// Kept, ignored, so the claim stays runnable: `cargo test -- --ignored`.
+/// this plant, even with scaled joints, a feasibility-checked target and
+/// stick-slip contact: when the wall holds the tube every positive kappa
+/// makes the estimate more singular, so the PSO freezes it and JO-CN keeps
+/// commanding the free-space motion into the wall until a joint limit (see
+/// docs/servo.md). Kept, ignored, so the claim stays runnable:
+/// `cargo test -- --ignored`.
 #[test]
 #[ignore = "the plant does not reproduce Table 3's success ordering; see docs/servo.md"]
 fn jo_cn_succeeds_more_often_than_mfvs_in_the_channel() {

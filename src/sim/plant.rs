@@ -210,6 +210,11 @@ impl Plant {
         self.stored != JointVector::zeros()
     }
 
+    /// Drive motion stored as bending while the tube sticks, joint units.
+    pub fn stored_motion(&self) -> JointVector {
+        self.stored
+    }
+
     /// Whether the backbone at `q` is inside every channel and clear of
     /// every obstacle (for feasibility searches).
     pub fn is_free_at(&self, q: &JointVector) -> bool {
