@@ -638,11 +638,7 @@ pub fn study_plots(dir: &Path, report: &StudyReport) -> Result<usize> {
 /// (`sweep_success`, `sweep_max_cond`, PNG + SVG).
 pub fn sweep_plots(dir: &Path, sweep: &crate::study::sweep::SweepReport) -> Result<usize> {
     create_dir(dir)?;
-    let categories: Vec<String> = sweep
-        .reports
-        .iter()
-        .map(|(v, _)| format!("{v}"))
-        .collect();
+    let categories: Vec<String> = sweep.reports.iter().map(|(v, _)| format!("{v}")).collect();
     let laws: Vec<_> = sweep
         .reports
         .first()

@@ -59,7 +59,10 @@ fn stick_slip_stalls_the_tip_then_slips() {
         assert_eq!(p.joints(), q, "the tip stalls");
         stored.push(p.stored_motion()[1]);
     }
-    assert!(stored.iter().all(|s| *s < 3.0), "never past the break-away: {stored:?}");
+    assert!(
+        stored.iter().all(|s| *s < 3.0),
+        "never past the break-away: {stored:?}"
+    );
     let slips = stored.windows(2).filter(|w| w[1] < w[0]).count();
     // 20 x 0.51 mm = 10.2 mm of push: three slips at 3 mm each.
     assert_eq!(slips, 3, "{stored:?}");
@@ -80,20 +83,29 @@ fn bending_keeps_the_tube_inside_the_channel_and_moving() {
     assert!(p.is_free_at(&p.joints()));
     let after = p.tip_pose().position;
     assert!(after.z > before.z + 1.0, "the straightened tube advances");
-    assert!(after.x.abs() <= 3.0 + 1e-6, "and stays within the wall: x = {}", after.x);
+    assert!(
+        after.x.abs() <= 3.0 + 1e-6,
+        "and stays within the wall: x = {}",
+        after.x
+    );
 }
 
 #[test]
 fn the_feasibility_search_finds_targets_inside_and_refuses_walled_ones() {
     // The default confined draw: reachable with the tube inside.
     let mut c = Config::default();
-    c.plant.obstacles.push(ctrvs::study::scenarios::study_channel(&c));
+    c.plant
+        .obstacles
+        .push(ctrvs::study::scenarios::study_channel(&c));
     let r = reachable_inside(&c).unwrap_or_else(|| panic!("the default target is reachable"));
     let plant = Plant::new(&c);
     assert!(plant.is_free_at(&r.q));
     let (u, v) = plant.view_at(&r.q).pixel.unwrap_or((f64::NAN, f64::NAN));
     let e = ((u - 320.0).powi(2) + (v - 240.0).powi(2)).sqrt();
-    assert!(e <= 2.5, "the found configuration puts the marker {e} px away");
+    assert!(
+        e <= 2.5,
+        "the found configuration puts the marker {e} px away"
+    );
     // A channel so narrow that the tube must stay nearly straight, and a
     // marker far off the axis: no configuration inside reaches it.
     let mut walled = Config::default();

@@ -188,8 +188,14 @@ fn jo_robust_reaches_in_free_space_and_repeats_for_a_seed() {
     let b = run_geometry(&config, LawName::JoRobust, 3).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(a.metrics.outcome, Outcome::Reached, "{:?}", a.metrics);
     assert_eq!(
-        a.rows.iter().map(ctrvs::study::output::step_csv_line).collect::<Vec<_>>(),
-        b.rows.iter().map(ctrvs::study::output::step_csv_line).collect::<Vec<_>>()
+        a.rows
+            .iter()
+            .map(ctrvs::study::output::step_csv_line)
+            .collect::<Vec<_>>(),
+        b.rows
+            .iter()
+            .map(ctrvs::study::output::step_csv_line)
+            .collect::<Vec<_>>()
     );
 }
 

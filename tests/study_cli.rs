@@ -136,7 +136,13 @@ fn bad_arguments_fail_with_one_line() {
             "no such key",
         ),
         (
-            vec!["sim", "--study", "confined", "--sweep", "servo.kappa_max=1,9"],
+            vec![
+                "sim",
+                "--study",
+                "confined",
+                "--sweep",
+                "servo.kappa_max=1,9",
+            ],
             "servo.kappa_max",
         ),
     ] {
@@ -198,7 +204,11 @@ fn a_sweep_prints_one_row_per_value_and_law_and_writes_its_files() {
         "--out",
         dir.path().to_str().unwrap_or_default(),
     ]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let stdout = String::from_utf8_lossy(&out.stdout);
     let last = stdout.lines().last().unwrap_or_default();
     let v: serde_json::Value = serde_json::from_str(last).unwrap_or_else(|e| panic!("{e}: {last}"));

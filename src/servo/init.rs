@@ -65,7 +65,9 @@ enum Phase {
 #[derive(Debug, Clone)]
 pub struct JacobianInit {
     step_rad: JointVector,
-    scale: JointVector,
+    /// Motor radians per scaled unit, for the cond of the result (boxed:
+    /// the console's job enum holds this state inline).
+    scale: Box<JointVector>,
     noise_floor_px: f64,
     phase: Phase,
     before: Pixel,
@@ -80,7 +82,7 @@ impl JacobianInit {
     pub fn new(cfg: &ServoConfig) -> Self {
         Self {
             step_rad: JointVector::from(cfg.init_step_rad),
-            scale: cfg.joint_scale(),
+            scale: Box::new(cfg.joint_scale()),
             noise_floor_px: cfg.noise_floor_px,
             phase: Phase::Base,
             before: Pixel::zeros(),
@@ -185,7 +187,7 @@ impl JacobianInit {
                     self.phase = Phase::Out(i + 1);
                 } else {
                     let j0 = Jacobian::from_columns(&self.columns);
-                    let c = cond(&(j0 * nalgebra::Matrix3::from_diagonal(&self.scale)));
+                    let c = cond(&(j0 * nalgebra::Matrix3::from_diagonal(&*self.scale)));
                     self.finish(Ok(InitResult { j0, cond: c }));
                 }
             }

@@ -363,8 +363,7 @@ impl Servo {
 
         // 2. Plan in scaled units, command in motor radians, clamp.
         let dx_d = reference::desired_displacement(&x, &reference);
-        let (dq_s, gp) =
-            law::plan_step(self.law, &self.cfg, &self.j, &dx_d, &self.cond_gradient);
+        let (dq_s, gp) = law::plan_step(self.law, &self.cfg, &self.j, &dx_d, &self.cond_gradient);
         let dq = dq_s.component_mul(&self.scale);
         let clamped = self.limits.clamp(motor_position, &dq);
         out.used_gradient_projection = gp;

@@ -67,10 +67,14 @@ impl RobustEstimator {
         // Observed displacements are differences of two detections, so the
         // floor of their variance is twice the floor of one.
         let r_floor = 2.0 * cfg.noise_floor_px.max(1e-3).powi(2);
+        // Until the innovations say otherwise, the noise of one detection is
+        // assumed as large as one step (eta): a too-large R only slows the
+        // first updates, a too-small one fits the first noisy secants.
+        let r0 = (2.0 * cfg.eta_px * cfg.eta_px).max(r_floor);
         Self {
             p: Matrix3::identity() * sd0 * sd0,
             q: drift * drift,
-            r: r_floor,
+            r: r0,
             r_floor,
             alpha: cfg.robust_noise_alpha.clamp(1e-3, 1.0),
         }

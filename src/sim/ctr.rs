@@ -87,6 +87,29 @@ impl CtrKinematics {
             .compose(&arc(self.inner_curvature, q[1].max(0.0)))
     }
 
+    /// Whether `hit` is true for any point of [`Self::backbone`], stopping
+    /// at the first (contact checks run this thousands of times per run, so
+    /// it neither allocates nor visits points past a hit).
+    pub fn any_backbone_point(
+        &self,
+        q: &JointVector,
+        spacing_mm: f64,
+        mut hit: impl FnMut(&Vector3<f64>) -> bool,
+    ) -> bool {
+        let s1 = q[0].max(0.0);
+        let s2 = q[1].max(0.0);
+        let n1 = (s1 / spacing_mm).ceil().max(1.0) as usize;
+        let n2 = (s2 / spacing_mm).ceil().max(1.0) as usize;
+        (1..=n1).any(|i| hit(&arc(self.outer_curvature, s1 * i as f64 / n1 as f64).position)) || {
+            let outer_end = arc(self.outer_curvature, s1).compose(&roll(q[2]));
+            (1..=n2).any(|i| {
+                hit(&outer_end
+                    .compose(&arc(self.inner_curvature, s2 * i as f64 / n2 as f64))
+                    .position)
+            })
+        }
+    }
+
     /// Points along the backbone, base to tip, at most `spacing_mm` apart;
     /// the tip is always the last point. Used for contact checks.
     pub fn backbone(&self, q: &JointVector, spacing_mm: f64) -> Vec<Vector3<f64>> {
@@ -138,5 +161,11 @@ mod tests {
         let q = JointVector::new(50.0, 50.0, 0.3);
         let pts = k.backbone(&q, 2.0);
         assert!((pts.last().copied().unwrap_or_default() - k.tip_pose(&q).position).norm() < 1e-9);
+        let mut visited = Vec::new();
+        k.any_backbone_point(&q, 2.0, |p| {
+            visited.push(*p);
+            false
+        });
+        assert_eq!(visited, pts);
     }
 }

@@ -12,7 +12,7 @@ use rand_chacha::ChaCha8Rng;
 
 use super::camera::Pinhole;
 use super::ctr::{CtrKinematics, Pose};
-use super::obstacles::{Obstacle, collides};
+use super::obstacles::Obstacle;
 use crate::config::{Config, ContactModel};
 use crate::units::{JointMap, JointVector};
 
@@ -237,7 +237,10 @@ impl Plant {
     }
 
     fn nominal_free(&self, q: &JointVector, k: &CtrKinematics) -> bool {
-        self.obstacles.is_empty() || !collides(&self.obstacles, &k.backbone(q, BACKBONE_SPACING_MM))
+        self.obstacles.is_empty()
+            || !k.any_backbone_point(q, BACKBONE_SPACING_MM, |p| {
+                self.obstacles.iter().any(|o| o.blocks(p))
+            })
     }
 
     /// Bending contact: the fraction of its pre-curvature the inner tube
@@ -337,7 +340,10 @@ impl Plant {
 
     /// The noise-free view of the marker from configuration `q`.
     pub fn view_at(&self, q: &JointVector) -> MarkerView {
-        let local = self.kinematics_at(q).tip_pose(q).to_local(&self.marker_world());
+        let local = self
+            .kinematics_at(q)
+            .tip_pose(q)
+            .to_local(&self.marker_world());
         let pixel = self.pinhole.project(&local);
         let depth_mm = local.z;
         let radius_px = if depth_mm > 1e-6 {

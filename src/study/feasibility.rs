@@ -42,9 +42,12 @@ pub fn reachable_inside(config: &Config) -> Option<Reachable> {
     let plant = Plant::new(config);
     let target = Vector2::new(config.servo.target_px[0], config.servo.target_px[1]);
     let tolerance = 0.5 * config.servo.target_radius_px;
-    let lo = config.motors.q_min_internal().sup(&JointVector::new(0.0, 0.0, f64::MIN));
+    let lo = config
+        .motors
+        .q_min_internal()
+        .sup(&JointVector::new(0.0, 0.0, f64::MIN));
     let hi = config.motors.q_max_internal();
-    if (0..3).any(|i| !(lo[i] <= hi[i])) {
+    if (0..3).any(|i| lo[i].is_nan() || hi[i].is_nan() || lo[i] > hi[i]) {
         return None;
     }
     let error = |q: &JointVector| -> Option<Vector2<f64>> {
@@ -68,7 +71,11 @@ pub fn reachable_inside(config: &Config) -> Option<Reachable> {
     }
     grid.sort_by(|x, y| x.0.total_cmp(&y.0));
     let clamp = |q: JointVector| q.sup(&lo).inf(&hi);
-    for (_, q0) in grid.into_iter().filter(|(_, q)| plant.is_free_at(q)).take(SEEDS) {
+    for (_, q0) in grid
+        .into_iter()
+        .filter(|(_, q)| plant.is_free_at(q))
+        .take(SEEDS)
+    {
         let mut q = q0;
         let Some(mut e) = error(&q) else { continue };
         for _ in 0..ITERATIONS {
@@ -103,7 +110,10 @@ pub fn reachable_inside(config: &Config) -> Option<Reachable> {
             }
         }
         if e.norm() <= tolerance {
-            return Some(Reachable { q, error_px: e.norm() });
+            return Some(Reachable {
+                q,
+                error_px: e.norm(),
+            });
         }
     }
     None

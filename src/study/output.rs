@@ -103,11 +103,26 @@ pub fn table(report: &StudyReport) -> String {
     let header = match kind {
         StudyKind::Singular3 => format!(
             "{:<12} {:>5} {:>8} {:>12} {:>18} {:>16} {:>14} {:>12}  outcomes",
-            "law", "runs", "success", "peak cond", "max cond", "error jump px", "steps", "J err mn/mx"
+            "law",
+            "runs",
+            "success",
+            "peak cond",
+            "max cond",
+            "error jump px",
+            "steps",
+            "J err mn/mx"
         ),
         _ => format!(
             "{:<12} {:>5} {:>8} {:>16} {:>14} {:>18} {:>20} {:>16} {:>12}  outcomes",
-            "law", "runs", "success", "distance px", "quality", "avg cond", "max cond", "steps", "J err mn/mx"
+            "law",
+            "runs",
+            "success",
+            "distance px",
+            "quality",
+            "avg cond",
+            "max cond",
+            "steps",
+            "J err mn/mx"
         ),
     };
     let _ = writeln!(

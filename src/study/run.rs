@@ -8,11 +8,11 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::config::{Config, LawName};
 use crate::hw::{Camera, Frame, LimitedMotors, MockRig, Motors, StepLimits};
+use crate::servo::Jacobian;
 use crate::servo::metrics::run_metrics;
 use crate::servo::{
     FailReason, InitRefusal, InitResult, JacobianInit, Outcome, Pixel, RunMetrics, Servo,
 };
-use crate::servo::Jacobian;
 use crate::sim::{Plant, RenderStyle};
 use crate::trace::StepRecord;
 use crate::units::JointVector;

@@ -68,7 +68,13 @@ pub fn confined_config<R: Rng + ?Sized>(
     c.plant.noise_px = sc.noise_px;
     let start = base.plant.start_joint();
     let marker = base.plant.marker_mm;
-    let mut jitter = |w: f64| if w > 0.0 { rng.random_range(-w..=w) } else { 0.0 };
+    let mut jitter = |w: f64| {
+        if w > 0.0 {
+            rng.random_range(-w..=w)
+        } else {
+            0.0
+        }
+    };
     for draw in 0..sc.max_draws.max(1) {
         let q = [
             start[0] + jitter(sc.start_jitter[0]),

@@ -44,7 +44,9 @@ pub fn parse_sweep(s: &str) -> Result<SweepSpec, String> {
     };
     let path: Vec<String> = name.split('.').map(|p| p.trim().to_string()).collect();
     if path.iter().any(String::is_empty) || path.len() < 2 {
-        return Err(format!("'{key}': expected a dotted key such as servo.kappa_min"));
+        return Err(format!(
+            "'{key}': expected a dotted key such as servo.kappa_min"
+        ));
     }
     let values = values
         .split(',')
@@ -82,7 +84,9 @@ pub fn with_value(base: &Config, spec: &SweepSpec, value: f64) -> Result<Config,
             Toml::Integer(_) if value.fract() == 0.0 && value.abs() < 9.0e15 => {
                 Toml::Integer(value as i64)
             }
-            Toml::Integer(_) => return Err(format!("{}: needs a whole number, not {value}", spec.key)),
+            Toml::Integer(_) => {
+                return Err(format!("{}: needs a whole number, not {value}", spec.key));
+            }
             Toml::Float(_) => Toml::Float(value),
             _ => return Err(format!("{}: not a numeric key", spec.key)),
         };
@@ -103,9 +107,7 @@ pub fn with_value(base: &Config, spec: &SweepSpec, value: f64) -> Result<Config,
         (_, Some(_)) => return Err(format!("{}: not an array", spec.key)),
         (slot, None) => set(slot)?,
     }
-    let config: Config = doc
-        .try_into()
-        .map_err(|e| format!("{}: {e}", spec.key))?;
+    let config: Config = doc.try_into().map_err(|e| format!("{}: {e}", spec.key))?;
     validate(&config).map_err(|(key, why)| format!("{} = {value}: {key}: {why}", spec.key))?;
     Ok(config)
 }
@@ -229,7 +231,10 @@ mod tests {
         let c = with_value(&base, &s, 0.02).unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(c.study.confined.contact.breakaway[2], 0.02);
         let s = parse_sweep("servo.max_steps=50").unwrap_or_else(|e| panic!("{e}"));
-        assert_eq!(with_value(&base, &s, 50.0).map(|c| c.servo.max_steps), Ok(50));
+        assert_eq!(
+            with_value(&base, &s, 50.0).map(|c| c.servo.max_steps),
+            Ok(50)
+        );
     }
 
     #[test]
