@@ -54,10 +54,3 @@ impl Obstacle {
         }
     }
 }
-
-/// Whether any point of a backbone lies inside any obstacle.
-pub fn collides(obstacles: &[Obstacle], backbone: &[Vector3<f64>]) -> bool {
-    obstacles
-        .iter()
-        .any(|o| backbone.iter().any(|p| o.blocks(p)))
-}
