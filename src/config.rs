@@ -33,6 +33,7 @@ pub struct Config {
     pub safety: SafetyConfig,
     pub record: RecordConfig,
     pub console: ConsoleConfig,
+    pub study: StudyConfig,
 }
 
 impl Config {
@@ -162,6 +163,49 @@ impl Default for TargetMotionConfig {
     }
 }
 
+/// How the tube behaves when a motion would push it into an obstacle.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ContactModel {
+    /// A rigid, frictionless wall: the blocked joint components are lost at
+    /// once and the free ones slide along the wall.
+    Rigid,
+    /// Coulomb friction against the wall with the tube's compliance in
+    /// series: while pressed against the wall the tube sticks (the tip
+    /// stalls, the drive's motion is stored as bending of the tube), until
+    /// the stored motion exceeds the break-away deflection; then it slips,
+    /// the stored motion is released as far as the wall lets it (sliding),
+    /// and the rest is lost as with a rigid wall.
+    StickSlip,
+    /// The pre-curved inner tube bends against the wall: where its free
+    /// shape would cross a wall, the wall straightens it (its curvature is
+    /// reduced until the backbone just fits), so the tube keeps moving
+    /// inside the channel with a changed tip pose; while it is pressed
+    /// against the wall, friction makes it stick and slip as in
+    /// `stick-slip`. Only the outer tube meeting a wall blocks as rigid.
+    Bending,
+}
+
+/// `[plant.contact]`: the contact model of the tube with obstacles.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ContactConfig {
+    pub model: ContactModel,
+    /// Stick-slip break-away: drive motion stored while stuck before the
+    /// tube slips, per joint (mm, mm, rad).
+    #[serde(deserialize_with = "arrays::exact")]
+    pub breakaway: [f64; 3],
+}
+
+impl Default for ContactConfig {
+    fn default() -> Self {
+        Self {
+            model: ContactModel::Rigid,
+            breakaway: [1.0, 1.0, 0.013],
+        }
+    }
+}
+
 /// `[plant]`: the simulated CTR (Section II, Table 2) and its world.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -181,6 +225,7 @@ pub struct PlantConfig {
     pub deadband_rad: [f64; 3],
     pub seed: u64,
     pub target_motion: TargetMotionConfig,
+    pub contact: ContactConfig,
     pub obstacles: Vec<ObstacleConfig>,
 }
 
@@ -199,6 +244,7 @@ impl Default for PlantConfig {
             deadband_rad: [0.0; 3],
             seed: 1,
             target_motion: TargetMotionConfig::default(),
+            contact: ContactConfig::default(),
             obstacles: Vec::new(),
         }
     }
@@ -405,7 +451,8 @@ impl Default for DetectorConfig {
     }
 }
 
-/// The four servo laws.
+/// The servo laws: the paper's four and ours (`jo-robust`, see
+/// `servo::law`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum LawName {
@@ -413,6 +460,7 @@ pub enum LawName {
     Gp,
     JoCn,
     JoCnd,
+    JoRobust,
 }
 
 /// `[servo]`: the control loop (Sections IV and V).
@@ -453,6 +501,24 @@ pub struct ServoConfig {
     pub noise_floor_px: f64,
     /// Give up after this many steps.
     pub max_steps: usize,
+    /// Motor radians per scaled joint unit, per joint. The laws estimate,
+    /// condition, optimise and invert J in scaled units (px per unit), so
+    /// that cond compares joints that move the spot comparably instead of
+    /// millimetre-lead screws against a direct-drive rotation. 0 = the
+    /// joint's `init_step_rad` (the increment the operator chose to move
+    /// the spot visibly).
+    #[serde(deserialize_with = "arrays::exact")]
+    pub joint_scale_rad: [f64; 3],
+    /// `jo-robust`: initial standard deviation of each entry of J0, as a
+    /// fraction of J0's rms entry (how much the 6-move initialisation is
+    /// trusted).
+    pub robust_initial_sd: f64,
+    /// `jo-robust`: random-walk drift of each entry of J per step, as a
+    /// fraction of J0's rms entry (how fast the true Jacobian may change).
+    pub robust_drift: f64,
+    /// `jo-robust`: smoothing factor of the running estimate of the
+    /// detection-noise variance from the innovations, 0..1.
+    pub robust_noise_alpha: f64,
 }
 
 impl Default for ServoConfig {
@@ -478,7 +544,24 @@ impl Default for ServoConfig {
             min_dq_rad: 1e-4,
             noise_floor_px: 0.5,
             max_steps: 300,
+            joint_scale_rad: [0.0; 3],
+            robust_initial_sd: 0.5,
+            robust_drift: 0.02,
+            robust_noise_alpha: 0.1,
         }
+    }
+}
+
+impl ServoConfig {
+    /// Motor radians per scaled joint unit (`joint_scale_rad`, a zero or
+    /// unusable entry falling back to `init_step_rad`, then to 1).
+    pub fn joint_scale(&self) -> JointVector {
+        JointVector::from_fn(|i, _| {
+            [self.joint_scale_rad[i], self.init_step_rad[i], 1.0]
+                .into_iter()
+                .find(|v| v.is_finite() && *v > 0.0)
+                .unwrap_or(1.0)
+        })
     }
 }
 
@@ -505,6 +588,101 @@ impl Default for SafetyConfig {
             cond_hard_limit: 1.0e4,
         }
     }
+}
+
+/// `[study.confined]`: the confined-channel scenario of `ctrvs sim`
+/// (Sec. VI.C, Fig. 11), so a lab can model its own phantom.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ConfinedStudyConfig {
+    /// The channel: axis in the base x-y plane, entry along z, L x W x H (mm).
+    #[serde(deserialize_with = "arrays::exact")]
+    pub center_xy_mm: [f64; 2],
+    pub entry_z_mm: f64,
+    pub length_mm: f64,
+    pub width_mm: f64,
+    pub height_mm: f64,
+    /// Contact of the tube with the channel walls in this study.
+    pub contact: ContactConfig,
+    /// Transmission backlash per motor in this study, motor rad.
+    #[serde(deserialize_with = "arrays::exact")]
+    pub backlash_rad: [f64; 3],
+    /// Uniform +- jitter of the start (mm, mm, rad) and of the marker (mm).
+    #[serde(deserialize_with = "arrays::exact")]
+    pub start_jitter: [f64; 3],
+    pub marker_jitter_mm: f64,
+    /// Detection noise U(+-e) px in this study.
+    pub noise_px: f64,
+    /// Draws tried per run until one has a start inside the channel, the
+    /// marker in view and a target reachable with the tube inside.
+    pub max_draws: usize,
+}
+
+impl Default for ConfinedStudyConfig {
+    fn default() -> Self {
+        Self {
+            center_xy_mm: [0.0, 0.0],
+            entry_z_mm: 45.0,
+            length_mm: 32.0,
+            width_mm: 16.0,
+            height_mm: 9.0,
+            contact: ContactConfig {
+                model: ContactModel::StickSlip,
+                ..ContactConfig::default()
+            },
+            backlash_rad: [0.04, 0.04, 0.009],
+            start_jitter: [2.0, 2.0, 0.05],
+            marker_jitter_mm: 5.0,
+            noise_px: 0.0,
+            max_draws: 100,
+        }
+    }
+}
+
+/// `[study.noise]`: detection noise levels of the noise study, U(+-e) px.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct NoiseStudyConfig {
+    pub levels_px: Vec<f64>,
+}
+
+impl Default for NoiseStudyConfig {
+    fn default() -> Self {
+        Self {
+            levels_px: vec![5.0, 10.0, 15.0, 20.0],
+        }
+    }
+}
+
+/// `[study.singular3]`: singular configuration 3 (Sec. VI.B.3).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Singular3StudyConfig {
+    /// Marker depth along the start camera's optical axis, mm.
+    pub depth_mm: f64,
+    /// Start offset of the marker from the principal point, px.
+    pub offset_px: f64,
+    /// Detection noise U(+-e) px.
+    pub noise_px: f64,
+}
+
+impl Default for Singular3StudyConfig {
+    fn default() -> Self {
+        Self {
+            depth_mm: 100.0,
+            offset_px: 80.0,
+            noise_px: 5.0,
+        }
+    }
+}
+
+/// `[study]`: the scenarios of `ctrvs sim`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct StudyConfig {
+    pub confined: ConfinedStudyConfig,
+    pub noise: NoiseStudyConfig,
+    pub singular3: Singular3StudyConfig,
 }
 
 /// `[record]`: where run logs go.

@@ -123,6 +123,7 @@ const RANGES: &[Range] = &[
     Range { key: "plant.backlash_rad", lo: 0.0, hi: TURN, why: "motor rad; more play than one turn is a broken transmission", get: |c| c.plant.backlash_rad.to_vec() },
     Range { key: "plant.deadband_rad", lo: 0.0, hi: TURN, why: "motor rad; more than one turn and the motor never moves", get: |c| c.plant.deadband_rad.to_vec() },
     Range { key: "plant.target_motion.amplitude_mm", lo: -100.0, hi: 100.0, why: "mm; respiration moves tissue by tens of mm", get: |c| c.plant.target_motion.amplitude_mm.to_vec() },
+    Range { key: "plant.contact.breakaway", lo: 0.0, hi: 100.0, why: "mm, mm, rad of drive motion stored before a stuck tube slips; 0 = no sticking", get: |c| c.plant.contact.breakaway.to_vec() },
     Range { key: "plant.target_motion.frequency_hz", lo: 0.0, hi: 10.0, why: "Hz; breathing and heartbeat are below 3 Hz", get: |c| vec![c.plant.target_motion.frequency_hz] },
     // [motors]
     Range { key: "motors.baud", lo: 1200.0, hi: 4_000_000.0, why: "serial baud rate, e.g. 115200", get: |c| vec![f64::from(c.motors.baud)] },
@@ -170,6 +171,10 @@ const RANGES: &[Range] = &[
     Range { key: "servo.min_dq_rad", lo: 0.0, hi: 1.0, why: "motor rad", get: |c| vec![c.servo.min_dq_rad] },
     Range { key: "servo.noise_floor_px", lo: 0.0, hi: 100.0, why: "pixels", get: |c| vec![c.servo.noise_floor_px] },
     Range { key: "servo.max_steps", lo: 1.0, hi: 100_000.0, why: "control steps", get: |c| vec![c.servo.max_steps as f64] },
+    Range { key: "servo.joint_scale_rad", lo: 0.0, hi: TURN, why: "motor rad per scaled unit; 0 = init_step_rad", get: |c| c.servo.joint_scale_rad.to_vec() },
+    Range { key: "servo.robust_initial_sd", lo: 1e-3, hi: 10.0, why: "a fraction of J0's rms entry", get: |c| vec![c.servo.robust_initial_sd] },
+    Range { key: "servo.robust_drift", lo: 0.0, hi: 1.0, why: "a fraction of J0's rms entry per step", get: |c| vec![c.servo.robust_drift] },
+    Range { key: "servo.robust_noise_alpha", lo: 1e-3, hi: 1.0, why: "a smoothing factor", get: |c| vec![c.servo.robust_noise_alpha] },
     // [safety]
     Range { key: "safety.marker_lost_frames", lo: 1.0, hi: 1000.0, why: "frames; 1000 is half a minute at 30 fps", get: |c| vec![f64::from(c.safety.marker_lost_frames)] },
     Range { key: "safety.heartbeat_timeout_ms", lo: 50.0, hi: 60_000.0, why: "ms", get: |c| vec![c.safety.heartbeat_timeout_ms as f64] },
@@ -180,6 +185,22 @@ const RANGES: &[Range] = &[
     Range { key: "console.jog_fine_rad", lo: 1e-6, hi: TURN, why: "motor rad", get: |c| c.console.jog_fine_rad.to_vec() },
     Range { key: "console.jog_coarse_rad", lo: 1e-6, hi: TURN, why: "motor rad", get: |c| c.console.jog_coarse_rad.to_vec() },
     Range { key: "console.target_step_px", lo: 0.1, hi: 1000.0, why: "pixels", get: |c| vec![c.console.target_step_px] },
+    // [study]
+    Range { key: "study.confined.center_xy_mm", lo: -REACH_MM, hi: REACH_MM, why: "mm from the base", get: |c| c.study.confined.center_xy_mm.to_vec() },
+    Range { key: "study.confined.entry_z_mm", lo: -REACH_MM, hi: REACH_MM, why: "mm from the base", get: |c| vec![c.study.confined.entry_z_mm] },
+    Range { key: "study.confined.length_mm", lo: 0.1, hi: REACH_MM, why: "mm", get: |c| vec![c.study.confined.length_mm] },
+    Range { key: "study.confined.width_mm", lo: 0.1, hi: REACH_MM, why: "mm", get: |c| vec![c.study.confined.width_mm] },
+    Range { key: "study.confined.height_mm", lo: 0.1, hi: REACH_MM, why: "mm", get: |c| vec![c.study.confined.height_mm] },
+    Range { key: "study.confined.contact.breakaway", lo: 0.0, hi: 100.0, why: "mm, mm, rad of drive motion stored before a stuck tube slips", get: |c| c.study.confined.contact.breakaway.to_vec() },
+    Range { key: "study.confined.backlash_rad", lo: 0.0, hi: TURN, why: "motor rad; more play than one turn is a broken transmission", get: |c| c.study.confined.backlash_rad.to_vec() },
+    Range { key: "study.confined.start_jitter", lo: 0.0, hi: 100.0, why: "mm, mm, rad", get: |c| c.study.confined.start_jitter.to_vec() },
+    Range { key: "study.confined.marker_jitter_mm", lo: 0.0, hi: 100.0, why: "mm", get: |c| vec![c.study.confined.marker_jitter_mm] },
+    Range { key: "study.confined.noise_px", lo: 0.0, hi: 100.0, why: "pixels; more noise than that is no detection at all", get: |c| vec![c.study.confined.noise_px] },
+    Range { key: "study.confined.max_draws", lo: 1.0, hi: 10_000.0, why: "draws per run; each runs a feasibility search", get: |c| vec![c.study.confined.max_draws as f64] },
+    Range { key: "study.noise.levels_px", lo: 0.0, hi: 100.0, why: "pixels; more noise than that is no detection at all", get: |c| c.study.noise.levels_px.clone() },
+    Range { key: "study.singular3.depth_mm", lo: 1.0, hi: REACH_MM, why: "mm in front of the camera", get: |c| vec![c.study.singular3.depth_mm] },
+    Range { key: "study.singular3.offset_px", lo: 0.0, hi: 1000.0, why: "pixels from the principal point", get: |c| vec![c.study.singular3.offset_px] },
+    Range { key: "study.singular3.noise_px", lo: 0.0, hi: 100.0, why: "pixels", get: |c| vec![c.study.singular3.noise_px] },
 ];
 
 /// Runs every check, returning the first failure.
