@@ -8,7 +8,7 @@ use std::time::{Duration, Instant};
 
 use crossterm::event::Event;
 use ctrvs::commands::console::{EXIT_PANIC, EXIT_SIGHUP, exit_code};
-use ctrvs::config::Config;
+use ctrvs::config::{Config, LawName};
 use ctrvs::hw::MockRig;
 use ctrvs::hw::mock::MotorEventKind;
 use ctrvs::keymap::{Key, Keymap};
@@ -163,7 +163,7 @@ fn moves_after_stop(rig: &MockRig, since: Instant) -> (Option<Instant>, usize) {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn arm_init_servo_reaches_the_target_with_each_of_the_four_laws() {
+async fn arm_init_servo_reaches_the_target_with_every_law() {
     let config = fast_config();
     let mut s = start(&config);
     s.arm();
@@ -180,8 +180,10 @@ async fn arm_init_servo_reaches_the_target_with_each_of_the_four_laws() {
         [300.0, 240.0],
         [300.0, 260.0],
         [320.0, 260.0],
+        [320.0, 240.0],
     ];
-    for (n, key) in ["", "left left", "down down", "right right"]
+    assert_eq!(targets.len(), LawName::ALL.len(), "one run per law");
+    for (n, key) in ["", "left left", "down down", "right right", "up up"]
         .iter()
         .enumerate()
     {
@@ -218,7 +220,11 @@ async fn arm_init_servo_reaches_the_target_with_each_of_the_four_laws() {
     let run = read_run(&log).expect("run log parses");
     let laws: std::collections::BTreeSet<String> =
         run.step_modes.iter().map(|(_, l)| l.clone()).collect();
-    assert_eq!(laws.len(), 4, "steps recorded for every law: {laws:?}");
+    assert_eq!(
+        laws.len(),
+        LawName::ALL.len(),
+        "steps recorded for every law: {laws:?}"
+    );
     assert!(run.steps.iter().all(|r| r.cond.is_finite()));
 }
 

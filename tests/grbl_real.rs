@@ -101,7 +101,7 @@ use ctrvs::config::Config;
 use ctrvs::keymap::{Key, Keymap};
 use ctrvs::runtime::telemetry::MotorTelemetry;
 use ctrvs::runtime::{Runtime, open_run_log};
-use ctrvs::tui::app::{Mode, next_law};
+use ctrvs::tui::app::Mode;
 use ctrvs::tui::event::{CONFIRM_MIN_DELAY, Console, Exit, Signal};
 use ctrvs::tui::ui::Theme;
 use futures::channel::mpsc::{UnboundedSender, unbounded};
@@ -325,7 +325,7 @@ async fn hil_every_law_reaches_the_target_on_real_firmware() {
             t0.elapsed().as_secs_f64()
         );
         n += 1;
-        law = next_law(law);
+        law = law.next();
         if law == first {
             break;
         }

@@ -273,10 +273,10 @@ fn target_moves_are_clamped_to_the_image_and_centre_returns_home() {
 }
 
 #[test]
-fn law_cycles_through_all_four() {
+fn law_cycles_through_every_law() {
     let mut a = app();
     let mut seen = vec![a.law];
-    for _ in 0..4 {
+    for _ in 0..LawName::ALL.len() {
         act(&mut a, Action::CycleLaw);
         seen.push(a.law);
     }
@@ -285,6 +285,7 @@ fn law_cycles_through_all_four() {
         vec![
             LawName::JoCn,
             LawName::JoCnd,
+            LawName::JoRobust,
             LawName::Mfvs,
             LawName::Gp,
             LawName::JoCn

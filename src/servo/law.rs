@@ -72,6 +72,19 @@ impl LawName {
         LawName::ALL.into_iter().find(|l| l.key() == s.trim())
     }
 
+    /// The law after this one in [`LawName::ALL`]'s order, wrapping (the
+    /// console's `l` key).
+    pub fn next(self) -> LawName {
+        let i = LawName::ALL.iter().position(|l| *l == self).unwrap_or(0);
+        LawName::ALL[(i + 1) % LawName::ALL.len()]
+    }
+
+    /// Whether the law adds a null-space step to the pseudo-inverse motion
+    /// (SRVS-GP, Eq. 19).
+    pub fn uses_null_space_step(self) -> bool {
+        matches!(self, LawName::Gp)
+    }
+
     fn optimises_kappa(self) -> bool {
         matches!(self, LawName::JoCn | LawName::JoCnd)
     }

@@ -326,7 +326,7 @@ impl Servo {
                 cfg.noise_floor_px = 0.0;
                 u = self.update(&cfg, &dq_s, &dx, rng);
             }
-            if u.skipped.is_none() && self.law == LawName::Gp {
+            if u.skipped.is_none() && self.law.uses_null_space_step() {
                 self.cond_gradient = law::update_cond_gradient(
                     &self.cond_gradient,
                     &dq_s,

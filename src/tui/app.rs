@@ -432,7 +432,7 @@ impl App {
                 }
                 Mode::Idle | Mode::Done if self.jacobian_ready => {
                     self.mode = Mode::Servo;
-                    self.note(format!("servo started ({})", law_name(self.law)));
+                    self.note(format!("servo started ({})", self.law.paper_name()));
                     vec![Command::ServoStart(self.law)]
                 }
                 Mode::Idle | Mode::Done => {
@@ -442,7 +442,7 @@ impl App {
                 _ => Vec::new(),
             },
             Action::CycleLaw => {
-                self.law = next_law(self.law);
+                self.law = self.law.next();
                 vec![Command::SetLaw(self.law)]
             }
             Action::TargetUp => self.move_target(0.0, -1.0),
@@ -491,27 +491,5 @@ impl App {
             (self.target[1] + dv * s).clamp(0.0, h - 1.0),
         ];
         vec![Command::SetTarget(self.target)]
-    }
-}
-
-/// The law after `l` in the order MFVS, GP, JO-CN, JO-CND, JO-robust (ours).
-pub fn next_law(l: LawName) -> LawName {
-    match l {
-        LawName::Mfvs => LawName::Gp,
-        LawName::Gp => LawName::JoCn,
-        LawName::JoCn => LawName::JoCnd,
-        LawName::JoCnd => LawName::JoRobust,
-        LawName::JoRobust => LawName::Mfvs,
-    }
-}
-
-/// The law's short name as the paper writes it.
-pub fn law_name(l: LawName) -> &'static str {
-    match l {
-        LawName::Mfvs => "MFVS",
-        LawName::Gp => "SRVS-GP",
-        LawName::JoCn => "SRVS-JO-CN",
-        LawName::JoCnd => "SRVS-JO-CND",
-        LawName::JoRobust => "JO-robust",
     }
 }

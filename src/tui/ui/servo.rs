@@ -7,7 +7,7 @@ use ratatui::text::Line;
 use ratatui::widgets::Paragraph;
 
 use super::{View, num, panel};
-use crate::tui::app::{Mode, law_name};
+use crate::tui::app::Mode;
 
 pub fn draw(f: &mut Frame, area: Rect, v: &View) {
     let c = &v.snap.control;
@@ -15,7 +15,7 @@ pub fn draw(f: &mut Frame, area: Rect, v: &View) {
     let jog = if app.coarse { "coarse" } else { "fine" };
     let l1 = format!(
         "{:<11} κ{} PSO{:>3} step{:>4}",
-        law_name(app.law),
+        app.law.paper_name(),
         num(Some(c.kappa), 5, 2),
         c.pso_iterations.min(999),
         c.step.min(9999)
