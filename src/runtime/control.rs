@@ -297,7 +297,8 @@ impl ControlTask {
                     t.reference = Some(out.reference);
                     t.target = Some(out.target);
                     t.error_px = out.error_px;
-                    t.jacobian = Some(servo::jacobian::to_row_major(&out.jacobian));
+                    // The ellipse shows the J whose cond is shown: scaled units.
+                    t.jacobian = Some(servo::jacobian::to_row_major(&out.jacobian_scaled));
                     t.cond = out.cond;
                     t.kappa = out.kappa;
                     t.pso_iterations = out.pso_iterations;
@@ -355,8 +356,10 @@ impl ControlTask {
     }
 
     fn publish_jacobian(&self, r: &InitResult) {
+        // px per motor radian -> px per scaled unit, as the laws and the cond see it.
+        let scaled = r.j0 * nalgebra::Matrix3::from_diagonal(&self.config.servo.joint_scale());
         self.telemetry.send_modify(|t| {
-            t.jacobian = Some(servo::jacobian::to_row_major(&r.j0));
+            t.jacobian = Some(servo::jacobian::to_row_major(&scaled));
             t.cond = r.cond;
         });
     }
