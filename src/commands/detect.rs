@@ -171,7 +171,13 @@ fn print_results(methods: &[DetectorMethod], results: &[MethodResult], as_json: 
             println!(
                 "{}",
                 json!({"method": r.method, "success_pct": r.success_pct(), "median_ms": median,
-                       "p95_ms": p95, "n": r.n, "errors": r.errors})
+                       "p95_ms": p95, "n": r.n, "errors": r.errors,
+                       "ok": r.counts.ok, "miss": r.counts.miss, "wrong": r.counts.wrong,
+                       "false_pos": r.counts.false_pos, "true_neg": r.counts.true_neg,
+                       "groups": r.by_group.iter().map(|(g, c)| json!({"group": g,
+                           "n": c.n(), "success_pct": c.success_pct(), "ok": c.ok,
+                           "miss": c.miss, "wrong": c.wrong, "false_pos": c.false_pos,
+                           "true_neg": c.true_neg, "errors": c.errors})).collect::<Vec<_>>()})
             );
         }
         return;
@@ -194,9 +200,46 @@ fn print_results(methods: &[DetectorMethod], results: &[MethodResult], as_json: 
             pt
         );
     }
+    println!();
+    println!(
+        "{:<20} {:<16} {:>6} {:>9} {:>6} {:>6} {:>6} {:>6} {:>6}",
+        "method", "group", "n", "success %", "ok", "miss", "wrong", "f.pos", "t.neg"
+    );
+    for r in results {
+        let all = std::iter::once(("(all)", &r.counts));
+        let groups = r.by_group.iter().map(|(g, c)| (g.as_str(), c));
+        // A set without groups would only repeat the total.
+        let rows: Vec<(&str, &dataset::Counts)> = if r.by_group.len() > 1 {
+            all.chain(groups).collect()
+        } else {
+            all.collect()
+        };
+        for (g, c) in rows {
+            let g = if g.is_empty() { "(top level)" } else { g };
+            println!(
+                "{:<20} {:<16} {:>6} {:>9.2} {:>6} {:>6} {:>6} {:>6} {:>6}",
+                r.method,
+                g,
+                c.n(),
+                c.success_pct(),
+                c.ok,
+                c.miss,
+                c.wrong,
+                c.false_pos,
+                c.true_neg
+            );
+        }
+    }
+    if r_errors(results) > 0 {
+        println!("(frames the detector refused count as failures and are in n only)");
+    }
     if cfg!(debug_assertions) {
         println!("(times from a debug build; see docs/vision.md for release benchmarks)");
     }
+}
+
+fn r_errors(results: &[MethodResult]) -> usize {
+    results.iter().map(|r| r.errors).sum()
 }
 
 /// One input of `ctrvs detect PATH...`.

@@ -43,13 +43,79 @@ impl Truth {
     /// A spot whose centre is off-image but which reaches into the image may
     /// be reported (within tolerance of its true centre) or not.
     pub fn judge(&self, found: Option<&Marker>) -> bool {
+        self.verdict(found).is_success()
+    }
+
+    /// What kind of success or failure `found` is on this frame.
+    pub fn verdict(&self, found: Option<&Marker>) -> Verdict {
         let near = |m: &Marker| {
             self.pixel
                 .is_some_and(|(u, v)| (m.u - u).hypot(m.v - v) <= self.tolerance_px())
         };
         match found {
-            None => !self.present,
-            Some(m) => near(m),
+            None if self.present => Verdict::Miss,
+            None => Verdict::TrueNegative,
+            Some(m) if near(m) => Verdict::Ok,
+            Some(_) if self.present => Verdict::WrongPlace,
+            Some(_) => Verdict::FalsePositive,
+        }
+    }
+}
+
+/// The outcome of one frame, as counted in the evaluation. For servoing a
+/// wrong place or a false positive is worse than a miss: the console treats
+/// a miss as "marker lost" and stops, but it servos towards a wrong marker.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Verdict {
+    /// The marker found within tolerance.
+    Ok,
+    /// A marker in the image, none reported.
+    Miss,
+    /// A marker in the image, one reported elsewhere.
+    WrongPlace,
+    /// No marker in the image, one reported.
+    FalsePositive,
+    /// No marker in the image, none reported.
+    TrueNegative,
+}
+
+impl Verdict {
+    pub fn is_success(self) -> bool {
+        matches!(self, Verdict::Ok | Verdict::TrueNegative)
+    }
+}
+
+/// Frames per verdict (plus detector errors, which are failures of no kind).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Counts {
+    pub ok: usize,
+    pub miss: usize,
+    pub wrong: usize,
+    pub false_pos: usize,
+    pub true_neg: usize,
+    pub errors: usize,
+}
+
+impl Counts {
+    pub fn add(&mut self, verdict: Option<Verdict>) {
+        match verdict {
+            Some(Verdict::Ok) => self.ok += 1,
+            Some(Verdict::Miss) => self.miss += 1,
+            Some(Verdict::WrongPlace) => self.wrong += 1,
+            Some(Verdict::FalsePositive) => self.false_pos += 1,
+            Some(Verdict::TrueNegative) => self.true_neg += 1,
+            None => self.errors += 1,
+        }
+    }
+
+    pub fn n(&self) -> usize {
+        self.ok + self.miss + self.wrong + self.false_pos + self.true_neg + self.errors
+    }
+
+    pub fn success_pct(&self) -> f64 {
+        match self.n() {
+            0 => 0.0,
+            n => 100.0 * (self.ok + self.true_neg) as f64 / n as f64,
         }
     }
 }
@@ -57,6 +123,10 @@ impl Truth {
 /// One labelled frame.
 pub struct Sample {
     pub name: String,
+    /// The subset the frame belongs to, for the per-group breakdown: the
+    /// subfolder of a labelled folder (`""` at its top level), the renderer
+    /// style of the synthetic set.
+    pub group: String,
     pub image: Mat,
     pub truth: Truth,
 }
@@ -104,8 +174,13 @@ pub fn labelled_dir(dir: &Path) -> Result<impl Iterator<Item = Result<Sample>> +
         if let Some(p) = row.pixel {
             in_frame(p, image.cols(), image.rows()).map_err(|e| anyhow!("{here}: {e}"))?;
         }
+        let group = match row.file.rsplit_once('/') {
+            Some((folder, _)) => folder.to_string(),
+            None => String::new(),
+        };
         Ok(Sample {
             name: row.file,
+            group,
             image,
             truth: Truth {
                 pixel: row.pixel,
@@ -298,6 +373,7 @@ pub fn synthetic(config: &Config, n: u64, seed: u64) -> impl Iterator<Item = Res
         });
         Ok(Sample {
             name: format!("synthetic_{i:05}_{style}"),
+            group: (*style).to_string(),
             image,
             truth: Truth {
                 pixel: if reaches_in { view.pixel } else { None },
@@ -317,6 +393,11 @@ pub struct MethodResult {
     /// Frames the detector returned an error for (counted as failures).
     pub errors: usize,
     pub times_ms: Vec<f64>,
+    /// Frames per verdict over the whole set.
+    pub counts: Counts,
+    /// Frames per verdict for each group (see [`Sample::group`]), in the
+    /// order the groups first appear.
+    pub by_group: Vec<(String, Counts)>,
 }
 
 impl MethodResult {
@@ -374,17 +455,27 @@ pub fn evaluate(
             let r = &mut results[k];
             r.n += 1;
             r.times_ms.push(ms);
-            let (found, success) = match found {
+            let (found, verdict) = match found {
                 Ok(f) => {
-                    let ok = sample.truth.judge(f.as_ref());
-                    (f, ok)
+                    let v = sample.truth.verdict(f.as_ref());
+                    (f, Some(v))
                 }
                 Err(_) => {
                     r.errors += 1;
-                    (None, false)
+                    (None, None)
                 }
             };
+            let success = verdict.is_some_and(Verdict::is_success);
             r.successes += usize::from(success);
+            r.counts.add(verdict);
+            let group = match r.by_group.iter().position(|(g, _)| *g == sample.group) {
+                Some(k) => k,
+                None => {
+                    r.by_group.push((sample.group.clone(), Counts::default()));
+                    r.by_group.len() - 1
+                }
+            };
+            r.by_group[group].1.add(verdict);
             on_frame(&Outcome {
                 method: k,
                 sample: &sample,

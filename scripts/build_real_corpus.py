@@ -1,0 +1,271 @@
+#!/usr/bin/env python3
+"""Builds a real-photograph evaluation corpus for `ctrvs detect --eval DIR`.
+
+Real photographs (their colour statistics, texture, JPEG history and noise are
+real) with a laser spot composited at a known position by the physical model
+below, plus specular highlights, motion blur, noise and JPEG re-encoding.
+
+Sources (Debian packages, downloaded with `apt-get download` and unpacked with
+`dpkg-deb -x` into --cache, nothing installed system-wide):
+  * opencv-doc:       /usr/share/doc/opencv-doc/examples/data/*.jpg|png
+                      (the OpenCV sample photographs: fruits, baboon, ...)
+  * mate-backgrounds: /usr/share/backgrounds/mate/nature/*.jpg (photographs)
+scikit-image's sample photographs are deliberately NOT used: they are
+reserved for an independent check.
+
+The photographs are split by name into two disjoint sets (`--split tune`
+or `--split test`, default both, in DIR/tune and DIR/test): tune the
+detector on one, report on the other.  Within a split, frames are grouped in
+subfolders by background family, so `ctrvs detect --eval` breaks success
+down per family:
+  pale        desaturated, lifted towards pink/white (pale mucosa, skin)
+  red         red-dominant, green/blue suppressed (fundus, inflamed tissue)
+  dark        gain 0.2-0.45 (poorly lit cavity)
+  overexposed gain 1.4-2.0, partly clipped
+  textured    the photograph's own colours with its local contrast doubled
+
+Laser spot model (linear light, sRGB-ish gamma 2.2):
+  irradiance E(d) = A * (exp(-d^2 / (2 s^2)) + h * exp(-d / l))
+  with core width s = radius / 2, halo strength h in 0.15-0.6 and halo
+  length l = radius * (0.6-1.4) (red light scatters under the surface).
+  The laser is red: it adds E * (1, c_g, c_b) to (R, G, B) of the photo's
+  linear light, with sensor crosstalk c_g, c_b in 0-0.25, times the
+  tissue's own red albedo (0.5 + 0.5 * R_lin).  A (peak) in 2-12: with a
+  large A every channel clips at the core (a saturated white core inside a
+  red halo); "no-core" spots use A in 0.6-1.6, so only red clips (a red
+  core).  Halos run from faint pink (pale tissue, small h) to deep red.
+  Radius 2-30 px; 15 % of spots sit within one radius of the frame edge
+  (cut by it).  The label is the centroid of the visible pixels whose
+  irradiance exceeds half its peak (equal to the centre unless cut).
+Specular highlights: 0-6 per frame, saturated white ellipses with soft
+edges, radius up to 1.5x the spot's and up to 40 px, some next to the spot.
+Then: motion blur (half the frames, 3-15 px at a random angle), Gaussian
+sensor noise (sigma 0-8), JPEG quality 35-95.  10 % of frames have no spot.
+
+Labels: DIR/<split>/labels.csv, `file,u,v` with paths relative to the split
+folder, empty u,v for no spot.  Deterministic: same --seed, same corpus.
+
+Usage:
+  python3 scripts/build_real_corpus.py --out /tmp/corpus [--n 600] [--seed 1]
+  ctrvs detect --eval /tmp/corpus/tune --method all
+  ctrvs detect --eval /tmp/corpus/test --method all
+Needs: python3, numpy, opencv-python-headless, apt-get, dpkg-deb.
+"""
+
+import argparse
+import glob
+import os
+import subprocess
+import sys
+
+import cv2
+import numpy as np
+
+WIDTH, HEIGHT = 720, 576
+FAMILIES = ["pale", "red", "dark", "overexposed", "textured"]
+PACKAGES = {
+    "opencv-doc": "usr/share/doc/opencv-doc/examples/data",
+    "mate-backgrounds": "usr/share/backgrounds/mate/nature",
+}
+# Drawings, logos, charts, renders and near-duplicates: not photographs.
+NOT_PHOTOS = {
+    "Blender_Suzanne1", "Blender_Suzanne2", "HappyFish", "LinuxLogo",
+    "WindowsLogo", "aloeGT", "blox", "box", "cards", "chessboard",
+    "detect_blob", "digits", "ellipses", "gradient", "imageTextN",
+    "imageTextR", "mask", "ml", "notes", "opencv-logo", "opencv-logo-white",
+    "pic1", "pic2", "pic3", "pic4", "pic5", "pic6", "sudoku", "templ", "tmpl",
+    "text_defocus", "text_motion", "pca_test1", "ela_modified", "aloeR",
+    "starry_night", "graf3", "leuvenB", "basketball2", "rubberwhale2",
+    "smarties", "licenseplate_motion",
+}
+
+
+def fetch_sources(cache):
+    """Unpacks the source packages into `cache` (once) and lists photos."""
+    os.makedirs(cache, exist_ok=True)
+    paths = []
+    for pkg, sub in PACKAGES.items():
+        root = os.path.join(cache, pkg)
+        if not os.path.isdir(os.path.join(root, sub)):
+            debs = glob.glob(os.path.join(cache, pkg + "_*.deb"))
+            if not debs:
+                subprocess.run(["apt-get", "download", pkg], cwd=cache, check=True)
+                debs = glob.glob(os.path.join(cache, pkg + "_*.deb"))
+            subprocess.run(["dpkg-deb", "-x", debs[0], root], check=True)
+        for p in sorted(glob.glob(os.path.join(root, sub, "*"))):
+            name, ext = os.path.splitext(os.path.basename(p))
+            # left01..right14 are one chessboard calibration series.
+            if ext.lower() not in (".jpg", ".png") or name in NOT_PHOTOS:
+                continue
+            if name[:4] in ("left", "righ") and name not in ("left", "right"):
+                continue
+            paths.append(p)
+    return paths
+
+
+def split_of(index):
+    """Disjoint tune/test split by photograph: every third photo (by name) is test."""
+    return "test" if index % 3 == 2 else "tune"
+
+
+def to_lin(img8):
+    return (img8.astype(np.float32) / 255.0) ** 2.2
+
+
+def to_8(lin):
+    return (np.clip(lin, 0.0, 1.0) ** (1 / 2.2) * 255.0 + 0.5).astype(np.uint8)
+
+
+def background(photo, family, rng):
+    """A 720x576 crop of `photo`, restyled as `family`, in linear light."""
+    h, w = photo.shape[:2]
+    scale = max(WIDTH / w, HEIGHT / h) * rng.uniform(1.0, 1.6)
+    img = cv2.resize(photo, (int(w * scale) + 1, int(h * scale) + 1),
+                     interpolation=cv2.INTER_AREA if scale < 1 else cv2.INTER_LINEAR)
+    y = rng.integers(0, img.shape[0] - HEIGHT + 1)
+    x = rng.integers(0, img.shape[1] - WIDTH + 1)
+    img = img[y:y + HEIGHT, x:x + WIDTH]
+    if rng.random() < 0.5:
+        img = img[:, ::-1]
+    lin = to_lin(img)
+    grey = lin @ np.array([0.114, 0.587, 0.299], np.float32)
+    grey = grey[..., None]
+    if family == "pale":
+        tint = np.array([rng.uniform(0.75, 1.0), rng.uniform(0.7, 0.9), 1.0], np.float32)
+        keep = rng.uniform(0.1, 0.4)
+        lin = (keep * lin + (1 - keep) * grey) * 0.5 + 0.45 * tint * rng.uniform(0.8, 1.1)
+    elif family == "red":
+        lum = 0.5 * grey + 0.5 * lin.mean(axis=2, keepdims=True)
+        lin = lum * np.array([rng.uniform(0.05, 0.25), rng.uniform(0.1, 0.35),
+                              rng.uniform(1.2, 1.8)], np.float32)
+    elif family == "dark":
+        lin = lin * rng.uniform(0.04, 0.2)  # gain 0.2-0.45 after gamma
+    elif family == "overexposed":
+        lin = lin * rng.uniform(2.1, 4.6)  # gain 1.4-2.0 after gamma
+    elif family == "textured":
+        blur = cv2.GaussianBlur(lin, (0, 0), 6)
+        lin = blur + 2.0 * (lin - blur)
+    return np.clip(lin, 0.0, 1.0)
+
+
+def add_highlights(lin, n, max_r, near, rng):
+    """Saturated white ellipses with soft edges (specular reflections)."""
+    yy, xx = np.mgrid[0:HEIGHT, 0:WIDTH].astype(np.float32)
+    for k in range(n):
+        r = rng.uniform(2.0, max_r)
+        if near is not None and k == 0:
+            ang = rng.uniform(0, 2 * np.pi)
+            dist = near[2] * rng.uniform(1.5, 3.0) + r
+            cx, cy = near[0] + dist * np.cos(ang), near[1] + dist * np.sin(ang)
+        else:
+            cx, cy = rng.uniform(0, WIDTH), rng.uniform(0, HEIGHT)
+        ax, ay = r, r * rng.uniform(0.4, 1.0)
+        th = rng.uniform(0, np.pi)
+        x0, x1 = int(max(cx - r - 4, 0)), int(min(cx + r + 5, WIDTH))
+        y0, y1 = int(max(cy - r - 4, 0)), int(min(cy + r + 5, HEIGHT))
+        if x0 >= x1 or y0 >= y1:
+            continue
+        dx, dy = xx[y0:y1, x0:x1] - cx, yy[y0:y1, x0:x1] - cy
+        u = (dx * np.cos(th) + dy * np.sin(th)) / ax
+        v = (-dx * np.sin(th) + dy * np.cos(th)) / ay
+        d = np.sqrt(u * u + v * v)
+        a = np.clip((1.25 - d) / 0.5, 0.0, 1.0)[..., None]
+        lin[y0:y1, x0:x1] = lin[y0:y1, x0:x1] * (1 - a) + 1.5 * a
+
+
+def add_spot(lin, cx, cy, radius, core, rng):
+    """The laser spot (model in the module doc); returns the label."""
+    s = radius / 2.0
+    h = rng.uniform(0.15, 0.6)
+    ell = radius * rng.uniform(0.6, 1.4)
+    amp = rng.uniform(2.0, 12.0) if core else rng.uniform(0.6, 1.6)
+    reach = int(radius * 6 + 10)
+    x0, x1 = int(max(cx - reach, 0)), int(min(cx + reach + 1, WIDTH))
+    y0, y1 = int(max(cy - reach, 0)), int(min(cy + reach + 1, HEIGHT))
+    yy, xx = np.mgrid[y0:y1, x0:x1].astype(np.float32)
+    d = np.hypot(xx - cx, yy - cy)
+    e = amp * (np.exp(-d * d / (2 * s * s)) + h * np.exp(-d / ell))
+    albedo = 0.5 + 0.5 * lin[y0:y1, x0:x1, 2]
+    cross = np.array([rng.uniform(0, 0.25), rng.uniform(0, 0.25), 1.0], np.float32)
+    lin[y0:y1, x0:x1] += (e * albedo)[..., None] * cross
+    inside = e >= 0.5 * amp * (1 + h)
+    if not inside.any():
+        return None
+    return float(xx[inside].mean()), float(yy[inside].mean())
+
+
+def motion_blur(img, length, angle):
+    k = np.zeros((length, length), np.float32)
+    c = (length - 1) / 2
+    for t in np.linspace(-c, c, 4 * length):
+        k[int(round(c + t * np.sin(angle))), int(round(c + t * np.cos(angle)))] = 1
+    return cv2.filter2D(img, -1, k / k.sum())
+
+
+def frame(photo, family, rng):
+    """One frame: image (8-bit BGR) and label (u, v) or None."""
+    lin = background(photo, family, rng)
+    has_spot = rng.random() >= 0.10
+    radius = float(np.exp(rng.uniform(np.log(2.0), np.log(30.0))))
+    label = None
+    cx = cy = None
+    if has_spot:
+        if rng.random() < 0.15:  # cut by the frame edge
+            edge = rng.integers(4)
+            off = rng.uniform(0.2, 1.0) * radius
+            cx, cy = rng.uniform(0, WIDTH), rng.uniform(0, HEIGHT)
+            cx, cy = [(off, cy), (WIDTH - 1 - off, cy), (cx, off), (cx, HEIGHT - 1 - off)][edge]
+        else:
+            m = radius + 8
+            cx, cy = rng.uniform(m, WIDTH - m), rng.uniform(m, HEIGHT - m)
+    n_hl = int(rng.integers(0, 7))
+    max_r = min(40.0, max(6.0, 1.5 * radius))
+    near = (cx, cy, radius) if has_spot and rng.random() < 0.3 else None
+    add_highlights(lin, n_hl, max_r, near, rng)
+    if has_spot:
+        core = rng.random() >= 0.25
+        label = add_spot(lin, cx, cy, radius, core, rng)
+    img = to_8(lin)
+    if rng.random() < 0.5:
+        img = motion_blur(img, int(rng.integers(3, 16)), rng.uniform(0, np.pi))
+    sigma = rng.uniform(0, 8)
+    img = np.clip(img + rng.normal(0, sigma, img.shape), 0, 255).astype(np.uint8)
+    ok, buf = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, int(rng.integers(35, 96))])
+    if not ok:
+        raise RuntimeError("JPEG encoding failed")
+    return buf, label
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--out", required=True)
+    ap.add_argument("--n", type=int, default=600, help="frames per split")
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--split", choices=["tune", "test", "both"], default="both")
+    ap.add_argument("--cache", default=os.path.expanduser("~/.cache/ctrvs-corpus"))
+    args = ap.parse_args()
+    photos = fetch_sources(args.cache)
+    photos = sorted(photos, key=os.path.basename)
+    splits = ["tune", "test"] if args.split == "both" else [args.split]
+    for split in splits:
+        mine = [p for i, p in enumerate(photos) if split_of(i) == split]
+        images = [cv2.imread(p, cv2.IMREAD_COLOR) for p in mine]
+        rng = np.random.default_rng([args.seed, ["tune", "test"].index(split)])
+        root = os.path.join(args.out, split)
+        rows = ["file,u,v"]
+        for i in range(args.n):
+            family = FAMILIES[i % len(FAMILIES)]
+            k = int(rng.integers(len(mine)))
+            buf, label = frame(images[k], family, rng)
+            name = f"{family}/{i:05d}_{os.path.splitext(os.path.basename(mine[k]))[0]}.jpg"
+            os.makedirs(os.path.join(root, family), exist_ok=True)
+            buf.tofile(os.path.join(root, name))
+            rows.append(f"{name},," if label is None else f"{name},{label[0]:.2f},{label[1]:.2f}")
+        with open(os.path.join(root, "labels.csv"), "w") as f:
+            f.write("\n".join(rows) + "\n")
+        print(f"{root}: {args.n} frames from {len(mine)} photographs: "
+              + ", ".join(os.path.basename(p) for p in mine), file=sys.stderr)
+
+
+if __name__ == "__main__":
+    main()
