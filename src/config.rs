@@ -361,21 +361,30 @@ pub struct DetectorConfig {
     pub mu: f64,
     /// Threshold on the gradient image G (Eq. 3), 0..255.
     pub gradient_threshold: f64,
-    /// Threshold on P, 0..255.
+    /// Threshold on P, 0..255. The intensity-only method uses it as the
+    /// paper does; intensity+gradient as a cap on its relative threshold.
     pub intensity_threshold: f64,
+    /// Intensity+gradient: a blob's peak P must stand this far above the
+    /// mean P of the tissue around it, 0..255.
+    pub spot_contrast: f64,
     /// Side of the square morphological kernel, pixels (odd).
     pub morph_kernel_px: u32,
     /// Contours smaller than this are ignored, pixels.
     pub min_area_px: f64,
     /// Half-size of the first tracking window, pixels.
     pub track_window_px: u32,
-    /// A laser-red pixel has red >= this (0..255): the laser saturates red.
-    pub marker_red_min: f64,
-    /// ... and red - max(green, blue) >= this (0..255).
-    pub marker_red_excess: f64,
-    /// A candidate is the marker only if at least this fraction of the ring
-    /// around it is laser-red (0 = the paper's pure gradient criterion).
-    pub halo_min_fraction: f64,
+    /// Intensity+gradient: the halo (a band around a candidate) must be
+    /// redder, R / max(G, B) in linear light, than the tissue around the
+    /// blob by this fraction, 0..1 (shading keeps redness, white lowers it).
+    pub halo_red_gain: f64,
+    /// ... and this fraction of the halo's red gain over the tissue must
+    /// exceed its green and blue gains (a white highlight gains all alike),
+    /// 0..1. Both halo keys 0 = the paper's pure gradient criterion.
+    pub halo_red_dominance: f64,
+    /// Intensity+gradient: when a second candidate (not part of the best
+    /// one) scores at least (1 - this) of the best mean gradient, report no
+    /// marker rather than guess, 0..1 (0 = never abstain, the paper's rule).
+    pub abstain_margin: f64,
     /// MR/BD: saliency threshold as a fraction of the map's maximum (0..1).
     pub saliency_threshold: f64,
     /// MR/BD: the frame is shrunk by this integer factor before SLIC.
@@ -395,9 +404,10 @@ impl Default for DetectorConfig {
             morph_kernel_px: 3,
             min_area_px: 4.0,
             track_window_px: 48,
-            marker_red_min: 235.0,
-            marker_red_excess: 150.0,
-            halo_min_fraction: 0.08,
+            spot_contrast: 40.0,
+            halo_red_gain: 0.05,
+            halo_red_dominance: 0.5,
+            abstain_margin: 0.15,
             saliency_threshold: 0.5,
             saliency_downsample: 2,
             superpixel_size_px: 10,

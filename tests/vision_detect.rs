@@ -74,9 +74,23 @@ fn highlights_alone_are_not_a_marker() {
 }
 
 #[test]
-fn without_the_halo_check_the_papers_rule_picks_a_highlight() {
+fn without_the_halo_check_the_detector_abstains_between_alike_highlights() {
     let mut config = Config::default();
-    config.detector.halo_min_fraction = 0.0;
+    config.detector.halo_red_gain = 0.0;
+    config.detector.halo_red_dominance = 0.0;
+    let img = no_spot_frame();
+    let mut det = vision::detector_for(DetectorMethod::IntensityGradient, &config.detector, false);
+    assert!(det.detect(&img).expect("detect").is_none());
+    let why = det.abstention().expect("a reason");
+    assert!(why.contains("two candidates score alike"), "{why}");
+}
+
+#[test]
+fn without_the_halo_check_or_abstention_the_papers_rule_picks_a_highlight() {
+    let mut config = Config::default();
+    config.detector.halo_red_gain = 0.0;
+    config.detector.halo_red_dominance = 0.0;
+    config.detector.abstain_margin = 0.0;
     let img = no_spot_frame();
     let mut det = vision::detector_for(DetectorMethod::IntensityGradient, &config.detector, false);
     let m = det.detect(&img).expect("detect").expect("a highlight");

@@ -172,7 +172,7 @@ fn print_results(methods: &[DetectorMethod], results: &[MethodResult], as_json: 
                 "{}",
                 json!({"method": r.method, "success_pct": r.success_pct(), "median_ms": median,
                        "p95_ms": p95, "n": r.n, "errors": r.errors,
-                       "ok": r.counts.ok, "miss": r.counts.miss, "wrong": r.counts.wrong,
+                       "abstained": r.abstained, "ok": r.counts.ok, "miss": r.counts.miss, "wrong": r.counts.wrong,
                        "false_pos": r.counts.false_pos, "true_neg": r.counts.true_neg,
                        "groups": r.by_group.iter().map(|(g, c)| json!({"group": g,
                            "n": c.n(), "success_pct": c.success_pct(), "ok": c.ok,
@@ -447,7 +447,11 @@ impl<W: Write> FrameRun<'_, W> {
         let line = match &marker {
             Some(m) => json!({"frame": id, "found": true, "u": m.u, "v": m.v, "area": m.area,
                               "score": m.score, "ms": ms}),
-            None => json!({"frame": id, "found": false, "u": null, "v": null, "ms": ms}),
+            None => match det.abstention() {
+                Some(why) => json!({"frame": id, "found": false, "u": null, "v": null,
+                                    "ms": ms, "abstained": why}),
+                None => json!({"frame": id, "found": false, "u": null, "v": null, "ms": ms}),
+            },
         };
         writeln!(self.out, "{line}")?;
         if let Some(dir) = &self.args.overlay {

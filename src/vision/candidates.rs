@@ -60,6 +60,23 @@ impl Weights {
     pub fn above(&self, px: &[u8]) -> bool {
         self.p(px) >= self.threshold
     }
+
+    /// P of one BGR pixel, 0..255 (rounded down).
+    #[inline]
+    pub fn level(&self, px: &[u8]) -> u8 {
+        (self.p(px) >> 10).min(255) as u8
+    }
+
+    /// The same weights with the threshold of P set to `threshold` (0..255).
+    pub fn with_threshold(&self, threshold: f64) -> Self {
+        let sum = (self.b + self.g + self.r).max(1);
+        let threshold = (threshold * 1024.0).round().max(0.0) as u32;
+        Self {
+            threshold,
+            channel_floor: threshold.div_ceil(sum).min(255) as u8,
+            ..*self
+        }
+    }
 }
 
 /// BT.601 grey of one BGR pixel, 0..255.
@@ -271,4 +288,156 @@ pub fn window_regions(
 pub fn kernel(k: u32) -> opencv::Result<Mat> {
     let k = k.max(1) as i32;
     imgproc::get_structuring_element(imgproc::MORPH_RECT, Size::new(k, k), Point::new(-1, -1))
+}
+
+/// A bright blob that stands out of its local background, found by
+/// [`LocalSearch`].
+#[derive(Debug, Clone, Copy)]
+pub struct LocalBlob {
+    /// Full-resolution rectangle of the blob's blocks.
+    pub rect: Rect,
+    /// The largest P in the blob.
+    pub peak: u8,
+    /// P of the tissue around the blob (mean over a square annulus of
+    /// blocks, see [`LocalSearch::find`]).
+    pub background: u8,
+}
+
+/// Reused buffers of the local-contrast search.
+#[derive(Debug, Default)]
+pub struct LocalSearch {
+    /// Per 4x4 block: largest P and mean P.
+    max: Vec<u8>,
+    mean: Vec<u8>,
+    /// Summed-area table of `mean`, (gw + 1) x (gh + 1).
+    sat: Vec<u32>,
+    /// Per block: 0 = not bright, 1 = bright, 2 = visited.
+    mark: Vec<u8>,
+    stack: Vec<usize>,
+}
+
+/// Outer and inner half-size of the square annulus of blocks whose mean P is
+/// a block's local background: 48 px and 24 px, wider than most spots with
+/// their halos, so the background is mostly tissue.
+const BG_OUTER_BLOCKS: usize = 12;
+const BG_INNER_BLOCKS: usize = 6;
+
+impl LocalSearch {
+    /// Blobs of blocks whose largest P exceeds their local background by at
+    /// least `contrast`, strongest contrast first, at most [`MAX_BLOBS`].
+    ///
+    /// This replaces a fixed threshold on P (the paper's) by one relative to
+    /// the tissue around each block: a spot on dark tissue never reaches a
+    /// fixed level fitted to pale tissue, and bright tissue passes it
+    /// everywhere. One pass computes P per pixel and its per-block maximum
+    /// and mean; the background is the mean P over a square annulus of
+    /// blocks around each block (from a summed-area table).
+    pub fn find(
+        &mut self,
+        data: &[u8],
+        width: i32,
+        roi: Rect,
+        w: &Weights,
+        contrast: u8,
+    ) -> Vec<LocalBlob> {
+        let b = BLOCK as usize;
+        let gw = (roi.width as usize).div_ceil(b);
+        let gh = (roi.height as usize).div_ceil(b);
+        let cells = gw * gh;
+        self.max.clear();
+        self.max.resize(cells, 0);
+        let mut sums = vec![0u32; cells];
+        let stride = width as usize * 3;
+        for y in 0..roi.height as usize {
+            let start = (roi.y as usize + y) * stride + roi.x as usize * 3;
+            let row = &data[start..start + roi.width as usize * 3];
+            let base = (y / b) * gw;
+            for (k, chunk) in row.chunks(b * 3).enumerate() {
+                let (mut m, mut sum) = (0u8, 0u32);
+                for px in chunk.chunks_exact(3) {
+                    let p = w.level(px);
+                    m = m.max(p);
+                    sum += u32::from(p);
+                }
+                let cell = base + k;
+                self.max[cell] = self.max[cell].max(m);
+                sums[cell] += sum;
+            }
+        }
+        self.mean.clear();
+        self.mean.extend(sums.iter().enumerate().map(|(i, &s)| {
+            let (x, y) = (i % gw, i / gw);
+            let bw = (roi.width as usize - x * b).min(b);
+            let bh = (roi.height as usize - y * b).min(b);
+            (s / (bw * bh).max(1) as u32).min(255) as u8
+        }));
+        self.sat.clear();
+        self.sat.resize((gw + 1) * (gh + 1), 0);
+        for y in 0..gh {
+            let mut run = 0u32;
+            for x in 0..gw {
+                run += u32::from(self.mean[y * gw + x]);
+                self.sat[(y + 1) * (gw + 1) + x + 1] = self.sat[y * (gw + 1) + x + 1] + run;
+            }
+        }
+        let boxed = |x: usize, y: usize, half: usize| -> (u32, u32) {
+            let (x0, y0) = (x.saturating_sub(half), y.saturating_sub(half));
+            let (x1, y1) = ((x + half + 1).min(gw), (y + half + 1).min(gh));
+            let s = self.sat[y1 * (gw + 1) + x1] + self.sat[y0 * (gw + 1) + x0]
+                - self.sat[y0 * (gw + 1) + x1]
+                - self.sat[y1 * (gw + 1) + x0];
+            (s, ((x1 - x0) * (y1 - y0)) as u32)
+        };
+        let background = |x: usize, y: usize| -> u8 {
+            let (so, no) = boxed(x, y, BG_OUTER_BLOCKS);
+            let (si, ni) = boxed(x, y, BG_INNER_BLOCKS);
+            match no - ni {
+                0 => (so / no.max(1)) as u8,
+                n => ((so - si) / n).min(255) as u8,
+            }
+        };
+        self.mark.clear();
+        self.mark.extend((0..cells).map(|i| {
+            let bg = background(i % gw, i / gw);
+            u8::from(self.max[i] >= bg.saturating_add(contrast).max(contrast))
+        }));
+        let mut blobs = Vec::new();
+        for seed in 0..cells {
+            if self.mark[seed] != 1 {
+                continue;
+            }
+            self.mark[seed] = 2;
+            self.stack.push(seed);
+            let (mut x0, mut y0, mut x1, mut y1) = (usize::MAX, usize::MAX, 0, 0);
+            let mut peak = (0u8, seed);
+            while let Some(i) = self.stack.pop() {
+                let (x, y) = (i % gw, i / gw);
+                (x0, y0, x1, y1) = (x0.min(x), y0.min(y), x1.max(x), y1.max(y));
+                if self.max[i] > peak.0 {
+                    peak = (self.max[i], i);
+                }
+                for ny in y.saturating_sub(1)..=(y + 1).min(gh - 1) {
+                    for nx in x.saturating_sub(1)..=(x + 1).min(gw - 1) {
+                        let j = ny * gw + nx;
+                        if self.mark[j] == 1 {
+                            self.mark[j] = 2;
+                            self.stack.push(j);
+                        }
+                    }
+                }
+            }
+            let rx = roi.x + x0 as i32 * BLOCK;
+            let ry = roi.y + y0 as i32 * BLOCK;
+            let rx1 = (roi.x + (x1 as i32 + 1) * BLOCK).min(roi.x + roi.width);
+            let ry1 = (roi.y + (y1 as i32 + 1) * BLOCK).min(roi.y + roi.height);
+            blobs.push(LocalBlob {
+                rect: Rect::new(rx, ry, rx1 - rx, ry1 - ry),
+                peak: peak.0,
+                background: background(peak.1 % gw, peak.1 / gw),
+            });
+        }
+        blobs.sort_by_key(|b| std::cmp::Reverse(i32::from(b.peak) - i32::from(b.background)));
+        blobs.truncate(MAX_BLOBS);
+        blobs
+    }
 }

@@ -393,6 +393,9 @@ pub struct MethodResult {
     /// Frames the detector returned an error for (counted as failures).
     pub errors: usize,
     pub times_ms: Vec<f64>,
+    /// Frames where the detector declined to choose between candidates
+    /// (they count as misses or true negatives).
+    pub abstained: usize,
     /// Frames per verdict over the whole set.
     pub counts: Counts,
     /// Frames per verdict for each group (see [`Sample::group`]), in the
@@ -465,6 +468,7 @@ pub fn evaluate(
                     (None, None)
                 }
             };
+            r.abstained += usize::from(det.abstention().is_some());
             let success = verdict.is_some_and(Verdict::is_success);
             r.successes += usize::from(success);
             r.counts.add(verdict);

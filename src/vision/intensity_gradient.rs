@@ -1,8 +1,6 @@
 //! The paper's adopted detector (Sec. III.B, Fig. 2): intensity and gradient.
 //!
-//! 1. P = lambda*I + mu*R, thresholded (a fixed grey level from config: the
-//!    laser core saturates, so a fixed level is robust where an adaptive one,
-//!    e.g. Otsu, would split the tissue when no spot is in view);
+//! 1. P = lambda*I + mu*R, thresholded;
 //! 2. opening then closing with a square kernel; outer contours;
 //! 3. G = 1/2 |Gx| + 1/2 |Gy| (Eq. 3, 3x3 Sobel on the grey image, each
 //!    derivative saturated to 255 as OpenCV's `convertScaleAbs`), set to 0 or
@@ -10,22 +8,37 @@
 //! 4. for each contour, the mean of G in its bounding rectangle; the contour
 //!    with the largest mean is the marker; centroid by moments (Eqs. 1-2).
 //!
-//! Our addition, because the paper never says how a frame *without* a marker
-//! is recognised and specular highlights are as bright and as sharp as the
-//! spot: a contour is a candidate only if enough of the ring around it is
-//! laser-red (red saturated, green and blue low), see
-//! `detector.halo_min_fraction`. Set it to 0 for the paper's criterion alone.
+//! Where we go beyond the paper, because its fixed levels were fitted to one
+//! look (its cadaver frames; ours to our renderer) and fail on real frames of
+//! other tissue (issue 10):
+//! - *Threshold relative to the tissue.* A blob of P is a candidate when its
+//!   peak stands `spot_contrast` above the mean P of the tissue around it
+//!   ([`LocalSearch`]); its region is P above half-way between that
+//!   background and the peak (capped at `intensity_threshold`, the paper's
+//!   fixed level), i.e. the spot's upper half, whatever the exposure.
+//! - *Colour relative to the tissue.* The laser adds red light. In linear
+//!   light (gamma 2.2 undone: light adds there), the mean colour of a band
+//!   around the region (the halo) is compared with the median colour of a
+//!   band around the whole blob (the tissue): the halo's redness
+//!   R / max(G, B) must exceed the tissue's by `halo_red_gain` (shading
+//!   scales all channels and keeps redness; a white highlight lowers it),
+//!   and of the halo's gain over the tissue at least `halo_red_dominance`
+//!   must be red gain beyond the green and blue gains. Nothing here is an
+//!   absolute colour: a faint pink halo on pale tissue passes as a deep-red
+//!   one on dark tissue does.
+//! - *Abstain rather than guess.* When the two best candidates far apart
+//!   score within `abstain_margin` of each other, no marker is reported and
+//!   [`Detector::abstention`] says why: for servoing a wrong
+//!   position is worse than "marker lost".
 //!
-//! For speed the threshold of P runs first on a coarse grid and steps 1-4 run
-//! at full resolution in a window around each bright blob (see
-//! [`super::candidates`]); the result equals running them on the full frame
-//! except for blobs closer than a window's padding to each other.
+//! For speed steps 1-4 run at full resolution in a window around each blob
+//! (see [`super::candidates`]).
 
 use anyhow::Result;
 use opencv::core::{Mat, Rect};
 use opencv::prelude::*;
 
-use super::candidates::{self, CoarseSearch, Region, Weights, grey, grow};
+use super::candidates::{self, LocalSearch, Region, Weights, grey, grow};
 use super::frame::to_bgr8;
 use super::{Detector, Marker};
 use crate::config::DetectorConfig;
@@ -34,19 +47,28 @@ use crate::config::DetectorConfig;
 #[derive(Debug, Clone)]
 struct Params {
     weights: Weights,
+    intensity_cap: f64,
+    spot_contrast: u8,
     gradient_threshold: i32,
     morph_kernel_px: u32,
     min_area_px: f64,
-    red_min: i32,
-    red_excess: i32,
-    halo_min_fraction: f64,
+    halo_red_gain: f64,
+    halo_red_dominance: f64,
+    abstain_margin: f64,
 }
 
 /// Intensity + gradient detector over the whole frame (or a given window).
 pub struct IntensityGradient {
     params: Params,
     kernel: Option<Mat>,
-    coarse: CoarseSearch,
+    search: LocalSearch,
+    abstention: Option<String>,
+}
+
+/// A region that passed the colour test, with its paper score.
+struct Candidate {
+    gradient: f64,
+    region: Region,
 }
 
 impl IntensityGradient {
@@ -54,21 +76,25 @@ impl IntensityGradient {
         Self {
             params: Params {
                 weights: Weights::new(c.lambda, c.mu, c.intensity_threshold),
+                intensity_cap: c.intensity_threshold,
+                spot_contrast: c.spot_contrast.round().clamp(1.0, 255.0) as u8,
                 gradient_threshold: c.gradient_threshold.round() as i32,
                 morph_kernel_px: c.morph_kernel_px,
                 min_area_px: c.min_area_px,
-                red_min: c.marker_red_min.round() as i32,
-                red_excess: c.marker_red_excess.round() as i32,
-                halo_min_fraction: c.halo_min_fraction,
+                halo_red_gain: c.halo_red_gain,
+                halo_red_dominance: c.halo_red_dominance,
+                abstain_margin: c.abstain_margin,
             },
             kernel: None,
-            coarse: CoarseSearch::default(),
+            search: LocalSearch::default(),
+            abstention: None,
         }
     }
 
     /// Detects the marker whose bright core starts inside `roi` of a
     /// continuous 8-bit BGR frame (see [`to_bgr8`]).
     pub fn detect_in(&mut self, bgr: &Mat, roi: Rect) -> Result<Option<Marker>> {
+        self.abstention = None;
         let (width, height) = (bgr.cols(), bgr.rows());
         let roi = roi & Rect::new(0, 0, width, height);
         if roi.width <= 0 || roi.height <= 0 {
@@ -82,32 +108,55 @@ impl IntensityGradient {
         };
         let data = bgr.data_bytes()?;
         let p = &self.params;
-        let mut best: Option<(f64, Region)> = None;
-        for blob in self.coarse.find(data, width, roi, &p.weights) {
+        let mut found: Vec<Candidate> = Vec::new();
+        for blob in self
+            .search
+            .find(data, width, roi, &p.weights, p.spot_contrast)
+        {
+            // Most blobs are highlights or bright tissue: the colour test on
+            // the blob's rectangle rules them out before any morphology.
+            let level =
+                (0.5 * (f64::from(blob.peak) + f64::from(blob.background))).min(p.intensity_cap);
+            let weights = p.weights.with_threshold(level);
             let size = blob.rect.width.max(blob.rect.height);
-            let window = grow(blob.rect, ring_width(size) + 4, width, height);
-            // A white highlight has no laser-red pixel anywhere near it: skip
-            // the morphology and contours (most blobs in a frame are these).
-            if p.halo_min_fraction > 0.0 && !any_laser_red(data, width, window, p) {
-                continue;
-            }
-            let found =
-                candidates::window_regions(data, width, window, &p.weights, kernel, p.min_area_px)?;
-            for region in found.regions {
-                if halo_fraction(data, width, height, region.rect, p) < p.halo_min_fraction {
+            let window = grow(blob.rect, (size / 2).clamp(2, 10) + 4, width, height);
+            let mask =
+                candidates::window_regions(data, width, window, &weights, kernel, p.min_area_px)?;
+            for region in mask.regions {
+                if !red_halo(data, width, height, region.rect, blob.rect, p) {
                     continue;
                 }
-                let g = mean_gradient(data, width, height, region.rect, p.gradient_threshold);
-                let better = match &best {
-                    None => true,
-                    Some((bg, br)) => g > *bg || (g == *bg && region.area > br.area),
-                };
-                if better {
-                    best = Some((g, region));
-                }
+                let gradient =
+                    mean_gradient(data, width, height, region.rect, p.gradient_threshold);
+                found.push(Candidate { gradient, region });
             }
         }
-        Ok(best.map(|(g, r)| Marker {
+        // The paper's rule: the largest mean gradient (ties: larger area).
+        found.sort_by(|a, b| {
+            b.gradient
+                .total_cmp(&a.gradient)
+                .then(b.region.area.total_cmp(&a.region.area))
+        });
+        let mut found = found.into_iter();
+        let Some(best) = found.next() else {
+            return Ok(None);
+        };
+        // Regions of one spot (a core split by noise) are not rivals.
+        let reach = f64::from(best.region.rect.width.max(best.region.rect.height)) + 5.0;
+        let rival =
+            found.find(|c| (c.region.u - best.region.u).hypot(c.region.v - best.region.v) > reach);
+        if let Some(r) = rival
+            && p.abstain_margin > 0.0
+            && r.gradient >= (1.0 - p.abstain_margin) * best.gradient
+        {
+            self.abstention = Some(format!(
+                "two candidates score alike: ({:.0}, {:.0}) {:.1} and ({:.0}, {:.0}) {:.1}",
+                best.region.u, best.region.v, best.gradient, r.region.u, r.region.v, r.gradient
+            ));
+            return Ok(None);
+        }
+        let (g, r) = (best.gradient, best.region);
+        Ok(Some(Marker {
             u: r.u,
             v: r.v,
             area: r.area,
@@ -130,50 +179,98 @@ impl Detector for IntensityGradient {
     fn name(&self) -> &'static str {
         "intensity-gradient"
     }
+
+    /// Set when two candidates far apart scored too close to choose.
+    fn abstention(&self) -> Option<&str> {
+        self.abstention.as_deref()
+    }
 }
 
-/// Width of the ring searched for the laser-red halo around a bright core
-/// of the given size: the halo is about half the core's radius wide.
-fn ring_width(size: i32) -> i32 {
-    (size / 2).clamp(2, 10)
+/// Whether the halo around the region `rect` is redder than the tissue
+/// around its `blob` (everything that stands out of the tissue), in the
+/// sense of the module doc. With both halo keys 0 every region passes (the
+/// paper's rule alone).
+fn red_halo(data: &[u8], width: i32, height: i32, rect: Rect, blob: Rect, p: &Params) -> bool {
+    if p.halo_red_gain <= 0.0 && p.halo_red_dominance <= 0.0 {
+        return true;
+    }
+    let size = rect.width.max(rect.height);
+    let halo_out = grow(rect, (size / 3).max(2), width, height);
+    let tissue_in = grow(blob | halo_out, 3, width, height);
+    let blob_size = tissue_in.width.max(tissue_in.height);
+    let tissue_out = grow(tissue_in, (blob_size / 4).max(4), width, height);
+    let (Some(halo), Some(tissue)) = (
+        band_mean_linear(data, width, halo_out, rect),
+        band_median(data, width, tissue_out, tissue_in),
+    ) else {
+        return false;
+    };
+    let tissue = tissue.map(linear);
+    let [db, dg, dr] = [0, 1, 2].map(|c| halo[c] - tissue[c]);
+    // Redness as chromaticity: shading scales all channels and keeps it,
+    // the laser's red light raises it, a white highlight lowers it.
+    let redness = |c: [f64; 3]| c[2] / c[0].max(c[1]).max(1e-4);
+    dr > 0.0
+        && redness(halo) >= (1.0 + p.halo_red_gain) * redness(tissue)
+        && dr - dg.max(db) >= p.halo_red_dominance * dr
 }
 
-fn is_laser_red(px: &[u8], p: &Params) -> bool {
-    let (b, g, r) = (i32::from(px[0]), i32::from(px[1]), i32::from(px[2]));
-    r >= p.red_min && r - g.max(b) >= p.red_excess
+/// An 8-bit sRGB-like level in linear light (gamma 2.2), 0..1: light adds
+/// linearly, so the laser's red gain and a highlight's white gain are
+/// compared there, not in the camera's gamma-encoded levels.
+fn linear(level: u8) -> f64 {
+    LINEAR[usize::from(level)]
 }
 
-/// Whether any pixel of `window` is laser-red.
-fn any_laser_red(data: &[u8], width: i32, window: Rect, p: &Params) -> bool {
-    (window.y..window.y + window.height).any(|y| {
-        let start = ((y * width + window.x) * 3) as usize;
-        data[start..start + (window.width * 3) as usize]
-            .chunks_exact(3)
-            .any(|px| is_laser_red(px, p))
-    })
-}
+/// [`linear`] of every level (a table: the colour test reads many pixels).
+static LINEAR: std::sync::LazyLock<[f64; 256]> =
+    std::sync::LazyLock::new(|| std::array::from_fn(|i| (i as f64 / 255.0).powf(2.2)));
 
-/// Fraction of the ring around `rect` whose pixels are laser-red.
-fn halo_fraction(data: &[u8], width: i32, height: i32, rect: Rect, p: &Params) -> f64 {
-    let outer = grow(rect, ring_width(rect.width.max(rect.height)), width, height);
-    let (mut red, mut total) = (0u32, 0u32);
+/// Per-channel mean (B, G, R) in linear light of the pixels in `outer` but
+/// not in `inner`; `None` when there are none.
+fn band_mean_linear(data: &[u8], width: i32, outer: Rect, inner: Rect) -> Option<[f64; 3]> {
+    let (mut sum, mut n) = ([0.0; 3], 0u32);
     for y in outer.y..outer.y + outer.height {
-        let row = &data[(y * width * 3) as usize..][..(width * 3) as usize];
-        for x in outer.x..outer.x + outer.width {
-            if rect.contains(opencv::core::Point::new(x, y)) {
+        let row = &data[((y * width + outer.x) * 3) as usize..][..(outer.width * 3) as usize];
+        for (k, px) in row.chunks_exact(3).enumerate() {
+            if inner.contains(opencv::core::Point::new(outer.x + k as i32, y)) {
                 continue;
             }
-            total += 1;
-            if is_laser_red(&row[(x * 3) as usize..][..3], p) {
-                red += 1;
+            n += 1;
+            for c in 0..3 {
+                sum[c] += LINEAR[usize::from(px[c])];
             }
         }
     }
-    if total == 0 {
-        0.0
-    } else {
-        f64::from(red) / f64::from(total)
+    (n > 0).then(|| sum.map(|s| s / f64::from(n)))
+}
+
+/// Per-channel medians (B, G, R) of the pixels in `outer` but not in
+/// `inner`, sampled on a grid coarse enough for about 256 samples; `None`
+/// when the band is empty (e.g. cut away by the frame edge).
+fn band_median(data: &[u8], width: i32, outer: Rect, inner: Rect) -> Option<[u8; 3]> {
+    let area = i64::from(outer.width) * i64::from(outer.height)
+        - i64::from(inner.width) * i64::from(inner.height);
+    let step = ((area.max(1) as f64 / 256.0).sqrt().floor() as i32).max(1);
+    let mut channels: [Vec<u8>; 3] = Default::default();
+    for y in (outer.y..outer.y + outer.height).step_by(step as usize) {
+        for x in (outer.x..outer.x + outer.width).step_by(step as usize) {
+            if inner.contains(opencv::core::Point::new(x, y)) {
+                continue;
+            }
+            let i = ((y * width + x) * 3) as usize;
+            for (c, values) in channels.iter_mut().enumerate() {
+                values.push(data[i + c]);
+            }
+        }
     }
+    if channels[0].is_empty() {
+        return None;
+    }
+    Some(channels.map(|mut v| {
+        let mid = v.len() / 2;
+        *v.select_nth_unstable(mid).1
+    }))
 }
 
 /// Mean of the thresholded gradient image (0 or 255, Eq. 3) over `rect`.

@@ -62,6 +62,13 @@ pub trait Detector {
 
     /// Forgets any tracking state (e.g. after a jump in the video).
     fn reset(&mut self) {}
+
+    /// Why the last frame gave no marker when the detector saw candidates
+    /// but declined to choose (see `detector.abstain_margin`); `None` when
+    /// it found a marker or nothing worth reporting.
+    fn abstention(&self) -> Option<&str> {
+        None
+    }
 }
 
 /// The detector the runtime should call at loop rate for `config.method`:

@@ -88,4 +88,8 @@ impl Detector for Tracked {
         self.last = None;
         self.scope = Scope::Full;
     }
+
+    fn abstention(&self) -> Option<&str> {
+        self.inner.abstention()
+    }
 }
