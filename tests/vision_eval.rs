@@ -141,7 +141,10 @@ fn synthetic_set_is_seeded_and_has_hard_cases() {
 }
 
 /// The issue's target is >= 99.6% on n >= 2000 (see docs/vision.md for the
-/// measured figure); a 300-frame seeded subset must stay above 99%.
+/// measured figure). Since issue 10 the set cycles eleven styles, among them
+/// pale, dark, over-exposed tissue and spots without a white core, and the
+/// detector measures about 98% on it: a 300-frame seeded subset must stay
+/// above 97%, with wrong places and false positives under 1.5%.
 #[test]
 fn intensity_gradient_succeeds_on_the_synthetic_set() {
     let config = Config::default();
@@ -149,7 +152,78 @@ fn intensity_gradient_succeeds_on_the_synthetic_set() {
         DetectorMethod::IntensityGradient,
         dataset::synthetic(&config, 300, 2),
     );
-    assert!(r.success_pct() >= 99.0, "{}", r.success_pct());
+    assert!(
+        r.success_pct() >= 97.0,
+        "{} {:?}",
+        r.success_pct(),
+        r.counts
+    );
+    let c = r.counts;
+    assert_eq!(c.n(), 300);
+    assert!(c.wrong + c.false_pos <= 4, "{c:?}");
+}
+
+/// Every style of the synthetic set (background families: pink, reddish,
+/// pale, dark, over-exposed; spot variants: dim, without a white core,
+/// blurred; highlights many, large, next to the spot) is evaluated and found
+/// most of the time; the per-group counts add up to the total.
+#[test]
+fn every_background_family_and_spot_variant_is_covered() {
+    let config = Config::default();
+    let styles = dataset::hard_styles().len();
+    let r = run(
+        DetectorMethod::IntensityGradient,
+        dataset::synthetic(&config, 24 * styles as u64, 5),
+    );
+    assert_eq!(r.by_group.len(), styles);
+    let mut total = dataset::Counts::default();
+    for (group, c) in &r.by_group {
+        assert_eq!(c.n(), 24, "{group}");
+        assert!(c.success_pct() >= 75.0, "{group}: {c:?}");
+        total.ok += c.ok;
+        total.miss += c.miss;
+        total.wrong += c.wrong;
+        total.false_pos += c.false_pos;
+        total.true_neg += c.true_neg;
+    }
+    assert_eq!(total, r.counts);
+    for name in ["pale", "dark", "overexposed", "no-core", "big-highlights"] {
+        assert!(r.by_group.iter().any(|(g, _)| g == name), "{name}");
+    }
+}
+
+/// A frame's verdict names its kind of failure: a wrong place is not a miss.
+#[test]
+fn verdicts_tell_misses_from_wrong_places_and_false_positives() {
+    use dataset::Verdict;
+    let spot = Truth {
+        pixel: Some((100.0, 100.0)),
+        present: true,
+        radius_px: None,
+    };
+    let empty = Truth {
+        pixel: None,
+        present: false,
+        radius_px: None,
+    };
+    assert_eq!(spot.verdict(Some(&marker_at(102.0, 100.0))), Verdict::Ok);
+    assert_eq!(spot.verdict(None), Verdict::Miss);
+    assert_eq!(
+        spot.verdict(Some(&marker_at(300.0, 100.0))),
+        Verdict::WrongPlace
+    );
+    assert_eq!(
+        empty.verdict(Some(&marker_at(1.0, 1.0))),
+        Verdict::FalsePositive
+    );
+    assert_eq!(empty.verdict(None), Verdict::TrueNegative);
+    let mut c = dataset::Counts::default();
+    for v in [Verdict::Ok, Verdict::Miss, Verdict::TrueNegative] {
+        c.add(Some(v));
+    }
+    c.add(None);
+    assert_eq!((c.n(), c.ok, c.miss, c.true_neg, c.errors), (4, 1, 1, 1, 1));
+    assert!((c.success_pct() - 50.0).abs() < 1e-9);
 }
 
 #[test]

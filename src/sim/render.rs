@@ -46,6 +46,15 @@ pub struct RenderStyle {
     pub spot_gain: f64,
     /// Largest specular highlight radius, pixels (smallest is 1.5).
     pub highlight_max_radius_px: f64,
+    /// Exposure of the tissue: 1 = the default look, below 1 a dark cavity,
+    /// above 1 over-exposed (channels clip at 255).
+    pub exposure: f64,
+    /// 0 = pink tissue, 1 = pale, nearly white mucosa (the laser's halo is
+    /// then only faintly redder than the tissue).
+    pub pallor: f64,
+    /// The laser spot has a saturated white core (false: the core saturates
+    /// red only, green and blue reach 150 of 255, as a spot of lower power).
+    pub spot_core: bool,
 }
 
 impl Default for RenderStyle {
@@ -57,6 +66,9 @@ impl Default for RenderStyle {
             noise_sigma: 4.0,
             spot_gain: 1.0,
             highlight_max_radius_px: 5.0,
+            exposure: 1.0,
+            pallor: 0.0,
+            spot_core: true,
         }
     }
 }
@@ -86,7 +98,7 @@ impl Renderer {
     pub fn new(width: u32, height: u32, seed: u64, style: RenderStyle) -> Self {
         let (width, height) = (width as usize, height as usize);
         let mut rng = SplitMix(seed ^ 0x005e_ed0f_e4d0);
-        let tissue = tissue_texture(&mut rng, style.redness);
+        let tissue = tissue_texture(&mut rng, &style);
         let vignette = vignette_gain(width, height);
         let noise = (0..width * height * 3 + NOISE_SLACK)
             .map(|_| {
@@ -204,10 +216,11 @@ impl Renderer {
         let r = radius as f32;
         let soft = self.style.blur_px.max(0.5) as f32;
         let gain = self.style.spot_gain.clamp(0.0, 1.0) as f32;
+        let core_rise = if self.style.spot_core { 185.0 } else { 80.0 };
         self.paint_disc(out, u, v, radius + f64::from(soft), |d| {
             let a = smoothstep(r + soft, r - soft, d) * gain;
             let core = smoothstep(0.75 * r, 0.35 * r, d);
-            let bg = 70.0 + 185.0 * core;
+            let bg = 70.0 + core_rise * core;
             (a, [bg, bg, 255.0])
         });
     }
@@ -282,11 +295,17 @@ fn vignette_gain(width: usize, height: usize) -> Vec<u8> {
 }
 
 /// A seamlessly tiling tissue texture: smooth periodic value noise in pink
-/// tones, with darker red vessel-like ridges.
-fn tissue_texture(rng: &mut SplitMix, redness: f64) -> Vec<u8> {
+/// tones (redder with `redness`, paler with `pallor`, scaled by `exposure`),
+/// with darker red vessel-like ridges.
+fn tissue_texture(rng: &mut SplitMix, style: &RenderStyle) -> Vec<u8> {
     let base = PeriodicNoise::new(rng, &[8, 16, 32, 64]);
     let vessels = PeriodicNoise::new(rng, &[4, 8]);
-    let redness = redness.clamp(0.0, 1.0);
+    let redness = style.redness.clamp(0.0, 1.0);
+    let pallor = style.pallor.clamp(0.0, 1.0);
+    let exposure = style.exposure.clamp(0.05, 4.0);
+    // At the default exposure red stops at 230, so the laser stays the
+    // reddest thing in view; over-exposed tissue clips like a real sensor.
+    let red_max = if exposure > 1.0 { 255.0 } else { 230.0 };
     let mut out = vec![0u8; TILE * TILE * 3];
     for y in 0..TILE {
         for x in 0..TILE {
@@ -297,10 +316,13 @@ fn tissue_texture(rng: &mut SplitMix, redness: f64) -> Vec<u8> {
             let r = (205.0 + 25.0 * redness) * shade;
             let g = (120.0 - 70.0 * redness) * shade * (1.0 - 0.3 * ridge);
             let b = (135.0 - 65.0 * redness) * shade * (1.0 - 0.2 * ridge);
+            // Pale mucosa: towards a pinkish white, keeping some shading.
+            let pale = |c: f64, white: f64| c + (white * (0.85 + 0.15 * shade) - c) * pallor;
+            let (r, g, b) = (pale(r, 215.0), pale(g, 190.0), pale(b, 195.0));
             let i = (y * TILE + x) * 3;
-            out[i] = b.clamp(0.0, 255.0) as u8;
-            out[i + 1] = g.clamp(0.0, 255.0) as u8;
-            out[i + 2] = r.clamp(0.0, 230.0) as u8;
+            out[i] = (b * exposure).clamp(0.0, 255.0) as u8;
+            out[i + 1] = (g * exposure).clamp(0.0, 255.0) as u8;
+            out[i + 2] = (r * exposure).clamp(0.0, red_max) as u8;
         }
     }
     out

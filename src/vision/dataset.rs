@@ -322,6 +322,45 @@ pub fn hard_styles() -> Vec<(&'static str, RenderStyle)> {
             RenderStyle {
                 spot_gain: 0.85,
                 highlights: 8,
+                ..d.clone()
+            },
+        ),
+        (
+            "pale",
+            RenderStyle {
+                pallor: 0.8,
+                highlights: 8,
+                ..d.clone()
+            },
+        ),
+        (
+            "dark",
+            RenderStyle {
+                exposure: 0.35,
+                ..d.clone()
+            },
+        ),
+        (
+            "overexposed",
+            RenderStyle {
+                exposure: 1.35,
+                highlights: 8,
+                ..d.clone()
+            },
+        ),
+        (
+            "no-core",
+            RenderStyle {
+                spot_core: false,
+                ..d.clone()
+            },
+        ),
+        (
+            "big-highlights",
+            RenderStyle {
+                highlights: 6,
+                highlight_max_radius_px: 20.0,
+                blur_px: 2.0,
                 ..d
             },
         ),
