@@ -2,7 +2,10 @@
 //! one thread (the issue 3 targets: intensity+gradient <= 1 ms full frame,
 //! <= 0.2 ms tracked, intensity <= 0.5 ms, MR and BD <= 20 ms).
 //!
-//! Run with `cargo bench --bench detect`.
+//! Run with `cargo bench --bench detect`. With `CTRVS_BENCH_FRAME=PATH` (an
+//! image, e.g. a frame of the real-photograph corpus of
+//! scripts/build_real_corpus.py) intensity+gradient, full frame and tracked,
+//! is also timed on that frame.
 
 use std::hint::black_box;
 
@@ -50,6 +53,21 @@ fn bench(c: &mut Criterion) {
     group.bench_function("intensity-gradient-tracked", |b| {
         b.iter(|| black_box(tracked.detect(black_box(&img))))
     });
+    if let Some(path) = std::env::var_os("CTRVS_BENCH_FRAME") {
+        let real = match vision::image_file::read_image(std::path::Path::new(&path)) {
+            Ok(m) => m,
+            Err(e) => panic!("CTRVS_BENCH_FRAME: {e}"),
+        };
+        let mut d = vision::detector_for(DetectorMethod::IntensityGradient, &config, false);
+        group.bench_function("intensity-gradient-real-frame", |b| {
+            b.iter(|| black_box(d.detect(black_box(&real))))
+        });
+        let mut tracked = Tracked::new(&config);
+        let _ = tracked.detect(&real);
+        group.bench_function("intensity-gradient-tracked-real-frame", |b| {
+            b.iter(|| black_box(tracked.detect(black_box(&real))))
+        });
+    }
     group.finish();
 }
 
