@@ -77,12 +77,17 @@ fn restore_terminal() {
     }
 }
 
+/// Panics on any thread from now on go to `workers` (the first runtime wins).
+pub fn report_panics_to(workers: Workers) {
+    let _ = PANIC_SINK.set(workers);
+}
+
 /// Any thread's panic, including threads the runtime did not start (a
 /// driver's link thread): the supervisor trips the latch, which stops the
 /// motors through the driver's stopper, and ends the UI loop. The hook
 /// never draws or prints while the console owns the terminal; the main
 /// thread restores it after the UI loop has stopped, then prints the report.
-fn install_panic_hook() {
+pub fn install_panic_hook() {
     let previous = std::panic::take_hook();
     std::panic::set_hook(Box::new(move |info| {
         // Workers are named ctrvs-NAME; the main thread runs the UI loop.
@@ -220,7 +225,7 @@ async fn session(
 ) -> anyhow::Result<(Exit, String)> {
     let log = open_run_log(config, None)?;
     let runtime = Runtime::start(config, parts, log)?;
-    let _ = PANIC_SINK.set(runtime.workers());
+    report_panics_to(runtime.workers());
     let (sig_tx, sig_rx) = mpsc::channel(4);
     spawn_signal_forwarders(sig_tx)?;
 

@@ -183,7 +183,7 @@ impl Link {
         });
         let thread_shared = Arc::clone(&shared);
         let thread = std::thread::Builder::new()
-            .name("grbl-link".into())
+            .name("ctrvs-link".into())
             .spawn(move || reader_loop(&thread_shared, &mut *reader, &options))
             .map_err(|e| format!("cannot start the grbl link thread: {e}"))?;
         Ok(Self {
