@@ -27,8 +27,7 @@ config_with() { # config_with NAME RUNS_DIR [KEYMAP] -> path of a config file
 reset_and_arm() { # reset_and_arm SESSION
   tmux send-keys -t "$1" R
   wait_for "$1" "Clear the STOP latch?"
-  tmux send-keys -t "$1" y
-  wait_for "$1" "DISARMED"
+  answer_yes "$1"
   tmux send-keys -t "$1" a
   wait_for "$1" " IDLE "
 }

@@ -25,8 +25,7 @@ wait_for "$S" "help · ? or esc closes"
 tmux send-keys -t "$S" Escape
 tmux send-keys -t "$S" R
 wait_for "$S" "Clear the STOP latch?"
-tmux send-keys -t "$S" y
-wait_for "$S" "DISARMED"
+answer_yes "$S"
 tmux send-keys -t "$S" a
 wait_for "$S" " IDLE "
 tmux send-keys -t "$S" Space
@@ -47,8 +46,7 @@ start "$H" "$WORK/config.toml"
 wait_for "$H" "STOPPED" 60
 tmux send-keys -t "$H" R
 wait_for "$H" "Clear the STOP latch?"
-tmux send-keys -t "$H" y
-wait_for "$H" "DISARMED"
+answer_yes "$H"
 tmux send-keys -t "$H" a
 wait_for "$H" " IDLE "
 pane=$(tmux display-message -p -t "$H" '#{pane_pid}')
@@ -68,8 +66,7 @@ start "$P" "$WORK/config.toml" CTRVS_FAULT=panic-after-ms:3000
 wait_for "$P" "STOPPED" 60
 tmux send-keys -t "$P" R
 wait_for "$P" "Clear the STOP latch?"
-tmux send-keys -t "$P" y
-wait_for "$P" "DISARMED"
+answer_yes "$P"
 tmux send-keys -t "$P" a
 wait_for "$P" " IDLE "
 code=$(wait_exit "$P")

@@ -7,6 +7,9 @@
 #                                        state land in $WORK/SESSION.{err,exit,stty}
 #   wait_for SESSION TEXT [SECONDS]      until TEXT is on the screen
 #   wait_exit SESSION                    prints the console's exit code
+#   answer_yes SESSION                   y to the "Clear the STOP latch?" question, as
+#                                        a person would (not within the 50 ms in
+#                                        which the console takes a y for pasted text)
 #   cooked SESSION                       the terminal was handed back in cooked mode
 #   fail SESSION MESSAGE                 screen, stderr, exit code; exit 1
 
@@ -58,6 +61,13 @@ wait_exit() {
     sleep 0.1
   done
   fail "$1" "the console did not exit"
+}
+
+answer_yes() {
+  sleep 0.2
+  tmux send-keys -t "$1" y
+  # The question's own text says DISARMED; the event log line does not.
+  wait_for "$1" "STOP cleared"
 }
 
 cooked() {

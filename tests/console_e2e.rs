@@ -105,7 +105,7 @@ impl Session {
 
     /// Waits long enough that a confirmation is not taken for pasted text.
     fn pause_before_answering(&self) {
-        std::thread::sleep(CONFIRM_MIN_DELAY * 2);
+        std::thread::sleep(CONFIRM_MIN_DELAY * 4);
     }
 
     async fn quit(self) -> (Exit, Console, MockRig, PathBuf, tempfile::TempDir) {

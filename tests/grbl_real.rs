@@ -251,7 +251,7 @@ impl Hil {
 
     async fn arm(&mut self) {
         self.press("R");
-        std::thread::sleep(CONFIRM_MIN_DELAY * 2);
+        std::thread::sleep(CONFIRM_MIN_DELAY * 4);
         self.press("y");
         self.press("a");
         assert!(self.wait_mode(Mode::Idle).await, "armed");
@@ -334,7 +334,7 @@ async fn hil_every_law_reaches_the_target_on_real_firmware() {
     let steps = s.log_text().matches("\nstep,").count();
     eprintln!("HIL: {n} laws reached the target, {steps} servo steps on grbl-sim");
     s.press("q");
-    std::thread::sleep(CONFIRM_MIN_DELAY * 2);
+    std::thread::sleep(CONFIRM_MIN_DELAY * 4);
     s.press("y");
     let (exit, _) = tokio::time::timeout(HIL_WAIT, s.handle)
         .await
