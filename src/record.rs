@@ -154,6 +154,32 @@ pub struct RunFile {
 /// Reads a run log; a malformed row is an error with its line number. The
 /// file must be a regular file of at most [`DATA_MAX_BYTES`] (so `/dev/zero`
 /// is one line, not a read until memory runs out).
+impl RunFile {
+    /// Servo steps per second while servoing: the steps between each
+    /// "servo started" event and the "target reached" after it, over those
+    /// spans' duration (0 without a finished servo run).
+    pub fn servo_steps_per_s(&self) -> f64 {
+        let mut spans = Vec::new();
+        let mut start = None;
+        for (t, _, text) in &self.events {
+            if text.starts_with("servo started") {
+                start = Some(*t);
+            } else if text.starts_with("target reached")
+                && let Some(s) = start.take()
+            {
+                spans.push((s, *t));
+            }
+        }
+        let steps = self
+            .steps
+            .iter()
+            .filter(|r| spans.iter().any(|(a, b)| r.t_s >= *a && r.t_s <= *b))
+            .count();
+        let time: f64 = spans.iter().map(|(a, b)| b - a).sum();
+        if time > 0.0 { steps as f64 / time } else { 0.0 }
+    }
+}
+
 pub fn read_run(path: &Path) -> Result<RunFile> {
     let text =
         read_bounded(path, DATA_MAX_BYTES).map_err(|e| anyhow!("{}: {e}", path.display()))?;

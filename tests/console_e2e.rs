@@ -226,6 +226,9 @@ async fn arm_init_servo_reaches_the_target_with_every_law() {
         "steps recorded for every law: {laws:?}"
     );
     assert!(run.steps.iter().all(|r| r.cond.is_finite()));
+    let rate = run.servo_steps_per_s();
+    assert!(rate > 0.0, "every servo run is found in the log");
+    println!("mock rig: {rate:.1} servo steps/s while servoing (debug build)");
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

@@ -332,7 +332,11 @@ async fn hil_every_law_reaches_the_target_on_real_firmware() {
         s.press("l");
     }
     let steps = s.log_text().matches("\nstep,").count();
-    eprintln!("HIL: {n} laws reached the target, {steps} servo steps on grbl-sim");
+    let run = ctrvs::record::read_run(&s.log).expect("run log parses");
+    eprintln!(
+        "HIL: {n} laws reached the target, {steps} servo steps on grbl-sim, {:.2} servo steps/s while servoing",
+        run.servo_steps_per_s()
+    );
     s.press("q");
     std::thread::sleep(CONFIRM_MIN_DELAY * 4);
     s.press("y");
