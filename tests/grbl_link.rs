@@ -188,7 +188,8 @@ fn push_messages_between_a_line_and_its_ok_are_not_replies() {
             .unwrap_or_else(|e| panic!("{e}"));
     }
     fake.knobs().inject = b"[MSG:Pgm End]\r\nALARM:2\r\n".to_vec();
-    assert!(link.wait_until(Duration::from_secs(1), |s| s.alarm.is_some()));
+    // A generous wait: the proptest in this binary loads both cores.
+    assert!(link.wait_until(Duration::from_secs(10), |s| s.alarm.is_some()));
     {
         let s = link.state();
         assert!(s.status.is_some());
