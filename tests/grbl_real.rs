@@ -506,21 +506,26 @@ impl WireTap {
         });
         let held = delay.clone();
         std::thread::spawn(move || {
+            // Each chunk leaves `delay` after it arrived (not after the one
+            // before it), so holding replies back never builds a backlog.
+            let mut queue: std::collections::VecDeque<(Instant, Vec<u8>)> =
+                std::collections::VecDeque::new();
             let mut buf = [0u8; 256];
             loop {
                 match ctl.read(&mut buf) {
-                    Ok(n) if n > 0 => {
-                        let d = held.load(Ordering::SeqCst);
-                        if d > 0 {
-                            std::thread::sleep(Duration::from_millis(d));
-                        }
-                        if master.write_all(&buf[..n]).is_err() {
-                            return;
-                        }
-                    }
+                    Ok(n) if n > 0 => queue.push_back((Instant::now(), buf[..n].to_vec())),
                     Ok(_) => {}
                     Err(e) if e.kind() == ErrorKind::TimedOut => {}
                     Err(_) => return,
+                }
+                let d = Duration::from_millis(held.load(Ordering::SeqCst));
+                while queue.front().is_some_and(|(at, _)| at.elapsed() >= d) {
+                    let Some((_, bytes)) = queue.pop_front() else {
+                        break;
+                    };
+                    if master.write_all(&bytes).is_err() {
+                        return;
+                    }
                 }
             }
         });
