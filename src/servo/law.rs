@@ -109,6 +109,21 @@ pub struct JacobianUpdate {
     pub skipped: Option<SkipReason>,
 }
 
+impl JacobianUpdate {
+    /// No update: the estimate `j` (of cond `cond_before`) stays as it is.
+    pub fn skipped(j: &Jacobian, cond_before: f64, reason: SkipReason) -> Self {
+        Self {
+            jacobian: *j,
+            kappa: 0.0,
+            pso_iterations: 0,
+            cond_before,
+            cond_candidate: cond_before,
+            cond_after: cond_before,
+            skipped: Some(reason),
+        }
+    }
+}
+
 /// The JO objective for rate `kappa`, from precomputed Gram terms:
 /// `(J + k B)(J + k B)^T = G0 + k G1 + k^2 G2`.
 pub(crate) struct GramPencil {
@@ -186,15 +201,7 @@ pub fn update_jacobian<R: Rng + ?Sized>(
 ) -> JacobianUpdate {
     let cond_before = cond(j);
     if let Err(reason) = update_guard(dq, dx, cfg.min_dq_rad, cfg.noise_floor_px) {
-        return JacobianUpdate {
-            jacobian: *j,
-            kappa: 0.0,
-            pso_iterations: 0,
-            cond_before,
-            cond_candidate: cond_before,
-            cond_after: cond_before,
-            skipped: Some(reason),
-        };
+        return JacobianUpdate::skipped(j, cond_before, reason);
     }
     let b = broyden_direction(j, dq, dx);
     let candidate = j + b * cfg.kappa;

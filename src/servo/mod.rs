@@ -391,16 +391,7 @@ impl Servo {
         rng: &mut R,
     ) -> JacobianUpdate {
         if self.pending_dq.norm() < self.min_dq_rad.max(f64::MIN_POSITIVE) {
-            let c = cond(&self.j);
-            return JacobianUpdate {
-                jacobian: self.j,
-                kappa: 0.0,
-                pso_iterations: 0,
-                cond_before: c,
-                cond_candidate: c,
-                cond_after: c,
-                skipped: Some(SkipReason::TinyStep),
-            };
+            return JacobianUpdate::skipped(&self.j, cond(&self.j), SkipReason::TinyStep);
         }
         match &mut self.robust {
             Some(est) => est.update(cfg, &self.j, dq_s, dx),

@@ -96,15 +96,7 @@ impl RobustEstimator {
         let cond_before = cond(j);
         self.p += Matrix3::identity() * self.q;
         if let Err(reason) = update_guard(dq, dx, cfg.min_dq_rad, cfg.noise_floor_px) {
-            return JacobianUpdate {
-                jacobian: *j,
-                kappa: 0.0,
-                pso_iterations: 0,
-                cond_before,
-                cond_candidate: cond_before,
-                cond_after: cond_before,
-                skipped: Some(reason),
-            };
+            return JacobianUpdate::skipped(j, cond_before, reason);
         }
         let innovation = dx - j * dq;
         let pdq = self.p * dq;
