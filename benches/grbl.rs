@@ -3,7 +3,9 @@
 //! than "on the wire"), and the cost of a cached `poll()`.
 //! Target: STOP p99 <= 5 ms. Run by the lead: `cargo bench --bench grbl`.
 
-#[path = "../tests/support/fake_grbl.rs"]
+/// The integration tests' fake controller; the bench drives only part of it.
+#[path = "../tests/it/fake_grbl.rs"]
+#[allow(dead_code)]
 mod fake_grbl;
 
 use std::time::{Duration, Instant};

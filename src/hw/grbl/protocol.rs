@@ -2,7 +2,7 @@
 //! status reports, and the documented meanings of `error:N` and `ALARM:N`.
 //!
 //! Everything here is pure (no I/O) so that it can be fuzzed: no input line
-//! may make it panic, whatever the bytes (see `tests/grbl_parser_props.rs`).
+//! may make it panic, whatever the bytes (see `tests/it/grbl_parser_props.rs`).
 
 /// Real-time command bytes: GRBL acts on them the moment they arrive, outside
 /// the line buffer and the character count.

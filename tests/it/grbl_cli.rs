@@ -3,13 +3,10 @@
 
 #![cfg(unix)]
 
-#[path = "support/fake_grbl.rs"]
-mod fake_grbl;
-
 use std::path::Path;
 use std::process::{Command, Output};
 
-use fake_grbl::{FakeGrbl, Knobs};
+use crate::fake_grbl::{FakeGrbl, Knobs};
 use serialport::SerialPort;
 
 fn ctrvs(config: &Path, args: &[&str]) -> Output {

@@ -5,14 +5,11 @@
 
 #![cfg(unix)]
 
-#[path = "support/fake_grbl.rs"]
-mod fake_grbl;
-
 use std::time::{Duration, Instant};
 
+use crate::fake_grbl::{FakeGrbl, Knobs};
 use ctrvs::config::{Config, MotorDriver};
 use ctrvs::hw::{GrblMotors, Motors};
-use fake_grbl::{FakeGrbl, Knobs};
 
 fn percentile(sorted: &[f64], p: f64) -> f64 {
     let i = ((sorted.len() as f64 - 1.0) * p).round() as usize;

@@ -4,16 +4,13 @@
 
 #![cfg(unix)]
 
-#[path = "support/fake_grbl.rs"]
-mod fake_grbl;
-
 use std::time::Duration;
 
+use crate::fake_grbl::{FakeGrbl, Knobs};
 use ctrvs::config::{Config, MotorDriver};
 use ctrvs::hw::grbl::link::{Link, LinkOptions};
 use ctrvs::hw::grbl::protocol::{RX_BUFFER_BYTES, realtime};
 use ctrvs::hw::{GrblMotors, MotorError, Motors};
-use fake_grbl::{FakeGrbl, Knobs};
 use proptest::prelude::*;
 use serialport::SerialPort;
 

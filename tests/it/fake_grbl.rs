@@ -4,8 +4,6 @@
 //! ALARM:3 after a reset in motion, lost `ok`s, garbage, silence, slow
 //! replies (to exercise character counting) and ignored jog cancels.
 
-#![allow(dead_code)]
-
 use std::collections::VecDeque;
 use std::io::{Read, Write};
 use std::sync::atomic::{AtomicBool, Ordering};

@@ -3,17 +3,14 @@
 
 #![cfg(unix)]
 
-#[path = "support/fake_grbl.rs"]
-mod fake_grbl;
-
 use std::time::{Duration, Instant};
 
+use crate::fake_grbl::{FakeGrbl, Knobs};
 use ctrvs::config::{Config, MotorDriver};
 use ctrvs::hw::{
     GrblMotors, LimitedMotors, MotorError, MotorState, Motors, StepLimits, move_and_wait,
 };
 use ctrvs::units::JointVector;
-use fake_grbl::{FakeGrbl, Knobs};
 
 fn config() -> Config {
     let mut c = Config::default();
@@ -398,7 +395,7 @@ fn an_unexpected_restart_marks_the_position_unknown() {
             .is_some()
     );
     // A banner we did not cause (power glitch, hardware reset).
-    fake.knobs().inject = format!("\r\n{}\r\n", fake_grbl::BANNER).into_bytes();
+    fake.knobs().inject = format!("\r\n{}\r\n", crate::fake_grbl::BANNER).into_bytes();
     let s = poll_until(&mut m, Duration::from_secs(2), |s| s.position_rad.is_none());
     assert_eq!(s.position_rad, None);
     let e = m.start_move(&JointVector::new(0.1, 0.0, 0.0));
