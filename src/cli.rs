@@ -4,9 +4,6 @@ use std::path::PathBuf;
 
 use clap::{Parser, Subcommand};
 
-/// Where the default config lives, relative to the working directory.
-pub const DEFAULT_CONFIG: &str = "config/default.toml";
-
 #[derive(Debug, Parser)]
 #[command(
     name = "ctrvs",

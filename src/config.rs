@@ -16,7 +16,11 @@ use serde::{Deserialize, Serialize};
 
 pub use load::{ConfigError, error_at_key, load_config, parse_config};
 
-use crate::units::{JointMap, JointVector};
+use crate::units::{JointMap, JointVector, StepLimits};
+
+/// Where the default config lives, relative to the working directory: the
+/// file [`TEMPLATE`] is built from.
+pub const DEFAULT_CONFIG: &str = "config/default.toml";
 
 /// The documented default config file, as printed by `--print-config-template`.
 pub const TEMPLATE: &str = include_str!("../config/default.toml");
@@ -378,6 +382,16 @@ impl MotorsConfig {
     /// Upper joint limits in internal units (mm, mm, rad).
     pub fn q_max_internal(&self) -> JointVector {
         degrees_to_internal(self.q_max)
+    }
+
+    /// The limits every commanded step must respect.
+    pub fn step_limits(&self) -> StepLimits {
+        StepLimits {
+            map: self.joint_map(),
+            q_min: self.q_min_internal(),
+            q_max: self.q_max_internal(),
+            max_step_rad: JointVector::from(self.max_step_rad),
+        }
     }
 }
 

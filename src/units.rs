@@ -1,4 +1,6 @@
-//! Joint vectors and the conversion between motor radians and joint units.
+//! Joint vectors, the conversion between motor radians and joint units, and
+//! the step limits every commanded move respects (servo, runtime and drivers
+//! all use them, so they live below all three).
 //!
 //! The servo laws and the `Motors` trait speak **motor radians** (as in the
 //! paper's figures), so that the columns of the image Jacobian are comparable
@@ -68,6 +70,48 @@ impl JointMap {
     /// Joint values at motor zero.
     pub fn joint_at_zero(&self) -> JointVector {
         self.joint_at_zero
+    }
+}
+
+/// Limits that every commanded step must respect.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StepLimits {
+    pub map: JointMap,
+    /// Joint limits, internal units (mm, mm, rad).
+    pub q_min: JointVector,
+    pub q_max: JointVector,
+    /// Largest increment per motor per step, motor radians.
+    pub max_step_rad: JointVector,
+}
+
+impl StepLimits {
+    /// Clamps `dq` (motor radians) from motor position `at`: first scaled as
+    /// a whole so that no motor exceeds its maximum step (the direction of
+    /// the step is kept), then cut per joint so the target stays within the
+    /// joint limits.
+    pub fn clamp(&self, at: &JointVector, dq: &JointVector) -> JointVector {
+        if dq.iter().any(|v| !v.is_finite()) {
+            return JointVector::zeros();
+        }
+        let scale = (0..3)
+            .map(|i| dq[i].abs() / self.max_step_rad[i])
+            .fold(1.0_f64, f64::max);
+        let scaled = dq / scale;
+        let lo = self.map.motor_from_joint(&self.q_min);
+        let hi = self.map.motor_from_joint(&self.q_max);
+        JointVector::from_fn(|i, _| {
+            // Widening the interval to include the current position lets a
+            // joint that is already outside its limits move back, never further.
+            let lower = lo[i].min(hi[i]).min(at[i]);
+            let upper = lo[i].max(hi[i]).max(at[i]);
+            (at[i] + scaled[i]).clamp(lower, upper) - at[i]
+        })
+    }
+
+    /// Whether motor position `at` is within the joint limits.
+    pub fn within(&self, at: &JointVector) -> bool {
+        let q = self.map.joint_from_motor(at);
+        (0..3).all(|i| q[i] >= self.q_min[i] - 1e-9 && q[i] <= self.q_max[i] + 1e-9)
     }
 }
 

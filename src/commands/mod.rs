@@ -11,8 +11,7 @@ pub mod sim;
 use std::path::Path;
 use std::process::ExitCode;
 
-use crate::cli::DEFAULT_CONFIG;
-use crate::config::{Config, load_config};
+use crate::config::{Config, DEFAULT_CONFIG, load_config};
 
 /// Exit code for bad input (config, arguments, files).
 pub const EXIT_BAD_INPUT: u8 = 2;

@@ -5,7 +5,7 @@ use anyhow::Context;
 
 use super::grbl::GrblMotors;
 use super::mock::MockRig;
-use super::motors::{LimitedMotors, Motors, StepLimits};
+use super::motors::{LimitedMotors, Motors};
 use crate::config::{Config, MotorDriver};
 
 /// Opens the configured motors behind [`LimitedMotors`].
@@ -15,7 +15,7 @@ use crate::config::{Config, MotorDriver};
 /// With `driver = "grbl"` `rig` is ignored and the port is opened and
 /// handshaken; the error is one readable line.
 pub fn open_motors(config: &Config, rig: Option<&MockRig>) -> anyhow::Result<Box<dyn Motors>> {
-    let limits = StepLimits::from_config(&config.motors);
+    let limits = config.motors.step_limits();
     Ok(match config.motors.driver {
         MotorDriver::Mock => {
             let motors = match rig {

@@ -11,7 +11,7 @@ pub use camera::{Camera, CameraError, Frame, OpenCvCamera};
 pub use hil::{HilCamera, PositionTap, RigKind, TappedMotors};
 pub use mock::{FaultPlan, MockCamera, MockMotors, MockRig};
 pub use motors::{
-    LimitedMotors, MotorError, MotorState, MotorStatus, Motors, StepLimits, Stopper, move_and_wait,
+    LimitedMotors, MotorError, MotorState, MotorStatus, Motors, Stopper, move_and_wait,
 };
 
 mod factory;

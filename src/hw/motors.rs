@@ -4,8 +4,7 @@
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use crate::config::MotorsConfig;
-use crate::units::{JointMap, JointVector};
+use crate::units::{JointVector, StepLimits};
 
 /// What a motor controller is doing.
 #[derive(Debug, Clone, PartialEq)]
@@ -139,57 +138,6 @@ pub fn move_and_wait(
             )));
         }
         std::thread::sleep(poll_every);
-    }
-}
-
-/// Limits that every commanded step must respect.
-#[derive(Debug, Clone, PartialEq)]
-pub struct StepLimits {
-    pub map: JointMap,
-    /// Joint limits, internal units (mm, mm, rad).
-    pub q_min: JointVector,
-    pub q_max: JointVector,
-    /// Largest increment per motor per step, motor radians.
-    pub max_step_rad: JointVector,
-}
-
-impl StepLimits {
-    pub fn from_config(m: &MotorsConfig) -> Self {
-        Self {
-            map: m.joint_map(),
-            q_min: m.q_min_internal(),
-            q_max: m.q_max_internal(),
-            max_step_rad: JointVector::from(m.max_step_rad),
-        }
-    }
-
-    /// Clamps `dq` (motor radians) from motor position `at`: first scaled as
-    /// a whole so that no motor exceeds its maximum step (the direction of
-    /// the step is kept), then cut per joint so the target stays within the
-    /// joint limits.
-    pub fn clamp(&self, at: &JointVector, dq: &JointVector) -> JointVector {
-        if dq.iter().any(|v| !v.is_finite()) {
-            return JointVector::zeros();
-        }
-        let scale = (0..3)
-            .map(|i| dq[i].abs() / self.max_step_rad[i])
-            .fold(1.0_f64, f64::max);
-        let scaled = dq / scale;
-        let lo = self.map.motor_from_joint(&self.q_min);
-        let hi = self.map.motor_from_joint(&self.q_max);
-        JointVector::from_fn(|i, _| {
-            // Widening the interval to include the current position lets a
-            // joint that is already outside its limits move back, never further.
-            let lower = lo[i].min(hi[i]).min(at[i]);
-            let upper = lo[i].max(hi[i]).max(at[i]);
-            (at[i] + scaled[i]).clamp(lower, upper) - at[i]
-        })
-    }
-
-    /// Whether motor position `at` is within the joint limits.
-    pub fn within(&self, at: &JointVector) -> bool {
-        let q = self.map.joint_from_motor(at);
-        (0..3).all(|i| q[i] >= self.q_min[i] - 1e-9 && q[i] <= self.q_max[i] + 1e-9)
     }
 }
 

@@ -31,7 +31,7 @@ use anyhow::{Context, Result};
 use tokio::sync::{mpsc, watch};
 
 use crate::config::Config;
-use crate::hw::{Camera, LimitedMotors, MockRig, Motors, RigKind, StepLimits};
+use crate::hw::{Camera, LimitedMotors, MockRig, Motors, RigKind};
 use crate::record::RunLog;
 use crate::sim::RenderStyle;
 use crate::vision::Detector;
@@ -132,7 +132,7 @@ impl Runtime {
         let stats = Arc::new(CaptureStats::default());
         let workers = Workers::new(latch.clone(), log.clone(), quit.clone(), parts.fault);
 
-        let limits = StepLimits::from_config(&config.motors);
+        let limits = config.motors.step_limits();
         let motor_name = parts.motors.describe();
         let camera_name = parts.camera.describe();
         let mut threads = vec![

@@ -18,7 +18,8 @@ use std::time::{Duration, Instant};
 
 use tokio::sync::watch;
 
-use crate::hw::{LimitedMotors, MotorState, MotorStatus, Motors, StepLimits};
+use crate::hw::{LimitedMotors, MotorState, MotorStatus, Motors};
+use crate::units::StepLimits;
 use crate::units::{JOINT_NAMES, JointVector};
 
 use super::safety::{StopLatch, StopRequest};

@@ -43,9 +43,9 @@ pub use metrics::{Outcome, RunMetrics};
 pub use robust::RobustEstimator;
 
 use crate::config::{Config, LawName, ServoConfig};
-use crate::hw::StepLimits;
 use crate::trace::StepRecord;
 use crate::units::JointVector;
+use crate::units::StepLimits;
 
 /// A motion the estimate predicted to move the marker by this many `eta`
 /// but that stayed below the noise floor is folded in anyway (see `step`).
@@ -227,7 +227,7 @@ impl Servo {
             cfg,
             scale,
             law,
-            limits: StepLimits::from_config(&config.motors),
+            limits: config.motors.step_limits(),
             cond_hard_limit: config.safety.cond_hard_limit,
             marker_lost_frames: config.safety.marker_lost_frames,
             target: Pixel::new(config.servo.target_px[0], config.servo.target_px[1]),

@@ -7,7 +7,7 @@ use rand::distr::uniform::{UniformFloat, UniformSampler};
 use rand_chacha::ChaCha8Rng;
 
 use crate::config::{Config, LawName};
-use crate::hw::{Camera, Frame, LimitedMotors, MockRig, Motors, StepLimits};
+use crate::hw::{Camera, Frame, LimitedMotors, MockRig, Motors};
 use crate::servo::Jacobian;
 use crate::servo::metrics::run_metrics;
 use crate::servo::{
@@ -16,6 +16,7 @@ use crate::servo::{
 use crate::sim::{Plant, RenderStyle};
 use crate::trace::StepRecord;
 use crate::units::JointVector;
+use crate::units::StepLimits;
 use crate::vision::{Detector, detector_from_config};
 
 /// Turns a frame into a marker observation.
@@ -87,7 +88,7 @@ pub fn run_on_rig(
     source: &mut dyn MarkerSource,
 ) -> anyhow::Result<RunResult> {
     let rig = MockRig::new(config);
-    let limits = StepLimits::from_config(&config.motors);
+    let limits = config.motors.step_limits();
     let mut motors = LimitedMotors::new(rig.motors(), limits.clone());
     let mut camera = camera_factory(&rig);
     let mut rng = ChaCha8Rng::seed_from_u64(rng_seed);

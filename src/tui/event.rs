@@ -24,7 +24,6 @@ use ratatui::Terminal;
 use ratatui::backend::Backend;
 use tokio::sync::mpsc;
 
-use crate::hw::StepLimits;
 use crate::keymap::{Action, Key, Keymap};
 use crate::runtime::Runtime;
 use crate::tui::app::{App, Input, Mode, RuntimeEvent};
@@ -110,7 +109,7 @@ impl Console {
         runtime: Runtime,
         theme: Theme,
     ) -> Self {
-        let l = StepLimits::from_config(&config.motors);
+        let l = config.motors.step_limits();
         let limits = [
             (l.q_min[0], l.q_max[0]),
             (l.q_min[1], l.q_max[1]),

@@ -7,9 +7,7 @@ use std::time::{Duration, Instant};
 
 use crate::fake_grbl::{FakeGrbl, Knobs};
 use ctrvs::config::{Config, MotorDriver};
-use ctrvs::hw::{
-    GrblMotors, LimitedMotors, MotorError, MotorState, Motors, StepLimits, move_and_wait,
-};
+use ctrvs::hw::{GrblMotors, LimitedMotors, MotorError, MotorState, Motors, move_and_wait};
 use ctrvs::units::JointVector;
 
 fn config() -> Config {
@@ -66,7 +64,7 @@ fn handshake_reads_build_info_and_warns_on_steps_mismatch() {
 fn jog_completes_and_position_matches() {
     let c = config();
     let (fake, m) = connect(Knobs::default(), &c);
-    let mut m = LimitedMotors::new(m, StepLimits::from_config(&c.motors));
+    let mut m = LimitedMotors::new(m, c.motors.step_limits());
     let dq = JointVector::new(1.5, -0.75, 0.1);
     let (commanded, status) = move_and_wait(
         &mut m,
@@ -155,7 +153,7 @@ fn ignored_stop_escalates_to_reset_alarm_3_and_unknown_position() {
         ..Knobs::default()
     };
     let (fake, m) = connect(knobs, &c);
-    let mut m = LimitedMotors::new(m, StepLimits::from_config(&c.motors));
+    let mut m = LimitedMotors::new(m, c.motors.step_limits());
     m.start_move(&JointVector::new(2.0, 0.0, 0.0))
         .unwrap_or_else(|e| panic!("{e}"));
     // A runtime may repeat STOP every tick; that must not postpone the reset.
@@ -358,7 +356,7 @@ fn the_stopper_ends_a_move_from_another_thread_while_the_owner_waits() {
     let mut c = config();
     c.motors.step_duration_s = 3.0;
     let (fake, m) = connect(Knobs::default(), &c);
-    let mut m = LimitedMotors::new(m, StepLimits::from_config(&c.motors));
+    let mut m = LimitedMotors::new(m, c.motors.step_limits());
     let stopper = m.stopper().unwrap_or_else(|| panic!("grbl has a stopper"));
     let owner = std::thread::spawn(move || {
         let r = move_and_wait(

@@ -22,7 +22,7 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 use ctrvs::config::{MotorDriver, load_config};
-use ctrvs::hw::{GrblMotors, LimitedMotors, MotorState, Motors, StepLimits, move_and_wait};
+use ctrvs::hw::{GrblMotors, LimitedMotors, MotorState, Motors, move_and_wait};
 use ctrvs::units::JointVector;
 
 #[test]
@@ -42,7 +42,7 @@ fn real_controller_jog_and_stop() {
     // Through the same limits decorator as the console: nothing leaves the
     // host outside the configured joint limits and max step.
     let grbl = GrblMotors::open(&c).unwrap_or_else(|e| panic!("connect: {e}"));
-    let mut m = LimitedMotors::new(grbl, StepLimits::from_config(&c.motors));
+    let mut m = LimitedMotors::new(grbl, c.motors.step_limits());
     for n in m.notes() {
         eprintln!("note: {n}");
     }
