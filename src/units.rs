@@ -108,10 +108,56 @@ impl StepLimits {
         })
     }
 
+    /// The first joint that a step `dq` (motor radians) from motor position
+    /// `at` would take outside its limits, if any.
+    pub fn violation(&self, at: &JointVector, dq: &JointVector) -> Option<LimitViolation> {
+        let target = self.map.joint_from_motor(&(at + dq));
+        (0..3)
+            .find(|&i| !(target[i] >= self.q_min[i] - 1e-9 && target[i] <= self.q_max[i] + 1e-9))
+            .map(|joint| LimitViolation {
+                joint,
+                target: target[joint],
+                q_min: self.q_min[joint],
+                q_max: self.q_max[joint],
+            })
+    }
+
     /// Whether motor position `at` is within the joint limits.
     pub fn within(&self, at: &JointVector) -> bool {
         let q = self.map.joint_from_motor(at);
         (0..3).all(|i| q[i] >= self.q_min[i] - 1e-9 && q[i] <= self.q_max[i] + 1e-9)
+    }
+}
+
+/// A step refused because it would take a joint outside its limits; says
+/// which joint, where it would have gone and the limits, in joint units
+/// (q3 in degrees).
+#[derive(Debug, Clone, PartialEq)]
+pub struct LimitViolation {
+    pub joint: usize,
+    /// Internal units (mm, mm, rad), like the limits.
+    pub target: f64,
+    pub q_min: f64,
+    pub q_max: f64,
+}
+
+impl std::fmt::Display for LimitViolation {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let (target, lo, hi, unit) = if self.joint == 2 {
+            (
+                self.target.to_degrees(),
+                self.q_min.to_degrees(),
+                self.q_max.to_degrees(),
+                "deg",
+            )
+        } else {
+            (self.target, self.q_min, self.q_max, "mm")
+        };
+        write!(
+            f,
+            "joint limit: {} would reach {target:.2} {unit}, outside [{lo:.1}, {hi:.1}]",
+            JOINT_NAMES[self.joint]
+        )
     }
 }
 

@@ -21,7 +21,7 @@ use ratatui::backend::CrosstermBackend;
 use tokio::sync::mpsc;
 
 use super::EXIT_BAD_INPUT;
-use crate::config::{CameraSource, Config, MotorDriver};
+use crate::config::{CameraSource, Config};
 use crate::hw::{
     Camera, HilCamera, MockRig, Motors, OpenCvCamera, PositionTap, RigKind, TappedMotors,
     open_motors,
@@ -117,15 +117,17 @@ pub fn install_panic_hook() {
 /// is hardware in the loop: the simulated tube follows the real motors.
 pub fn rig_parts(config: &Config) -> Result<RigParts, String> {
     let rig = MockRig::new(config);
-    let real = config.motors.driver == MotorDriver::Grbl;
+    let motors = open_motors(config, Some(&rig)).map_err(|e| format!("{e:#}"))?;
     let tap = PositionTap::default();
-    let kind = match (&config.camera.source, real) {
+    let kind = match (&config.camera.source, motors.is_real()) {
         (_, false) => RigKind::Mock,
         (CameraSource::Sim, true) => RigKind::HardwareInTheLoop,
         (_, true) => RigKind::Real,
     };
     let camera: Box<dyn Camera> = match &config.camera.source {
-        CameraSource::Sim if real => Box::new(HilCamera::new(config, tap.clone())?),
+        CameraSource::Sim if kind == RigKind::HardwareInTheLoop => {
+            Box::new(HilCamera::new(config, tap.clone())?)
+        }
         CameraSource::Sim => Box::new(rig.camera(config, RenderStyle::default())),
         CameraSource::Device(i) => Box::new(
             OpenCvCamera::open_device(*i, config.camera.width, config.camera.height)
@@ -133,7 +135,6 @@ pub fn rig_parts(config: &Config) -> Result<RigParts, String> {
         ),
         CameraSource::File(p) => Box::new(OpenCvCamera::open_file(p).map_err(|e| e.to_string())?),
     };
-    let motors = open_motors(config, Some(&rig)).map_err(|e| format!("{e:#}"))?;
     let motors: Box<dyn Motors> = if kind == RigKind::HardwareInTheLoop {
         Box::new(TappedMotors::new(motors, tap))
     } else {

@@ -9,8 +9,8 @@ use std::time::Duration;
 use serde_json::json;
 
 use super::EXIT_BAD_INPUT;
-use crate::config::{Config, MotorDriver};
-use crate::hw::{GrblMotors, MotorState, MotorStatus, Motors, open_motors};
+use crate::config::Config;
+use crate::hw::{Homing, MotorState, MotorStatus, Motors, open_and_stop, open_motors};
 use crate::units::{JOINT_NAMES, JointVector};
 
 /// What `ctrvs hw` was asked to do.
@@ -278,26 +278,14 @@ fn nothing_sent(config: &Config, index: usize, m: &dyn Motors, remaining: &Joint
 }
 
 fn stop(config: &Config) -> Outcome {
-    match config.motors.driver {
-        MotorDriver::Mock => {
-            let mut m = open(config)?;
-            m.stop().map_err(motors_err)?;
-            let s = m.poll().map_err(motors_err)?;
-            print_status(config, &*m, &s, false);
-        }
-        MotorDriver::Grbl => {
-            let (mut m, _sent) = GrblMotors::open_and_stop(config).map_err(motors_err)?;
-            for n in m.notes() {
-                eprintln!("  {n}");
-            }
-            let confirm_ms = config.motors.grbl.stop_confirm_ms;
-            let bound = Duration::from_millis(confirm_ms.saturating_mul(2).saturating_add(1000));
-            m.wait_stop_confirmed(bound).map_err(motors_err)?;
-            let s = m.poll().map_err(motors_err)?;
-            println!("stop confirmed");
-            print_status(config, &m, &s, false);
-        }
+    let mut m = open_and_stop(config).map_err(motors_err)?;
+    for n in m.notes() {
+        eprintln!("  {n}");
     }
+    m.confirm_stopped().map_err(motors_err)?;
+    let s = m.poll().map_err(motors_err)?;
+    println!("stop confirmed");
+    print_status(config, &*m, &s, false);
     Ok(())
 }
 
@@ -310,18 +298,15 @@ fn unlock(config: &Config) -> Outcome {
 }
 
 fn home(config: &Config, timeout_s: f64) -> Outcome {
-    if config.motors.driver == MotorDriver::Mock {
-        println!("mock: no homing switches; motor zero is the plant start");
-        return Ok(());
-    }
     let timeout = seconds("--timeout-s", timeout_s)?;
-    let mut m = GrblMotors::open(config).map_err(motors_err)?;
-    for n in m.notes() {
-        eprintln!("  {n}");
+    let mut m = open(config)?;
+    match m.home(timeout).map_err(motors_err)? {
+        Homing::Homed => {
+            let s = m.poll().map_err(motors_err)?;
+            print_status(config, &*m, &s, false);
+        }
+        Homing::NotApplicable(why) => println!("{why}"),
     }
-    m.home(timeout).map_err(motors_err)?;
-    let s = m.poll().map_err(motors_err)?;
-    print_status(config, &m, &s, false);
     Ok(())
 }
 

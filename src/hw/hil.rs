@@ -12,7 +12,7 @@ use std::sync::{Arc, Mutex};
 
 use super::camera::{Camera, CameraError, Frame};
 use super::mock::{MockCamera, MockRig};
-use super::motors::{MotorError, MotorStatus, Motors, Stopper};
+use super::motors::{MotorError, MotorStatus, Motors, MotorsDecorator};
 use crate::config::Config;
 use crate::locks::lock;
 use crate::sim::RenderStyle;
@@ -66,35 +66,17 @@ impl<M: Motors> TappedMotors<M> {
     }
 }
 
-impl<M: Motors> Motors for TappedMotors<M> {
-    fn start_move(&mut self, dq_rad: &JointVector) -> Result<JointVector, MotorError> {
-        self.inner.start_move(dq_rad)
+impl<M: Motors> MotorsDecorator for TappedMotors<M> {
+    fn inner(&self) -> &dyn Motors {
+        &self.inner
     }
-    fn poll(&mut self) -> Result<MotorStatus, MotorError> {
+    fn inner_mut(&mut self) -> &mut dyn Motors {
+        &mut self.inner
+    }
+    fn wrap_poll(&mut self) -> Result<MotorStatus, MotorError> {
         let status = self.inner.poll()?;
         self.tap.set(status.position_rad);
         Ok(status)
-    }
-    fn stop(&mut self) -> Result<(), MotorError> {
-        self.inner.stop()
-    }
-    fn describe(&self) -> String {
-        self.inner.describe()
-    }
-    fn unlock(&mut self) -> Result<(), MotorError> {
-        self.inner.unlock()
-    }
-    fn reconnect(&mut self) -> Result<(), MotorError> {
-        self.inner.reconnect()
-    }
-    fn raw_status(&self) -> Option<String> {
-        self.inner.raw_status()
-    }
-    fn notes(&self) -> Vec<String> {
-        self.inner.notes()
-    }
-    fn stopper(&self) -> Option<Stopper> {
-        self.inner.stopper()
     }
 }
 

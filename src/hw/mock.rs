@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 use opencv::core::Mat;
 
 use super::camera::{Camera, CameraError, Frame};
-use super::motors::{MotorError, MotorState, MotorStatus, Motors, Stopper};
+use super::motors::{Homing, MotorError, MotorState, MotorStatus, Motors, Stopper};
 use crate::config::Config;
 use crate::sim::{Plant, RenderStyle, Renderer};
 use crate::units::JointVector;
@@ -185,6 +185,21 @@ impl Motors for MockMotors {
 
     fn describe(&self) -> String {
         "mock".into()
+    }
+
+    fn is_real(&self) -> bool {
+        false
+    }
+
+    /// The plant stops with the call: nothing is left to confirm.
+    fn confirm_stopped(&mut self) -> Result<(), MotorError> {
+        self.rig.link()
+    }
+
+    fn home(&mut self, _timeout: Duration) -> Result<Homing, MotorError> {
+        Ok(Homing::NotApplicable(
+            "mock: no homing switches; motor zero is the plant start".into(),
+        ))
     }
 
     /// Like a real controller's real-time stop byte: logged at once, no

@@ -11,11 +11,12 @@ pub use camera::{Camera, CameraError, Frame, OpenCvCamera};
 pub use hil::{HilCamera, PositionTap, RigKind, TappedMotors};
 pub use mock::{FaultPlan, MockCamera, MockMotors, MockRig};
 pub use motors::{
-    LimitedMotors, MotorError, MotorState, MotorStatus, Motors, Stopper, move_and_wait,
+    AtJointLimit, Homing, LimitedMotors, MotorError, MotorState, MotorStatus, Motors,
+    MotorsDecorator, Stopper, move_and_wait,
 };
 
 mod factory;
 pub mod grbl;
 
-pub use factory::open_motors;
+pub use factory::{open_and_stop, open_motors};
 pub use grbl::GrblMotors;

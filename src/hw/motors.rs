@@ -4,7 +4,7 @@
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use crate::units::{JointVector, StepLimits};
+use crate::units::{JointVector, LimitViolation, StepLimits};
 
 /// What a motor controller is doing.
 #[derive(Debug, Clone, PartialEq)]
@@ -37,6 +37,18 @@ pub enum MotorError {
     Refused(String),
     #[error("motor position unknown: {0}")]
     PositionUnknown(String),
+    /// Refused by [`LimitedMotors`] with [`AtJointLimit::Refuse`].
+    #[error("{0}")]
+    JointLimit(LimitViolation),
+}
+
+/// What [`Motors::home`] did.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Homing {
+    /// The controller ran its homing cycle: the position is referenced again.
+    Homed,
+    /// The driver has no homing cycle (its zero is always known); says why.
+    NotApplicable(String),
 }
 
 /// Ends motion from any thread without `&mut` access to the driver, so a
@@ -56,6 +68,15 @@ pub trait Motors: Send {
     fn stop(&mut self) -> Result<(), MotorError>;
     /// A short human name ("mock", "grbl /dev/ttyUSB0").
     fn describe(&self) -> String;
+    /// Whether this driver moves real hardware. It decides the rig kind,
+    /// and with it whether a simulated camera is hardware in the loop, so
+    /// every driver must say it (no default).
+    fn is_real(&self) -> bool;
+    /// Waits, within the driver's own bound, until the controller confirms
+    /// that motion ended after a [`Motors::stop`]; an error says why not.
+    fn confirm_stopped(&mut self) -> Result<(), MotorError>;
+    /// Runs the controller's homing cycle, waiting up to `timeout` for it.
+    fn home(&mut self, timeout: Duration) -> Result<Homing, MotorError>;
 
     /// Clears a controller alarm (GRBL `$X`) and trusts the position again:
     /// an explicit operator action, never automatic.
@@ -85,33 +106,69 @@ pub trait Motors: Send {
     }
 }
 
-impl<M: Motors + ?Sized> Motors for Box<M> {
+/// A driver that wraps another ([`LimitedMotors`], `TappedMotors`, a box):
+/// it names its inner driver and overrides only the calls it changes; every
+/// other [`Motors`] call goes straight through, so a new trait method is
+/// forwarded in one place.
+pub trait MotorsDecorator: Send {
+    fn inner(&self) -> &dyn Motors;
+    fn inner_mut(&mut self) -> &mut dyn Motors;
+
+    /// The decorator's [`Motors::start_move`]; by default the inner one.
+    fn wrap_start_move(&mut self, dq_rad: &JointVector) -> Result<JointVector, MotorError> {
+        self.inner_mut().start_move(dq_rad)
+    }
+    /// The decorator's [`Motors::poll`]; by default the inner one.
+    fn wrap_poll(&mut self) -> Result<MotorStatus, MotorError> {
+        self.inner_mut().poll()
+    }
+}
+
+impl<D: MotorsDecorator> Motors for D {
     fn start_move(&mut self, dq_rad: &JointVector) -> Result<JointVector, MotorError> {
-        (**self).start_move(dq_rad)
+        self.wrap_start_move(dq_rad)
     }
     fn poll(&mut self) -> Result<MotorStatus, MotorError> {
-        (**self).poll()
+        self.wrap_poll()
     }
     fn stop(&mut self) -> Result<(), MotorError> {
-        (**self).stop()
+        self.inner_mut().stop()
     }
     fn describe(&self) -> String {
-        (**self).describe()
+        self.inner().describe()
+    }
+    fn is_real(&self) -> bool {
+        self.inner().is_real()
+    }
+    fn confirm_stopped(&mut self) -> Result<(), MotorError> {
+        self.inner_mut().confirm_stopped()
+    }
+    fn home(&mut self, timeout: Duration) -> Result<Homing, MotorError> {
+        self.inner_mut().home(timeout)
     }
     fn unlock(&mut self) -> Result<(), MotorError> {
-        (**self).unlock()
+        self.inner_mut().unlock()
     }
     fn reconnect(&mut self) -> Result<(), MotorError> {
-        (**self).reconnect()
+        self.inner_mut().reconnect()
     }
     fn raw_status(&self) -> Option<String> {
-        (**self).raw_status()
+        self.inner().raw_status()
     }
     fn notes(&self) -> Vec<String> {
-        (**self).notes()
+        self.inner().notes()
     }
     fn stopper(&self) -> Option<Stopper> {
-        (**self).stopper()
+        self.inner().stopper()
+    }
+}
+
+impl MotorsDecorator for Box<dyn Motors> {
+    fn inner(&self) -> &dyn Motors {
+        &**self
+    }
+    fn inner_mut(&mut self) -> &mut dyn Motors {
+        &mut **self
     }
 }
 
@@ -141,20 +198,32 @@ pub fn move_and_wait(
     }
 }
 
-/// Wraps any driver so that every step is clamped by [`StepLimits`] before
-/// the driver sees it. A move is refused while the position is unknown.
+/// What [`LimitedMotors`] does with a step that would cross a joint limit.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum AtJointLimit {
+    /// Cut the step at the limit (drivers, studies, CLI jogs: the last guard).
+    Clamp,
+    /// Refuse the whole step with [`MotorError::JointLimit`], so the caller
+    /// can trip the STOP (the console's motor task).
+    Refuse,
+}
+
+/// Wraps any driver so that no step leaves the process beyond the limits:
+/// every step is scaled to the per-motor maximum step, and a step that would
+/// cross a joint limit is clamped or refused ([`AtJointLimit`]). A move is
+/// refused while the position is unknown.
 pub struct LimitedMotors<M: Motors> {
     inner: M,
     limits: StepLimits,
-    last_position: Option<JointVector>,
+    at_limit: AtJointLimit,
 }
 
 impl<M: Motors> LimitedMotors<M> {
-    pub fn new(inner: M, limits: StepLimits) -> Self {
+    pub fn new(inner: M, limits: StepLimits, at_limit: AtJointLimit) -> Self {
         Self {
             inner,
             limits,
-            last_position: Some(JointVector::zeros()),
+            at_limit,
         }
     }
 
@@ -162,56 +231,34 @@ impl<M: Motors> LimitedMotors<M> {
         &self.limits
     }
 
-    pub fn inner_mut(&mut self) -> &mut M {
+    /// The wrapped driver itself (tests reach driver-specific calls).
+    pub fn driver_mut(&mut self) -> &mut M {
         &mut self.inner
     }
 }
 
-impl<M: Motors> Motors for LimitedMotors<M> {
-    fn start_move(&mut self, dq_rad: &JointVector) -> Result<JointVector, MotorError> {
-        let status = self.inner.poll()?;
-        self.last_position = status.position_rad;
-        let at = self
-            .last_position
-            .ok_or_else(|| MotorError::PositionUnknown("re-zero or home before moving".into()))?;
+impl<M: Motors> MotorsDecorator for LimitedMotors<M> {
+    fn inner(&self) -> &dyn Motors {
+        &self.inner
+    }
+    fn inner_mut(&mut self) -> &mut dyn Motors {
+        &mut self.inner
+    }
+
+    fn wrap_start_move(&mut self, dq_rad: &JointVector) -> Result<JointVector, MotorError> {
+        let at =
+            self.inner.poll()?.position_rad.ok_or_else(|| {
+                MotorError::PositionUnknown("re-zero or home before moving".into())
+            })?;
+        if self.at_limit == AtJointLimit::Refuse {
+            if let Some(v) = self.limits.violation(&at, dq_rad) {
+                return Err(MotorError::JointLimit(v));
+            }
+        }
         let clamped = self.limits.clamp(&at, dq_rad);
         if clamped.iter().all(|v| *v == 0.0) {
             return Ok(clamped);
         }
         self.inner.start_move(&clamped)
-    }
-
-    fn poll(&mut self) -> Result<MotorStatus, MotorError> {
-        let status = self.inner.poll()?;
-        self.last_position = status.position_rad;
-        Ok(status)
-    }
-
-    fn stop(&mut self) -> Result<(), MotorError> {
-        self.inner.stop()
-    }
-
-    fn describe(&self) -> String {
-        self.inner.describe()
-    }
-
-    fn unlock(&mut self) -> Result<(), MotorError> {
-        self.inner.unlock()
-    }
-
-    fn reconnect(&mut self) -> Result<(), MotorError> {
-        self.inner.reconnect()
-    }
-
-    fn raw_status(&self) -> Option<String> {
-        self.inner.raw_status()
-    }
-
-    fn notes(&self) -> Vec<String> {
-        self.inner.notes()
-    }
-
-    fn stopper(&self) -> Option<Stopper> {
-        self.inner.stopper()
     }
 }

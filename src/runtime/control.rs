@@ -25,7 +25,7 @@ use crate::servo::{
 use crate::trace::StepRecord;
 use crate::units::JointVector;
 
-use super::motors::{MoveCmd, MoveResult};
+use super::motors::{MoveCmd, MoveError, MoveResult};
 use super::safety::StopLatch;
 use super::telemetry::{Activity, ControlTelemetry, MotorTelemetry, Observation, Ring};
 use super::workers::Workers;
@@ -230,7 +230,7 @@ impl ControlTask {
                         }
                         Err(e) => {
                             st.job = Job::None;
-                            self.finish_init(Err(e));
+                            self.finish_init(Err(e.to_string()));
                         }
                     }
                     return;
@@ -272,7 +272,7 @@ impl ControlTask {
                             dq_sent = a;
                             *since = Instant::now();
                         }
-                        Err(e) => move_error = Some(e),
+                        Err(e) => move_error = Some(e.to_string()),
                     }
                 }
                 let q_after = self.motor_state.borrow().q.or(motors.q).unwrap_or_default();
@@ -384,15 +384,14 @@ impl ControlTask {
         let (tx, rx) = sync_channel(1);
         self.motor_tx
             .try_send(MoveCmd { dq: *dq, reply: tx })
-            .map_err(|_| "motor queue full: move refused".to_string())?;
+            .map_err(|_| MoveError::QueueFull)?;
         // The motor task answers within its move timeout; saturating, so no
         // setting can panic the control thread.
         let wait = Duration::from_millis(self.config.safety.link_timeout_ms.saturating_mul(4))
             .saturating_add(super::motors::move_timeout(
                 self.config.motors.step_duration_s,
             ));
-        rx.recv_timeout(wait)
-            .map_err(|_| "motor task did not answer".to_string())?
+        rx.recv_timeout(wait).map_err(|_| MoveError::NoAnswer)?
     }
 }
 

@@ -31,7 +31,7 @@ use anyhow::{Context, Result};
 use tokio::sync::{mpsc, watch};
 
 use crate::config::Config;
-use crate::hw::{Camera, LimitedMotors, MockRig, Motors, RigKind};
+use crate::hw::{AtJointLimit, Camera, LimitedMotors, MockRig, Motors, RigKind};
 use crate::record::RunLog;
 use crate::sim::RenderStyle;
 use crate::vision::Detector;
@@ -137,7 +137,7 @@ impl Runtime {
         let camera_name = parts.camera.describe();
         let mut threads = vec![
             motors::MotorTask {
-                motors: LimitedMotors::new(parts.motors, limits),
+                motors: LimitedMotors::new(parts.motors, limits, AtJointLimit::Refuse),
                 move_timeout: motors::move_timeout(config.motors.step_duration_s),
                 latch: latch.clone(),
                 stop_rx,

@@ -4,8 +4,9 @@
 //! Each turn of its loop reads the stop channel before the command queue,
 //! and checks the latch again right before a move leaves, so a STOP pre-empts
 //! every queued move. Moves are refused unless armed and not stopped
-//! (invariant 1); a move that would cross a joint limit trips the STOP; and
-//! the `LimitedMotors` decorator clamps whatever remains (invariant 3).
+//! (invariant 1); the `LimitedMotors` decorator (refusing) turns a move that
+//! would cross a joint limit into an error, which trips the STOP
+//! (invariant 3), and the driver's own decorator (clamping) is the last guard.
 //!
 //! A move is answered only when the controller reports it finished: a real
 //! controller accelerates, plans and jogs for a while after it accepted the
@@ -18,9 +19,8 @@ use std::time::{Duration, Instant};
 
 use tokio::sync::watch;
 
-use crate::hw::{LimitedMotors, MotorState, MotorStatus, Motors};
-use crate::units::StepLimits;
-use crate::units::{JOINT_NAMES, JointVector};
+use crate::hw::{LimitedMotors, MotorError, MotorState, MotorStatus, Motors};
+use crate::units::JointVector;
 
 use super::safety::{StopLatch, StopRequest};
 use super::telemetry::MotorTelemetry;
@@ -44,8 +44,32 @@ pub fn move_timeout(step_duration_s: f64) -> Duration {
         .saturating_add(MOVE_SLACK)
 }
 
+/// Why a move was not made or did not finish.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum MoveError {
+    #[error("move refused: not armed or STOP latched")]
+    NotPermitted,
+    #[error("move refused: STOP latched")]
+    StopLatched,
+    #[error("move refused: motor position unknown")]
+    PositionUnknown,
+    #[error("move ended by STOP")]
+    EndedByStop,
+    #[error("motor controller alarm during a move: {0}")]
+    AlarmDuringMove(String),
+    #[error("move did not finish within {0:.1} s")]
+    Timeout(f64),
+    #[error("motor queue full: move refused")]
+    QueueFull,
+    #[error("motor task did not answer")]
+    NoAnswer,
+    /// The driver's own error, joint limits included ("joint limit: ...").
+    #[error("{0}")]
+    Motor(#[from] MotorError),
+}
+
 /// The result of a move: the increment actually commanded and the motor position after it.
-pub type MoveResult = Result<(JointVector, JointVector), String>;
+pub type MoveResult = Result<(JointVector, JointVector), MoveError>;
 
 /// A command for the motor task.
 #[derive(Debug)]
@@ -174,46 +198,19 @@ impl MotorTask {
 
     fn do_move(&mut self, dq: &JointVector) -> MoveResult {
         if !self.latch.may_move() {
-            return Err("move refused: not armed or STOP latched".into());
+            return Err(MoveError::NotPermitted);
         }
-        let status = self.motors.poll().map_err(|e| {
-            self.latch.trip(&e.to_string());
-            e.to_string()
-        })?;
-        let at = status
+        let at = self
+            .poll_or_trip()?
             .position_rad
-            .ok_or_else(|| "move refused: motor position unknown".to_string())?;
-        let limits: &StepLimits = self.motors.limits();
-        let target = limits.map.joint_from_motor(&(at + dq));
-        for i in 0..3 {
-            if target[i] < limits.q_min[i] - 1e-9 || target[i] > limits.q_max[i] + 1e-9 {
-                let (lo, hi, unit, k) = if i == 2 {
-                    (
-                        limits.q_min[i].to_degrees(),
-                        limits.q_max[i].to_degrees(),
-                        "deg",
-                        target[i].to_degrees(),
-                    )
-                } else {
-                    (limits.q_min[i], limits.q_max[i], "mm", target[i])
-                };
-                let reason = format!(
-                    "joint limit: {} would reach {k:.2} {unit}, outside [{lo:.1}, {hi:.1}]",
-                    JOINT_NAMES[i]
-                );
-                self.latch.trip(&reason);
-                return Err(reason);
-            }
-        }
+            .ok_or(MoveError::PositionUnknown)?;
         // Last look at the latch, atomic with the move leaving the process.
+        // The decorator refuses a step that would cross a joint limit.
         let sent = self
             .latch
             .with_motion_permit(|| self.motors.start_move(dq))
-            .ok_or_else(|| "move refused: STOP latched".to_string())?;
-        let applied = sent.map_err(|e| {
-            self.latch.trip(&e.to_string());
-            e.to_string()
-        })?;
+            .ok_or(MoveError::StopLatched)?;
+        let applied = sent.map_err(|e| self.trip(e.into()))?;
         if self.latch.is_stopped() {
             // A STOP came while the move was stuck leaving (the direct stop
             // did not wait for it): end the move now.
@@ -225,42 +222,36 @@ impl MotorTask {
         Ok((applied, pos))
     }
 
+    /// Trips the STOP with the error as the reason, and hands it back.
+    fn trip(&self, e: MoveError) -> MoveError {
+        self.latch.trip(&e.to_string());
+        e
+    }
+
+    /// Polls the driver; a failure trips the STOP.
+    fn poll_or_trip(&mut self) -> Result<MotorStatus, MoveError> {
+        self.motors.poll().map_err(|e| self.trip(e.into()))
+    }
+
     /// Polls until the controller reports the move finished. A STOP ends
     /// the wait (the stop itself is handled on the next turn of the loop);
     /// an alarm, a link fault or a move that takes too long trips the STOP.
-    fn wait_until_done(&mut self) -> Result<(), String> {
+    fn wait_until_done(&mut self) -> Result<(), MoveError> {
         // No deadline at all if the timeout reaches past the clock's range.
         let deadline = Instant::now().checked_add(self.move_timeout);
         loop {
             if self.latch.is_stopped() {
-                return Err("move ended by STOP".into());
+                return Err(MoveError::EndedByStop);
             }
-            match self.motors.poll() {
-                Ok(status) => {
-                    self.publish(&status);
-                    match status.state {
-                        MotorState::Idle => return Ok(()),
-                        MotorState::Alarm(a) => {
-                            let reason = format!("motor controller alarm during a move: {a}");
-                            self.latch.trip(&reason);
-                            return Err(reason);
-                        }
-                        MotorState::Moving | MotorState::Hold => {}
-                    }
-                }
-                Err(e) => {
-                    let reason = e.to_string();
-                    self.latch.trip(&reason);
-                    return Err(reason);
-                }
+            let status = self.poll_or_trip()?;
+            self.publish(&status);
+            match status.state {
+                MotorState::Idle => return Ok(()),
+                MotorState::Alarm(a) => return Err(self.trip(MoveError::AlarmDuringMove(a))),
+                MotorState::Moving | MotorState::Hold => {}
             }
             if deadline.is_some_and(|d| Instant::now() >= d) {
-                let reason = format!(
-                    "move did not finish within {:.1} s",
-                    self.move_timeout.as_secs_f64()
-                );
-                self.latch.trip(&reason);
-                return Err(reason);
+                return Err(self.trip(MoveError::Timeout(self.move_timeout.as_secs_f64())));
             }
             std::thread::sleep(POLL_MOVING);
         }

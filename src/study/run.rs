@@ -7,7 +7,7 @@ use rand::distr::uniform::{UniformFloat, UniformSampler};
 use rand_chacha::ChaCha8Rng;
 
 use crate::config::{Config, LawName};
-use crate::hw::{Camera, Frame, LimitedMotors, MockRig, Motors};
+use crate::hw::{AtJointLimit, Camera, Frame, LimitedMotors, MockRig, Motors};
 use crate::servo::Jacobian;
 use crate::servo::metrics::run_metrics;
 use crate::servo::{
@@ -89,7 +89,7 @@ pub fn run_on_rig(
 ) -> anyhow::Result<RunResult> {
     let rig = MockRig::new(config);
     let limits = config.motors.step_limits();
-    let mut motors = LimitedMotors::new(rig.motors(), limits.clone());
+    let mut motors = LimitedMotors::new(rig.motors(), limits.clone(), AtJointLimit::Clamp);
     let mut camera = camera_factory(&rig);
     let mut rng = ChaCha8Rng::seed_from_u64(rng_seed);
     let dt = 1.0 / config.camera.fps;

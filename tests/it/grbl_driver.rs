@@ -7,7 +7,9 @@ use std::time::{Duration, Instant};
 
 use crate::fake_grbl::{FakeGrbl, Knobs};
 use ctrvs::config::{Config, MotorDriver};
-use ctrvs::hw::{GrblMotors, LimitedMotors, MotorError, MotorState, Motors, move_and_wait};
+use ctrvs::hw::{
+    AtJointLimit, GrblMotors, LimitedMotors, MotorError, MotorState, Motors, move_and_wait,
+};
 use ctrvs::units::JointVector;
 
 fn config() -> Config {
@@ -64,7 +66,7 @@ fn handshake_reads_build_info_and_warns_on_steps_mismatch() {
 fn jog_completes_and_position_matches() {
     let c = config();
     let (fake, m) = connect(Knobs::default(), &c);
-    let mut m = LimitedMotors::new(m, c.motors.step_limits());
+    let mut m = LimitedMotors::new(m, c.motors.step_limits(), AtJointLimit::Clamp);
     let dq = JointVector::new(1.5, -0.75, 0.1);
     let (commanded, status) = move_and_wait(
         &mut m,
@@ -153,20 +155,20 @@ fn ignored_stop_escalates_to_reset_alarm_3_and_unknown_position() {
         ..Knobs::default()
     };
     let (fake, m) = connect(knobs, &c);
-    let mut m = LimitedMotors::new(m, c.motors.step_limits());
+    let mut m = LimitedMotors::new(m, c.motors.step_limits(), AtJointLimit::Clamp);
     m.start_move(&JointVector::new(2.0, 0.0, 0.0))
         .unwrap_or_else(|e| panic!("{e}"));
     // A runtime may repeat STOP every tick; that must not postpone the reset.
     let until = Instant::now() + Duration::from_millis(c.motors.grbl.stop_confirm_ms * 4);
-    while Instant::now() < until && m.inner_mut().stop_confirmed_at().is_none() {
+    while Instant::now() < until && m.driver_mut().stop_confirmed_at().is_none() {
         m.stop().unwrap_or_else(|e| panic!("{e}"));
         std::thread::sleep(Duration::from_millis(20));
     }
     assert!(
-        m.inner_mut().stop_confirmed_at().is_some(),
+        m.driver_mut().stop_confirmed_at().is_some(),
         "repeated STOPs postponed the escalation"
     );
-    m.inner_mut()
+    m.driver_mut()
         .wait_stop_confirmed(Duration::from_secs(3))
         .unwrap_or_else(|e| panic!("{e}"));
     let s = poll_until(&mut m, Duration::from_secs(2), |s| {
@@ -356,7 +358,7 @@ fn the_stopper_ends_a_move_from_another_thread_while_the_owner_waits() {
     let mut c = config();
     c.motors.step_duration_s = 3.0;
     let (fake, m) = connect(Knobs::default(), &c);
-    let mut m = LimitedMotors::new(m, c.motors.step_limits());
+    let mut m = LimitedMotors::new(m, c.motors.step_limits(), AtJointLimit::Clamp);
     let stopper = m.stopper().unwrap_or_else(|| panic!("grbl has a stopper"));
     let owner = std::thread::spawn(move || {
         let r = move_and_wait(

@@ -169,7 +169,9 @@ proptest! {
 #[test]
 fn push_messages_between_a_line_and_its_ok_are_not_replies() {
     let knobs = Knobs {
-        ok_delay: Duration::from_millis(150),
+        // Long enough that both lines are still waiting for their `ok` while
+        // the pushes arrive, even with both cores loaded.
+        ok_delay: Duration::from_millis(1000),
         ..Knobs::default()
     };
     let (fake, link) = link(knobs);
@@ -185,17 +187,20 @@ fn push_messages_between_a_line_and_its_ok_are_not_replies() {
             .unwrap_or_else(|e| panic!("{e}"));
     }
     fake.knobs().inject = b"[MSG:Pgm End]\r\nALARM:2\r\n".to_vec();
-    // A generous wait: the proptest in this binary loads both cores.
-    assert!(link.wait_until(Duration::from_secs(10), |s| s.alarm.is_some()));
+    // A generous wait: the other tests in this binary load both cores. The
+    // fake may answer the status requests after writing the injection.
+    assert!(
+        link.wait_until(Duration::from_secs(10), |s| s.alarm.is_some()
+            && s.status.is_some())
+    );
     {
         let s = link.state();
-        assert!(s.status.is_some());
         assert_eq!(s.in_flight_bytes(), "G4 P0\n".len() + "$I\n".len());
     }
-    let r1 = link.wait_line(first, "G4 P0", Duration::from_secs(2));
+    let r1 = link.wait_line(first, "G4 P0", Duration::from_secs(5));
     assert!(r1.is_ok(), "{r1:?}");
     let r2 = link
-        .wait_line(second, "$I", Duration::from_secs(2))
+        .wait_line(second, "$I", Duration::from_secs(5))
         .unwrap_or_else(|e| panic!("{e}"));
     assert!(r2.iter().any(|l| l.starts_with("[VER:")), "{r2:?}");
     assert_eq!(link.state().in_flight_bytes(), 0);

@@ -22,7 +22,7 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 use ctrvs::config::{MotorDriver, load_config};
-use ctrvs::hw::{GrblMotors, LimitedMotors, MotorState, Motors, move_and_wait};
+use ctrvs::hw::{AtJointLimit, GrblMotors, LimitedMotors, MotorState, Motors, move_and_wait};
 use ctrvs::units::JointVector;
 
 #[test]
@@ -42,7 +42,7 @@ fn real_controller_jog_and_stop() {
     // Through the same limits decorator as the console: nothing leaves the
     // host outside the configured joint limits and max step.
     let grbl = GrblMotors::open(&c).unwrap_or_else(|e| panic!("connect: {e}"));
-    let mut m = LimitedMotors::new(grbl, c.motors.step_limits());
+    let mut m = LimitedMotors::new(grbl, c.motors.step_limits(), AtJointLimit::Clamp);
     for n in m.notes() {
         eprintln!("note: {n}");
     }
@@ -71,7 +71,7 @@ fn real_controller_jog_and_stop() {
     std::thread::sleep(Duration::from_millis(100));
     let t0 = Instant::now();
     m.stop().unwrap_or_else(|e| panic!("{e}"));
-    let g = m.inner_mut();
+    let g = m.driver_mut();
     g.wait_stop_confirmed(Duration::from_secs(3))
         .unwrap_or_else(|e| panic!("{e}"));
     eprintln!(

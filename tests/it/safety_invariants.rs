@@ -7,7 +7,7 @@ use std::path::Path;
 use proptest::prelude::*;
 
 use ctrvs::config::{Config, parse_config};
-use ctrvs::hw::{LimitedMotors, MockRig, Motors};
+use ctrvs::hw::{AtJointLimit, LimitedMotors, MockRig, Motors};
 use ctrvs::units::JointVector;
 
 proptest! {
@@ -22,7 +22,7 @@ proptest! {
         let config = Config::default();
         let rig = MockRig::new(&config);
         let limits = config.motors.step_limits();
-        let mut motors = LimitedMotors::new(rig.motors(), limits.clone());
+        let mut motors = LimitedMotors::new(rig.motors(), limits.clone(), AtJointLimit::Clamp);
         for (a, b, c) in steps {
             let sent = motors.start_move(&JointVector::new(a, b, c)).map_err(|e| TestCaseError::fail(e.to_string()))?;
             for i in 0..3 {

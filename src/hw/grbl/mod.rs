@@ -17,7 +17,7 @@ use serialport::SerialPort;
 
 use self::link::{Link, LinkOptions, StopHandle, StopKind};
 use self::protocol::{GrblState, StatusReport, jog_axes, jog_line, realtime};
-use super::motors::{MotorError, MotorState, MotorStatus, Motors, Stopper};
+use super::motors::{Homing, MotorError, MotorState, MotorStatus, Motors, Stopper};
 use crate::config::{Config, GrblConfig};
 use crate::units::{JointMap, JointVector};
 
@@ -257,7 +257,7 @@ impl GrblMotors {
     /// Runs the homing cycle (`$H`, needs `$22=1`) and waits up to `timeout`
     /// for its `ok`, which GRBL sends only when the cycle ends. Homing
     /// re-references the machine position, so it clears "position unknown".
-    pub fn home(&mut self, timeout: Duration) -> Result<(), MotorError> {
+    fn run_homing_cycle(&mut self, timeout: Duration) -> Result<(), MotorError> {
         self.link.command("$H", timeout).map_err(|e| {
             if self.link.state().fault.is_some() {
                 MotorError::Link(e)
@@ -433,6 +433,25 @@ impl Motors for GrblMotors {
 
     fn describe(&self) -> String {
         format!("grbl {}", self.link.port_name())
+    }
+
+    fn is_real(&self) -> bool {
+        true
+    }
+
+    /// Twice the configured confirmation window plus a second: long enough
+    /// for a feed hold to decelerate and the reset that follows it.
+    fn confirm_stopped(&mut self) -> Result<(), MotorError> {
+        let ms = self
+            .grbl
+            .stop_confirm_ms
+            .saturating_mul(2)
+            .saturating_add(1000);
+        self.wait_stop_confirmed(Duration::from_millis(ms))
+    }
+
+    fn home(&mut self, timeout: Duration) -> Result<Homing, MotorError> {
+        self.run_homing_cycle(timeout).map(|()| Homing::Homed)
     }
 
     fn unlock(&mut self) -> Result<(), MotorError> {
