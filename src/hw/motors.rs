@@ -250,10 +250,10 @@ impl<M: Motors> MotorsDecorator for LimitedMotors<M> {
             self.inner.poll()?.position_rad.ok_or_else(|| {
                 MotorError::PositionUnknown("re-zero or home before moving".into())
             })?;
-        if self.at_limit == AtJointLimit::Refuse {
-            if let Some(v) = self.limits.violation(&at, dq_rad) {
-                return Err(MotorError::JointLimit(v));
-            }
+        if self.at_limit == AtJointLimit::Refuse
+            && let Some(v) = self.limits.violation(&at, dq_rad)
+        {
+            return Err(MotorError::JointLimit(v));
         }
         let clamped = self.limits.clamp(&at, dq_rad);
         if clamped.iter().all(|v| *v == 0.0) {
