@@ -66,7 +66,7 @@ async fn invariant_5_a_panic_on_a_driver_thread_latches_stop_and_ends_the_consol
     use ctrvs::hw::MockRig;
     use ctrvs::hw::mock::MotorEventKind;
     use ctrvs::keymap::Keymap;
-    use ctrvs::runtime::{RigParts, Runtime, SharedLog};
+    use ctrvs::runtime::{RigParts, Runtime, SharedLog, SimFrames};
     use ctrvs::tui::event::{Console, Exit};
     use ctrvs::tui::ui::Theme;
 
@@ -74,7 +74,7 @@ async fn invariant_5_a_panic_on_a_driver_thread_latches_stop_and_ends_the_consol
     let rig = MockRig::new(&config);
     let runtime = Runtime::start(
         &config,
-        RigParts::mock(&config, &rig, false),
+        RigParts::build(&config, &rig, SimFrames::GeometryOnly).expect("rig"),
         SharedLog::none(),
     )
     .expect("runtime");

@@ -21,14 +21,10 @@ use ratatui::backend::CrosstermBackend;
 use tokio::sync::mpsc;
 
 use super::EXIT_BAD_INPUT;
-use crate::config::{CameraSource, Config};
-use crate::hw::{
-    Camera, HilCamera, MockRig, Motors, OpenCvCamera, PositionTap, RigKind, TappedMotors,
-    open_motors,
-};
-use crate::runtime::workers::{Workers, panic_text};
-use crate::runtime::{RigParts, Runtime, open_run_log};
-use crate::sim::RenderStyle;
+use crate::config::Config;
+use crate::hw::MockRig;
+use crate::runtime::workers::{WorkerFault, Workers, panic_text};
+use crate::runtime::{RigParts, Runtime, SimFrames, open_run_log};
 use crate::tui::event::{Console, Exit, Signal};
 use crate::tui::ui::Theme;
 
@@ -111,46 +107,6 @@ pub fn install_panic_hook() {
     }));
 }
 
-/// Builds camera, motors and detector for the config. Motors come from
-/// `hw::open_motors` (always behind `LimitedMotors`; the motor task clamps
-/// once more, which is idempotent). The simulated camera with a real driver
-/// is hardware in the loop: the simulated tube follows the real motors.
-pub fn rig_parts(config: &Config) -> Result<RigParts, String> {
-    let rig = MockRig::new(config);
-    let motors = open_motors(config, Some(&rig)).map_err(|e| format!("{e:#}"))?;
-    let tap = PositionTap::default();
-    let kind = match (&config.camera.source, motors.is_real()) {
-        (_, false) => RigKind::Mock,
-        (CameraSource::Sim, true) => RigKind::HardwareInTheLoop,
-        (_, true) => RigKind::Real,
-    };
-    let camera: Box<dyn Camera> = match &config.camera.source {
-        CameraSource::Sim if kind == RigKind::HardwareInTheLoop => {
-            Box::new(HilCamera::new(config, tap.clone())?)
-        }
-        CameraSource::Sim => Box::new(rig.camera(config, RenderStyle::default())),
-        CameraSource::Device(i) => Box::new(
-            OpenCvCamera::open_device(*i, config.camera.width, config.camera.height)
-                .map_err(|e| e.to_string())?,
-        ),
-        CameraSource::File(p) => Box::new(OpenCvCamera::open_file(p).map_err(|e| e.to_string())?),
-    };
-    let motors: Box<dyn Motors> = if kind == RigKind::HardwareInTheLoop {
-        Box::new(TappedMotors::new(motors, tap))
-    } else {
-        motors
-    };
-    Ok(RigParts {
-        camera,
-        motors,
-        detector: Some(crate::vision::detector_from_config(&config.detector)),
-        kind,
-        fault: std::env::var("CTRVS_FAULT")
-            .ok()
-            .and_then(|f| crate::runtime::workers::WorkerFault::parse(&f)),
-    })
-}
-
 fn init_logging(config: &Config) -> Option<tracing_appender::non_blocking::WorkerGuard> {
     let dir = &config.record.dir;
     std::fs::create_dir_all(dir).ok()?;
@@ -177,8 +133,13 @@ pub fn run(config: &Config) -> ExitCode {
         return ExitCode::from(EXIT_BAD_INPUT);
     }
     let _log_guard = init_logging(config);
-    let parts = match rig_parts(config) {
-        Ok(p) => p,
+    let parts = match RigParts::build(config, &MockRig::new(config), SimFrames::Rendered) {
+        Ok(p) => RigParts {
+            fault: std::env::var("CTRVS_FAULT")
+                .ok()
+                .and_then(|f| WorkerFault::parse(&f)),
+            ..p
+        },
         Err(e) => {
             eprintln!("ctrvs: {e}");
             return ExitCode::from(EXIT_START_FAILED);

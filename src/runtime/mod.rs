@@ -12,12 +12,14 @@ pub mod capture;
 pub mod control;
 pub mod detect;
 pub mod motors;
+pub mod rig;
 pub mod safety;
 pub mod supervisor;
 pub mod telemetry;
 pub mod workers;
 
 pub use crate::record::SharedLog;
+pub use rig::{RigParts, SimFrames};
 pub use telemetry::EventSink;
 
 use std::path::Path;
@@ -31,10 +33,8 @@ use anyhow::{Context, Result};
 use tokio::sync::{mpsc, watch};
 
 use crate::config::Config;
-use crate::hw::{AtJointLimit, Camera, LimitedMotors, MockRig, Motors, RigKind};
+use crate::hw::{AtJointLimit, LimitedMotors, RigKind};
 use crate::record::RunLog;
-use crate::sim::RenderStyle;
-use crate::vision::Detector;
 use api::{Command, RuntimeEvent};
 
 use control::{ControlCmd, ControlTask};
@@ -43,43 +43,13 @@ use telemetry::{
     CaptureStats, ControlTelemetry, MotorTelemetry, Observation, RateWindow, Ring, Snapshot,
     Thumbnail,
 };
-use workers::{WorkerFailure, WorkerFault, Workers};
+use workers::{WorkerFailure, Workers};
 
 /// Points kept in the chart ring buffers.
 const HISTORY: usize = 600;
 /// The loop rate shown is measured over this recent window, so a stall
 /// shows at once instead of being averaged away since the start.
 const RATE_WINDOW: Duration = Duration::from_secs(2);
-
-/// The hardware (or mock) the runtime drives, injected so tests run the real
-/// loop on fakes.
-pub struct RigParts {
-    pub camera: Box<dyn Camera>,
-    pub motors: Box<dyn Motors>,
-    pub detector: Option<Box<dyn Detector + Send>>,
-    pub kind: RigKind,
-    /// A failure to inject into one worker (tests, `CTRVS_FAULT`).
-    pub fault: Option<WorkerFault>,
-}
-
-impl RigParts {
-    /// The mock rig: simulated plant, synthetic endoscope (or geometry only),
-    /// the configured detector on rendered frames.
-    pub fn mock(config: &Config, rig: &MockRig, rendered: bool) -> RigParts {
-        let camera: Box<dyn Camera> = if rendered {
-            Box::new(rig.camera(config, RenderStyle::default()))
-        } else {
-            Box::new(rig.geometry_camera(config))
-        };
-        RigParts {
-            camera,
-            motors: Box::new(rig.motors()),
-            detector: rendered.then(|| crate::vision::detector_from_config(&config.detector)),
-            kind: RigKind::Mock,
-            fault: None,
-        }
-    }
-}
 
 /// The running tasks and the handles the UI needs.
 pub struct Runtime {

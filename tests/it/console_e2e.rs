@@ -14,7 +14,7 @@ use ctrvs::hw::mock::MotorEventKind;
 use ctrvs::keymap::{Key, Keymap};
 use ctrvs::record::read_run;
 use ctrvs::runtime::workers::WorkerFault;
-use ctrvs::runtime::{RigParts, Runtime, open_run_log};
+use ctrvs::runtime::{RigParts, Runtime, SimFrames, open_run_log};
 use ctrvs::tui::app::{Command, Mode};
 use ctrvs::tui::event::{CONFIRM_MIN_DELAY, Console, Exit, Signal};
 use ctrvs::tui::ui::Theme;
@@ -54,7 +54,7 @@ fn start_with(config: &Config, fault: Option<WorkerFault>) -> Session {
     let path = PathBuf::from(log.path().expect("recording"));
     let parts = RigParts {
         fault,
-        ..RigParts::mock(config, &rig, false)
+        ..RigParts::build(config, &rig, SimFrames::GeometryOnly).expect("rig")
     };
     let runtime = Runtime::start(config, parts, log).expect("start");
     let keymap = Keymap::default_keymap().expect("keymap");
@@ -312,7 +312,7 @@ async fn invariant_2_heartbeat_loss_stops_the_motors() {
     // No UI loop: nobody beats the heartbeat.
     let rt = Runtime::start(
         &config,
-        RigParts::mock(&config, &rig, false),
+        RigParts::build(&config, &rig, SimFrames::GeometryOnly).expect("rig"),
         ctrvs::runtime::SharedLog::none(),
     )
     .expect("start");

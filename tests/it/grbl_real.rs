@@ -96,11 +96,11 @@ fn real_controller_jog_and_stop() {
 use std::path::PathBuf;
 
 use crossterm::event::Event;
-use ctrvs::commands::console::rig_parts;
 use ctrvs::config::Config;
+use ctrvs::hw::MockRig;
 use ctrvs::keymap::{Key, Keymap};
 use ctrvs::runtime::telemetry::MotorTelemetry;
-use ctrvs::runtime::{Runtime, open_run_log};
+use ctrvs::runtime::{RigParts, Runtime, SimFrames, open_run_log};
 use ctrvs::tui::app::Mode;
 use ctrvs::tui::event::{CONFIRM_MIN_DELAY, Console, Exit, Signal};
 use ctrvs::tui::ui::Theme;
@@ -197,7 +197,8 @@ impl Hil {
     fn start(port: &str) -> Hil {
         let dir = tempfile::tempdir().expect("tmp");
         let config = hil_config(port, dir.path());
-        let parts = rig_parts(&config).unwrap_or_else(|e| panic!("HIL rig: {e}"));
+        let parts = RigParts::build(&config, &MockRig::new(&config), SimFrames::Rendered)
+            .unwrap_or_else(|e| panic!("HIL rig: {e}"));
         let log = open_run_log(&config, None).expect("run log");
         let path = PathBuf::from(log.path().expect("recording"));
         let runtime = Runtime::start(&config, parts, log).expect("runtime");
