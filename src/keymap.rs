@@ -461,44 +461,10 @@ struct RawEntry {
     desc: String,
 }
 
-#[derive(Debug, Clone, Default, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct RawKeymap {
-    #[serde(default)]
-    global: Vec<RawEntry>,
-    #[serde(default)]
-    stopped: Vec<RawEntry>,
-    #[serde(default)]
-    disarmed: Vec<RawEntry>,
-    #[serde(default)]
-    idle: Vec<RawEntry>,
-    #[serde(default)]
-    jog: Vec<RawEntry>,
-    #[serde(default)]
-    init: Vec<RawEntry>,
-    #[serde(default)]
-    servo: Vec<RawEntry>,
-    #[serde(default)]
-    done: Vec<RawEntry>,
-    #[serde(default)]
-    failed: Vec<RawEntry>,
-}
-
-impl RawKeymap {
-    fn scope(&self, s: Scope) -> &[RawEntry] {
-        match s {
-            Scope::Global => &self.global,
-            Scope::Stopped => &self.stopped,
-            Scope::Disarmed => &self.disarmed,
-            Scope::Idle => &self.idle,
-            Scope::Jog => &self.jog,
-            Scope::Init => &self.init,
-            Scope::Servo => &self.servo,
-            Scope::Done => &self.done,
-            Scope::Failed => &self.failed,
-        }
-    }
-}
+/// A keymap file: one list of entries per scope (`[[global]]`, `[[servo]]`,
+/// ...). Scopes are [`Scope`]'s names, so the file format follows the one
+/// enumeration of modes.
+type RawKeymap = BTreeMap<Scope, Vec<RawEntry>>;
 
 /// One effective binding.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -547,8 +513,8 @@ impl Keymap {
                 message: one_line(&e, text),
             })?;
             let mut seen: BTreeMap<(Scope, Key), Action> = BTreeMap::new();
-            for scope in Scope::ALL {
-                for entry in raw.scope(scope) {
+            for (&scope, entries) in &raw {
+                for entry in entries {
                     let key = Key::parse(&entry.key).map_err(|m| KeymapError::Parse {
                         source_name: name.to_string(),
                         message: format!("[{}] {m}", scope.name()),
