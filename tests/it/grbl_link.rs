@@ -8,7 +8,7 @@ use std::time::Duration;
 
 use crate::fake_grbl::{FakeGrbl, Knobs};
 use ctrvs::config::{Config, MotorDriver};
-use ctrvs::hw::grbl::link::{Link, LinkOptions};
+use ctrvs::hw::grbl::link::{Link, LinkError, LinkOptions};
 use ctrvs::hw::grbl::protocol::{RX_BUFFER_BYTES, realtime};
 use ctrvs::hw::{GrblMotors, MotorError, Motors};
 use proptest::prelude::*;
@@ -84,7 +84,11 @@ fn a_banner_fails_pending_lines_and_clears_the_count() {
     link.send_realtime(&[realtime::SOFT_RESET])
         .unwrap_or_else(|e| panic!("{e}"));
     let r = link.wait_line(id, "G4 P0", Duration::from_secs(2));
-    let err = r.err().unwrap_or_default();
+    assert!(
+        matches!(&r, Err(LinkError::ResetBeforeReply(l)) if l == "G4 P0"),
+        "{r:?}"
+    );
+    let err = r.err().map(|e| e.to_string()).unwrap_or_default();
     assert!(err.contains("controller reset before replying"), "{err}");
     assert_eq!(link.state().in_flight_bytes(), 0);
     fake.knobs().ok_delay = Duration::ZERO;

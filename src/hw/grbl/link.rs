@@ -16,10 +16,12 @@ use std::time::{Duration, Instant};
 
 use serialport::SerialPort;
 
+use super::super::motors::MotorError;
 use super::protocol::{
     GrblState, MAX_LINE_CHARS, MAX_REPLY_CHARS, RX_BUFFER_BYTES, Reply, StatusReport,
     alarm_loses_position, describe_alarm, describe_error, parse_line, realtime,
 };
+use crate::locks::lock;
 
 /// How the link thread behaves.
 #[derive(Debug, Clone)]
@@ -67,8 +69,36 @@ struct Pending {
     collected: Vec<String>,
 }
 
+/// Why a link call failed. Only [`LinkError::Fault`] means the link itself
+/// is unusable; the others are about one line.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum LinkError {
+    /// The port failed, the controller fell silent or a reply went missing
+    /// (the character count is wrong from then on): latched until a new link.
+    #[error("{0}")]
+    Fault(String),
+    /// GRBL answered the line with `error:N`.
+    #[error("`{line}` rejected: {}", describe_error(*code))]
+    Rejected { line: String, code: u8 },
+    /// The controller restarted before it answered the line.
+    #[error("controller reset before replying to `{0}`")]
+    ResetBeforeReply(String),
+    /// Not sent: a line GRBL cannot take, or no room in its buffer in time.
+    #[error("{0}")]
+    NotSent(String),
+}
+
+impl From<LinkError> for MotorError {
+    fn from(e: LinkError) -> Self {
+        match e {
+            LinkError::Fault(reason) => MotorError::Link(reason),
+            other => MotorError::Refused(other.to_string()),
+        }
+    }
+}
+
 /// What a completed line got back: its info lines, or the reason it failed.
-pub type LineResult = Result<Vec<String>, String>;
+pub type LineResult = Result<Vec<String>, LinkError>;
 
 /// Everything the link thread learns, shared with the driver.
 #[derive(Default)]
@@ -148,8 +178,6 @@ pub(crate) fn deadline_after(timeout: Duration) -> Instant {
     now.checked_add(timeout.min(YEAR)).unwrap_or(now)
 }
 
-use crate::locks::lock;
-
 /// The link: cheap handle to the shared state plus the reader thread.
 pub struct Link {
     shared: Arc<Shared>,
@@ -164,15 +192,18 @@ impl Link {
         port_name: &str,
         options: LinkOptions,
         write_timeout: Duration,
-    ) -> Result<Self, String> {
-        let mut reader = port
-            .try_clone()
-            .map_err(|e| format!("{port_name}: cannot clone the port for reading: {e}"))?;
+    ) -> Result<Self, LinkError> {
+        let fault = |e: String| LinkError::Fault(e);
+        let mut reader = port.try_clone().map_err(|e| {
+            fault(format!(
+                "{port_name}: cannot clone the port for reading: {e}"
+            ))
+        })?;
         reader
             .set_timeout(Duration::from_millis(5))
-            .map_err(|e| format!("{port_name}: {e}"))?;
+            .map_err(|e| fault(format!("{port_name}: {e}")))?;
         port.set_timeout(write_timeout)
-            .map_err(|e| format!("{port_name}: {e}"))?;
+            .map_err(|e| fault(format!("{port_name}: {e}")))?;
         let shared = Arc::new(Shared {
             state: Mutex::new(LinkState::default()),
             changed: Condvar::new(),
@@ -185,7 +216,7 @@ impl Link {
         let thread = std::thread::Builder::new()
             .name("ctrvs-link".into())
             .spawn(move || reader_loop(&thread_shared, &mut *reader, &options))
-            .map_err(|e| format!("cannot start the grbl link thread: {e}"))?;
+            .map_err(|e| fault(format!("cannot start the grbl link thread: {e}")))?;
         Ok(Self {
             shared,
             thread: Some(thread),
@@ -216,7 +247,7 @@ impl Link {
     }
 
     /// Writes real-time bytes at once, outside the character count.
-    pub fn send_realtime(&self, bytes: &[u8]) -> Result<(), String> {
+    pub fn send_realtime(&self, bytes: &[u8]) -> Result<(), LinkError> {
         write_raw(&self.shared, bytes)
     }
 
@@ -229,42 +260,42 @@ impl Link {
     }
 
     /// STOP with the kind chosen from the last known state (see [`StopHandle::stop`]).
-    pub fn stop_auto(&self) -> Result<(), String> {
+    pub fn stop_auto(&self) -> Result<(), LinkError> {
         self.stop_handle().stop()
     }
 
     /// Sends STOP bytes for `kind` and arms the confirmation watch.
-    pub fn stop(&self, kind: StopKind) -> Result<(), String> {
+    pub fn stop(&self, kind: StopKind) -> Result<(), LinkError> {
         stop_with(&self.shared, kind)
     }
 
     /// Queues one line under character counting and returns its id; waits up
     /// to `timeout` for room in GRBL's RX buffer.
-    pub fn send_line(&self, line: &str, timeout: Duration) -> Result<u64, String> {
+    pub fn send_line(&self, line: &str, timeout: Duration) -> Result<u64, LinkError> {
         let bytes = line.len() + 1;
         if line.len() > MAX_LINE_CHARS || line.contains(['\n', '\r']) {
-            return Err(format!(
+            return Err(LinkError::NotSent(format!(
                 "refusing to send a {}-character line (GRBL accepts {MAX_LINE_CHARS})",
                 line.len()
-            ));
+            )));
         }
         let deadline = deadline_after(timeout);
         let id = {
             let mut s = self.state();
             loop {
                 if let Some(f) = &s.fault {
-                    return Err(f.clone());
+                    return Err(LinkError::Fault(f.clone()));
                 }
                 if s.in_flight_bytes + bytes <= RX_BUFFER_BYTES {
                     break;
                 }
                 let now = Instant::now();
                 if now >= deadline {
-                    return Err(format!(
+                    return Err(LinkError::NotSent(format!(
                         "GRBL RX buffer still full after {} ms ({} bytes unacknowledged: lost replies?)",
                         timeout.as_millis(),
                         s.in_flight_bytes
-                    ));
+                    )));
                 }
                 s = self
                     .shared
@@ -288,7 +319,7 @@ impl Link {
         framed.extend_from_slice(line.as_bytes());
         framed.push(b'\n');
         if let Err(e) = write_raw(&self.shared, &framed) {
-            self.state().latch(e.clone());
+            self.state().latch(e.to_string());
             self.shared.changed.notify_all();
             return Err(e);
         }
@@ -305,7 +336,7 @@ impl Link {
                 return r;
             }
             if let Some(f) = &s.fault {
-                return Err(f.clone());
+                return Err(LinkError::Fault(f.clone()));
             }
             let now = Instant::now();
             if now >= deadline {
@@ -315,7 +346,7 @@ impl Link {
                 );
                 s.latch(reason.clone());
                 self.shared.changed.notify_all();
-                return Err(reason);
+                return Err(LinkError::Fault(reason));
             }
             s = self
                 .shared
@@ -387,7 +418,7 @@ pub struct StopHandle {
 
 impl StopHandle {
     /// Writes the STOP byte now and arms the confirmation watch.
-    pub fn stop(&self) -> Result<(), String> {
+    pub fn stop(&self) -> Result<(), LinkError> {
         let kind = {
             let s = lock(&self.shared.state);
             let last = s.status.as_ref().map(|st| st.report.state);
@@ -402,7 +433,7 @@ impl StopHandle {
     }
 }
 
-fn stop_with(shared: &Shared, kind: StopKind) -> Result<(), String> {
+fn stop_with(shared: &Shared, kind: StopKind) -> Result<(), LinkError> {
     let bytes: &[u8] = match kind {
         StopKind::JogCancel => &[realtime::JOG_CANCEL],
         StopKind::FeedHoldThenReset => &[realtime::FEED_HOLD],
@@ -423,10 +454,13 @@ fn stop_with(shared: &Shared, kind: StopKind) -> Result<(), String> {
     written
 }
 
-fn write_raw(shared: &Shared, bytes: &[u8]) -> Result<(), String> {
+fn write_raw(shared: &Shared, bytes: &[u8]) -> Result<(), LinkError> {
     let mut w = lock(&shared.writer);
     let Some(port) = w.as_mut() else {
-        return Err(format!("link to {} is closed", shared.port_name));
+        return Err(LinkError::Fault(format!(
+            "link to {} is closed",
+            shared.port_name
+        )));
     };
     let sent = port.write_all(bytes).and_then(|()| port.flush());
     drop(w);
@@ -445,7 +479,10 @@ fn write_raw(shared: &Shared, bytes: &[u8]) -> Result<(), String> {
             }
             Ok(())
         }
-        Err(e) => Err(format!("write to {} failed: {e}", shared.port_name)),
+        Err(e) => Err(LinkError::Fault(format!(
+            "write to {} failed: {e}",
+            shared.port_name
+        ))),
     }
 }
 
@@ -467,7 +504,7 @@ fn reader_loop(shared: &Shared, reader: &mut dyn SerialPort, options: &LinkOptio
             // A failed `?` shows up as silence; the write error itself is
             // latched so the reason is the real one.
             if let Err(e) = write_raw(shared, &[realtime::STATUS]) {
-                lock(&shared.state).latch(e);
+                lock(&shared.state).latch(e.to_string());
                 shared.changed.notify_all();
             }
         }
@@ -540,7 +577,7 @@ fn check_stop_deadline(shared: &Shared, s: &mut LinkState, options: &LinkOptions
         ));
     }
     if let Err(e) = write_raw(shared, &[realtime::SOFT_RESET]) {
-        s.latch(e);
+        s.latch(e.to_string());
     }
     shared.changed.notify_all();
 }
@@ -558,9 +595,7 @@ fn handle_line(shared: &Shared, bytes: &[u8], options: &LinkOptions) {
             Some(p) => {
                 s.in_flight_bytes = s.in_flight_bytes.saturating_sub(p.bytes);
                 let result = match reply {
-                    Reply::Error(code) => {
-                        Err(format!("`{}` rejected: {}", p.line, describe_error(code)))
-                    }
+                    Reply::Error(code) => Err(LinkError::Rejected { line: p.line, code }),
                     _ => Ok(p.collected),
                 };
                 s.done.insert(p.id, result);
@@ -579,10 +614,8 @@ fn handle_line(shared: &Shared, bytes: &[u8], options: &LinkOptions) {
             // A (re)start: every pending line is gone, and so is the count.
             let lost: Vec<Pending> = s.pending.drain(..).collect();
             for p in lost {
-                s.done.insert(
-                    p.id,
-                    Err(format!("controller reset before replying to `{}`", p.line)),
-                );
+                s.done
+                    .insert(p.id, Err(LinkError::ResetBeforeReply(p.line)));
             }
             s.in_flight_bytes = 0;
             // A restart we did not ask for may be a power glitch or a
@@ -657,7 +690,7 @@ fn confirm_stop(shared: &Shared, s: &mut LinkState, report: &StatusReport) {
                 w.reset_sent = true;
             }
             if let Err(e) = write_raw(shared, &[realtime::SOFT_RESET]) {
-                s.latch(e);
+                s.latch(e.to_string());
             }
         }
         (_, state) if !state.in_motion() && !matches!(state, GrblState::Hold(_)) => {
@@ -669,5 +702,31 @@ fn confirm_stop(shared: &Shared, s: &mut LinkState, report: &StatusReport) {
             s.stop_confirmed_at = Some(Instant::now());
         }
         _ => {}
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn only_a_latched_fault_is_a_link_error_for_the_driver() {
+        let fault = LinkError::Fault("port gone".into());
+        assert_eq!(
+            MotorError::from(fault),
+            MotorError::Link("port gone".into())
+        );
+        let rejected = LinkError::Rejected {
+            line: "$J=G91X1F10".into(),
+            code: 9,
+        };
+        let text = rejected.to_string();
+        assert!(
+            text.starts_with("`$J=G91X1F10` rejected: error:9"),
+            "{text}"
+        );
+        assert_eq!(MotorError::from(rejected), MotorError::Refused(text));
+        let reset = LinkError::ResetBeforeReply("$$".into());
+        assert!(matches!(MotorError::from(reset), MotorError::Refused(_)));
     }
 }

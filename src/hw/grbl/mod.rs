@@ -15,10 +15,11 @@ use std::time::{Duration, Instant};
 
 use serialport::SerialPort;
 
-use self::link::{Link, LinkOptions, StopHandle, StopKind};
+use self::link::{Link, LinkError, LinkOptions, StopHandle, StopKind};
 use self::protocol::{GrblState, StatusReport, jog_axes, jog_line, realtime};
 use super::motors::{Homing, MotorError, MotorState, MotorStatus, Motors, Stopper};
 use crate::config::{Config, GrblConfig};
+use crate::locks::lock;
 use crate::units::{JointMap, JointVector};
 
 pub use settings::check_settings;
@@ -42,10 +43,6 @@ pub struct GrblMotors {
     /// The current link's STOP handle, swapped on reconnect so that a
     /// [`Stopper`] handed out earlier keeps working.
     stop_slot: Arc<Mutex<StopHandle>>,
-}
-
-fn link_err(e: String) -> MotorError {
-    MotorError::Link(e)
 }
 
 impl GrblMotors {
@@ -72,9 +69,7 @@ impl GrblMotors {
         let sent = Instant::now();
         let mut me = Self::start(port, &m.port, config)?;
         me.path = Some((m.port.clone(), m.baud));
-        me.link
-            .stop(StopKind::FeedHoldThenReset)
-            .map_err(link_err)?;
+        me.link.stop(StopKind::FeedHoldThenReset)?;
         // Polling is not on yet: ask for the reports the confirmation needs.
         let g = &config.motors.grbl;
         let bound = Duration::from_millis(
@@ -88,9 +83,7 @@ impl GrblMotors {
                 break;
             }
             drop(s);
-            me.link
-                .send_realtime(&[realtime::STATUS])
-                .map_err(link_err)?;
+            me.link.send_realtime(&[realtime::STATUS])?;
             me.link.wait_until(Duration::from_millis(50), |s| {
                 s.stop_confirmed_at.is_some() || s.fault.is_some()
             });
@@ -126,8 +119,7 @@ impl GrblMotors {
             name,
             options,
             Duration::from_millis(g.write_timeout_ms),
-        )
-        .map_err(link_err)?;
+        )?;
         let stop_slot = Arc::new(Mutex::new(link.stop_handle()));
         Ok(Self {
             link,
@@ -154,9 +146,7 @@ impl GrblMotors {
         if !got_banner {
             // Boards that do not reset on DTR (grblHAL, native USB) stay
             // quiet; a status answer proves the controller is there.
-            self.link
-                .send_realtime(&[realtime::STATUS])
-                .map_err(link_err)?;
+            self.link.send_realtime(&[realtime::STATUS])?;
             let answered = self
                 .link
                 .wait_until(self.reply_timeout(), |s| s.status.is_some());
@@ -184,12 +174,12 @@ impl GrblMotors {
         let timeout = self.reply_timeout();
         match self.link.command("$I", timeout) {
             Ok(info) => self.notes.extend(info),
-            Err(e) if self.link.state().fault.is_some() => return Err(MotorError::Link(e)),
+            Err(e @ LinkError::Fault(_)) => return Err(e.into()),
             Err(e) => self.notes.push(format!("$I: {e}")),
         }
         match self.link.command("$$", timeout) {
             Ok(_) => {}
-            Err(e) if self.link.state().fault.is_some() => return Err(MotorError::Link(e)),
+            Err(e @ LinkError::Fault(_)) => return Err(e.into()),
             Err(e) => self.notes.push(format!("$$: {e}")),
         }
         let settings = self.link.state().settings.clone();
@@ -258,13 +248,7 @@ impl GrblMotors {
     /// for its `ok`, which GRBL sends only when the cycle ends. Homing
     /// re-references the machine position, so it clears "position unknown".
     fn run_homing_cycle(&mut self, timeout: Duration) -> Result<(), MotorError> {
-        self.link.command("$H", timeout).map_err(|e| {
-            if self.link.state().fault.is_some() {
-                MotorError::Link(e)
-            } else {
-                MotorError::Refused(e)
-            }
-        })?;
+        self.link.command("$H", timeout)?;
         let mut s = self.link.state();
         s.alarm = None;
         s.position_lost = None;
@@ -303,9 +287,7 @@ impl GrblMotors {
             s.fault.is_some() || s.status.as_ref().is_some_and(|st| st.at > after)
         };
         if !fresh(&self.link.state()) {
-            self.link
-                .send_realtime(&[realtime::STATUS])
-                .map_err(link_err)?;
+            self.link.send_realtime(&[realtime::STATUS])?;
             self.link.wait_until(self.silence, fresh);
         }
         let mut s = self.link.state();
@@ -388,16 +370,19 @@ impl Motors for GrblMotors {
         };
         self.link.state().jog_in_flight = true;
         let timeout = self.reply_timeout();
-        if let Err(e) = self.link.command(&line, timeout) {
-            if self.link.state().fault.is_some() {
-                return Err(MotorError::Link(e));
+        match self.link.command(&line, timeout) {
+            Ok(_) => {}
+            Err(e @ LinkError::Fault(_)) => return Err(e.into()),
+            Err(e) => {
+                self.link.state().jog_in_flight = false;
+                // error:9: GRBL refuses jogs while in an alarm state.
+                return Err(match e {
+                    LinkError::Rejected { code: 9, .. } => {
+                        MotorError::Alarm(format!("{e}; {}", self.alarm_text()))
+                    }
+                    other => other.into(),
+                });
             }
-            self.link.state().jog_in_flight = false;
-            return Err(if e.contains("error:9") {
-                MotorError::Alarm(format!("{e}; {}", self.alarm_text()))
-            } else {
-                MotorError::Refused(e)
-            });
         }
         self.fresh_after = Instant::now();
         let (sent, _) = jog_axes(&line).unwrap_or((delta, 0.0));
@@ -428,7 +413,7 @@ impl Motors for GrblMotors {
     }
 
     fn stop(&mut self) -> Result<(), MotorError> {
-        self.link.stop_auto().map_err(link_err)
+        Ok(self.link.stop_auto()?)
     }
 
     fn describe(&self) -> String {
@@ -456,13 +441,7 @@ impl Motors for GrblMotors {
 
     fn unlock(&mut self) -> Result<(), MotorError> {
         let timeout = self.reply_timeout();
-        self.link.command("$X", timeout).map_err(|e| {
-            if self.link.state().fault.is_some() {
-                MotorError::Link(e)
-            } else {
-                MotorError::Refused(e)
-            }
-        })?;
+        self.link.command("$X", timeout)?;
         let mut s = self.link.state();
         s.alarm = None;
         if let Some(p) = s.position_lost.take() {
@@ -488,9 +467,8 @@ impl Motors for GrblMotors {
             &path,
             options,
             Duration::from_millis(self.grbl.write_timeout_ms),
-        )
-        .map_err(link_err)?;
-        *self.stop_slot.lock().unwrap_or_else(|p| p.into_inner()) = self.link.stop_handle();
+        )?;
+        *lock(&self.stop_slot) = self.link.stop_handle();
         self.notes.clear();
         self.handshake()
     }
@@ -510,8 +488,8 @@ impl Motors for GrblMotors {
     fn stopper(&self) -> Option<Stopper> {
         let slot = Arc::clone(&self.stop_slot);
         Some(Arc::new(move || {
-            let handle = slot.lock().unwrap_or_else(|p| p.into_inner()).clone();
-            handle.stop().map_err(MotorError::Link)
+            let handle = lock(&slot).clone();
+            handle.stop().map_err(MotorError::from)
         }))
     }
 }
