@@ -85,6 +85,12 @@ impl LawName {
         matches!(self, LawName::Gp)
     }
 
+    /// Whether the law keeps its own recursive (Kalman) estimate of J between
+    /// steps instead of the Broyden update (our `jo-robust`).
+    pub fn keeps_a_kalman_estimate(self) -> bool {
+        matches!(self, LawName::JoRobust)
+    }
+
     fn optimises_kappa(self) -> bool {
         matches!(self, LawName::JoCn | LawName::JoCnd)
     }
