@@ -14,6 +14,7 @@ pub mod config;
 pub mod hw;
 pub mod keymap;
 pub mod locks;
+pub mod outfile;
 pub mod record;
 pub mod report;
 pub mod runtime;

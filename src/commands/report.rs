@@ -10,8 +10,8 @@ use std::process::ExitCode;
 use super::EXIT_BAD_INPUT;
 use crate::config::Config;
 use crate::hw::camera::silence_opencv_logs;
+use crate::outfile::prepare_out_dir;
 use crate::record::{RunFile, read_run};
-use crate::report::prepare_out_dir;
 use crate::servo::metrics::{cond_stats, trajectory_quality};
 use crate::trace::StepRecord;
 

@@ -12,7 +12,7 @@ use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use super::EXIT_BAD_INPUT;
 use crate::config::{Config, LawName};
 use crate::hw::camera::silence_opencv_logs;
-use crate::report::prepare_out_dir;
+use crate::outfile::prepare_out_dir;
 use crate::study::sweep::{SweepReport, SweepSpec, parse_sweep, with_value};
 use crate::study::{StudyKind, StudyOptions, levels, output, run_study, sweep};
 
@@ -130,7 +130,7 @@ fn run_inner(config: &Config, args: &SimArgs) -> anyhow::Result<()> {
         };
         print!("{}", sweep::table(&sw));
         if let Some(dir) = &args.out {
-            crate::report::write_output(&dir.join("sweep.csv"), sweep::csv(&sw).as_bytes())?;
+            crate::outfile::write_output(&dir.join("sweep.csv"), sweep::csv(&sw).as_bytes())?;
             let plots = crate::report::sweep_plots(dir, &sw)?;
             println!("\nwrote sweep.csv and {plots} plots to {}", dir.display());
         }

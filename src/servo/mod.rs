@@ -223,7 +223,9 @@ impl Servo {
         cfg.min_dq_rad = 0.0;
         Self {
             min_dq_rad: config.servo.min_dq_rad,
-            robust: law.keeps_a_kalman_estimate().then(|| RobustEstimator::new(&cfg, &j)),
+            robust: law
+                .keeps_a_kalman_estimate()
+                .then(|| RobustEstimator::new(&cfg, &j)),
             cfg,
             scale,
             law,

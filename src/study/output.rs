@@ -8,7 +8,7 @@ use anyhow::{Context, Result};
 use serde_json::{Map, Value, json};
 
 use super::{LawSummary, StudyKind, StudyReport};
-use crate::report::{file_name_part, write_output};
+use crate::outfile::{file_name_part, write_output};
 use crate::trace::StepRecord;
 
 /// The CSV header of a step file: the [`StepRecord`] fields in order (J in

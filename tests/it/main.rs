@@ -25,6 +25,7 @@ mod grbl_link;
 mod grbl_parser_props;
 mod grbl_real;
 mod keymap_files;
+mod module_layers;
 mod safety_invariants;
 mod servo_contact;
 mod servo_jacobian;
