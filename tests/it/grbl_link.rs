@@ -186,17 +186,18 @@ fn push_messages_between_a_line_and_its_ok_are_not_replies() {
         .send_line("$I", Duration::from_secs(1))
         .unwrap_or_else(|e| panic!("{e}"));
     // Status reports, a message and an alarm arrive before either `ok`.
+    // The fake answers with Idle, which clears an alarm: inject the alarm
+    // only once all three reports are in. Generous waits: the other tests
+    // in this binary load both cores.
     for _ in 0..3 {
         link.send_realtime(&[realtime::STATUS])
             .unwrap_or_else(|e| panic!("{e}"));
     }
+    assert!(link.wait_until(Duration::from_secs(10), |s| {
+        s.status.as_ref().is_some_and(|st| st.seq >= 3)
+    }));
     fake.knobs().inject = b"[MSG:Pgm End]\r\nALARM:2\r\n".to_vec();
-    // A generous wait: the other tests in this binary load both cores. The
-    // fake may answer the status requests after writing the injection.
-    assert!(
-        link.wait_until(Duration::from_secs(10), |s| s.alarm.is_some()
-            && s.status.is_some())
-    );
+    assert!(link.wait_until(Duration::from_secs(10), |s| s.alarm.is_some()));
     {
         let s = link.state();
         assert_eq!(s.in_flight_bytes(), "G4 P0\n".len() + "$I\n".len());
