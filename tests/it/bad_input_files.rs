@@ -2,6 +2,7 @@
 //! `detect`, `report`, `sim` and the console are one clear line naming the
 //! file, exit code 2, and never a panic, a hang or a debug dump.
 
+use crate::support::{ctrvs, step_row};
 use std::path::Path;
 use std::process::{Command, Output};
 
@@ -9,15 +10,6 @@ use ctrvs::commands::render::write_frames;
 use ctrvs::config::Config;
 use ctrvs::record::RunLog;
 use ctrvs::textfile::DATA_MAX_BYTES;
-use ctrvs::trace::StepRecord;
-
-fn ctrvs(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_ctrvs"))
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .expect("run ctrvs")
-}
 
 fn s(p: &Path) -> &str {
     p.to_str().expect("utf-8 temp path")
@@ -57,41 +49,12 @@ fn crafted_png(w: u32, h: u32) -> Vec<u8> {
     out
 }
 
-fn row(step: usize) -> StepRecord {
-    StepRecord {
-        step,
-        t_s: step as f64 * 0.03,
-        u: 400.0 - step as f64,
-        v: 240.0,
-        target_u: 320.0,
-        target_v: 240.0,
-        ref_u: 390.0,
-        ref_v: 240.0,
-        error_px: 80.0 - step as f64,
-        dq1: 0.1,
-        dq2: -0.1,
-        dq3: 0.01,
-        q1: 50.0,
-        q2: 50.0,
-        q3: 0.0,
-        j11: -20.0,
-        j12: 35.0,
-        j13: 4.0,
-        j21: 30.0,
-        j22: 10.0,
-        j23: -60.0,
-        cond: 10.0,
-        kappa: 0.5,
-        pso_iterations: 0,
-        detect_ms: 1.0,
-    }
-}
-
 /// A run log with one servo run of `law`.
 fn run_log(dir: &Path, law: &str) -> std::path::PathBuf {
     let mut log = RunLog::create(dir, "t").expect("log");
     for k in 1..=4 {
-        log.step("SERVO", law, &row(k)).expect("step");
+        log.step("SERVO", law, &step_row(k, 400.0 - k as f64))
+            .expect("step");
     }
     log.path().to_path_buf()
 }

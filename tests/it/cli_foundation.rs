@@ -1,13 +1,6 @@
 //! The binary's foundation commands, run as a user would.
 
-use std::process::{Command, Output};
-
-fn ctrvs(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_ctrvs"))
-        .args(args)
-        .output()
-        .unwrap_or_else(|e| panic!("cannot run ctrvs: {e}"))
-}
+use crate::support::ctrvs;
 
 fn text(bytes: &[u8]) -> String {
     String::from_utf8_lossy(bytes).into_owned()

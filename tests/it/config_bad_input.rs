@@ -2,15 +2,9 @@
 //! smaller findings, run through the real binary. Each must be refused with
 //! one clear line and exit 2, never a panic (exit 101), an abort or a hang.
 
+use crate::support::ctrvs;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn ctrvs(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_ctrvs"))
-        .args(args)
-        .output()
-        .unwrap_or_else(|e| panic!("cannot run ctrvs: {e}"))
-}
+use std::process::Output;
 
 fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
     let path = dir.join(name);

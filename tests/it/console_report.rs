@@ -1,40 +1,10 @@
 //! `ctrvs report RUN.csv --out DIR` on a run log written by record.rs: every
 //! servo run gets its four plots as PNG and SVG; a bad file is one clear line.
 
+use crate::support::step_row;
 use std::process::Command;
 
 use ctrvs::record::RunLog;
-use ctrvs::trace::StepRecord;
-
-fn row(step: usize, u: f64) -> StepRecord {
-    StepRecord {
-        step,
-        t_s: step as f64 * 0.03,
-        u,
-        v: 240.0 + (400.0 - u) * 0.5,
-        target_u: 320.0,
-        target_v: 240.0,
-        ref_u: u - 10.0,
-        ref_v: 240.0,
-        error_px: (u - 320.0).abs(),
-        dq1: 0.1,
-        dq2: -0.1,
-        dq3: 0.01,
-        q1: 50.0,
-        q2: 50.0,
-        q3: 0.0,
-        j11: -20.0,
-        j12: 35.0,
-        j13: 4.0,
-        j21: 30.0,
-        j22: 10.0,
-        j23: -60.0,
-        cond: 10.0 + step as f64,
-        kappa: 0.5,
-        pso_iterations: 0,
-        detect_ms: 1.0,
-    }
-}
 
 #[test]
 fn report_plots_each_servo_run_of_a_console_log() {
@@ -42,13 +12,13 @@ fn report_plots_each_servo_run_of_a_console_log() {
     let mut log = RunLog::create(dir.path(), "t").expect("log");
     log.event(0.0, "STOPPED", "console started").expect("event");
     for s in 1..=8 {
-        log.step("SERVO", "mfvs", &row(s, 400.0 - 10.0 * s as f64))
+        log.step("SERVO", "mfvs", &step_row(s, 400.0 - 10.0 * s as f64))
             .expect("step");
     }
     log.event(1.0, "DONE", "target reached in 8 steps")
         .expect("event");
     for s in 1..=5 {
-        log.step("SERVO", "jo-cnd", &row(s, 330.0 - 2.0 * s as f64))
+        log.step("SERVO", "jo-cnd", &step_row(s, 330.0 - 2.0 * s as f64))
             .expect("step");
     }
     let out = dir.path().join("plots");

@@ -10,6 +10,7 @@
 
 #[cfg(unix)]
 mod fake_grbl;
+mod support;
 
 mod bad_input_files;
 mod cli_foundation;

@@ -1,14 +1,6 @@
 //! `ctrvs sim` as a user runs it.
 
-use std::process::Command;
-
-fn ctrvs(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_ctrvs"))
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .unwrap_or_else(|e| panic!("cannot run ctrvs: {e}"))
-}
+use crate::support::ctrvs;
 
 #[test]
 fn json_is_the_last_line_with_every_law() {

@@ -1,0 +1,46 @@
+//! Helpers that several test modules share.
+
+use std::process::{Command, Output};
+
+use ctrvs::trace::StepRecord;
+
+/// Runs the `ctrvs` binary cargo built, from the repository root.
+pub fn ctrvs(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_ctrvs"))
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .unwrap_or_else(|e| panic!("cannot run ctrvs: {e}"))
+}
+
+/// A plausible servo step row with the marker at column `u`, for run logs
+/// written by hand.
+pub fn step_row(step: usize, u: f64) -> StepRecord {
+    StepRecord {
+        step,
+        t_s: step as f64 * 0.03,
+        u,
+        v: 240.0 + (400.0 - u) * 0.5,
+        target_u: 320.0,
+        target_v: 240.0,
+        ref_u: u - 10.0,
+        ref_v: 240.0,
+        error_px: (u - 320.0).abs(),
+        dq1: 0.1,
+        dq2: -0.1,
+        dq3: 0.01,
+        q1: 50.0,
+        q2: 50.0,
+        q3: 0.0,
+        j11: -20.0,
+        j12: 35.0,
+        j13: 4.0,
+        j21: 30.0,
+        j22: 10.0,
+        j23: -60.0,
+        cond: 10.0 + step as f64,
+        kappa: 0.5,
+        pso_iterations: 0,
+        detect_ms: 1.0,
+    }
+}
