@@ -262,3 +262,75 @@ impl<M: Motors> MotorsDecorator for LimitedMotors<M> {
         self.inner.start_move(&clamped)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::Config;
+    use crate::hw::MockRig;
+
+    /// A step that would take q2 (50 mm at the start) 10 mm past its upper
+    /// limit, in motor radians.
+    fn past_the_limit(config: &Config) -> JointVector {
+        let room = config.motors.q_max[1] - config.plant.start_joint()[1];
+        config
+            .motors
+            .joint_map()
+            .motor_delta(&JointVector::new(0.0, room + 10.0, 0.0))
+    }
+
+    #[test]
+    fn clamp_stops_the_step_at_the_limit_and_refuse_sends_nothing() {
+        let mut config = Config::default();
+        // One step may cover the whole way, so only the joint limit cuts it.
+        config.motors.max_step_rad = [1e3; 3];
+        let dq = past_the_limit(&config);
+
+        let rig = MockRig::new(&config);
+        let mut clamping = LimitedMotors::new(
+            rig.motors(),
+            config.motors.step_limits(),
+            AtJointLimit::Clamp,
+        );
+        let sent = clamping.start_move(&dq).expect("clamped move");
+        assert!(sent[1] > 0.0 && sent[1] < dq[1], "{sent:?} of {dq:?}");
+        let at = clamping.poll().expect("poll").position_rad.expect("known");
+        assert!(clamping.limits().within(&at), "{at:?}");
+
+        let rig = MockRig::new(&config);
+        let mut refusing = LimitedMotors::new(
+            rig.motors(),
+            config.motors.step_limits(),
+            AtJointLimit::Refuse,
+        );
+        let err = refusing.start_move(&dq).expect_err("refused");
+        assert!(
+            matches!(&err, MotorError::JointLimit(v) if v.joint == 1),
+            "{err:?}"
+        );
+        assert!(
+            err.to_string()
+                .starts_with("joint limit: q2 would reach 110.00 mm"),
+            "{err}"
+        );
+        let at = refusing.poll().expect("poll").position_rad.expect("known");
+        assert_eq!(at, JointVector::zeros(), "nothing may have moved");
+    }
+
+    #[test]
+    fn decorators_forward_what_they_do_not_change() {
+        let config = Config::default();
+        let rig = MockRig::new(&config);
+        let boxed: Box<dyn Motors> = Box::new(rig.motors());
+        let mut limited =
+            LimitedMotors::new(boxed, config.motors.step_limits(), AtJointLimit::Clamp);
+        assert!(!limited.is_real());
+        assert_eq!(limited.describe(), "mock");
+        assert!(matches!(
+            limited.home(Duration::from_secs(1)),
+            Ok(Homing::NotApplicable(_))
+        ));
+        assert!(limited.confirm_stopped().is_ok());
+        assert!(limited.stopper().is_some());
+    }
+}
