@@ -431,6 +431,11 @@ pub struct DetectorConfig {
     /// one) scores at least (1 - this) of the best mean gradient, report no
     /// marker rather than guess, 0..1 (0 = never abstain, the paper's rule).
     pub abstain_margin: f64,
+    /// Intensity+gradient: the best candidate's probability of being the
+    /// spot (the learned score, see `vision::spot`) must reach this for a
+    /// marker to be reported, 0..1 (0 = a marker in every frame with a
+    /// candidate, as the paper's rule).
+    pub spot_score_min: f64,
     /// MR/BD: saliency threshold as a fraction of the map's maximum (0..1).
     pub saliency_threshold: f64,
     /// MR/BD: the frame is shrunk by this integer factor before SLIC.
@@ -450,10 +455,11 @@ impl Default for DetectorConfig {
             morph_kernel_px: 3,
             min_area_px: 4.0,
             track_window_px: 48,
-            spot_contrast: 40.0,
-            halo_red_gain: 0.05,
-            halo_red_dominance: 0.5,
+            spot_contrast: 15.0,
+            halo_red_gain: 0.0,
+            halo_red_dominance: 0.0,
             abstain_margin: 0.15,
+            spot_score_min: 0.2,
             saliency_threshold: 0.5,
             saliency_downsample: 2,
             superpixel_size_px: 10,

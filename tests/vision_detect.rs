@@ -74,10 +74,9 @@ fn highlights_alone_are_not_a_marker() {
 }
 
 #[test]
-fn without_the_halo_check_the_detector_abstains_between_alike_highlights() {
+fn admitting_every_candidate_the_detector_abstains_between_alike_highlights() {
     let mut config = Config::default();
-    config.detector.halo_red_gain = 0.0;
-    config.detector.halo_red_dominance = 0.0;
+    config.detector.spot_score_min = 0.0;
     let img = no_spot_frame();
     let mut det = vision::detector_for(DetectorMethod::IntensityGradient, &config.detector, false);
     assert!(det.detect(&img).expect("detect").is_none());
@@ -86,15 +85,16 @@ fn without_the_halo_check_the_detector_abstains_between_alike_highlights() {
 }
 
 #[test]
-fn without_the_halo_check_or_abstention_the_papers_rule_picks_a_highlight() {
+fn without_score_floor_or_abstention_the_best_highlight_is_reported() {
     let mut config = Config::default();
-    config.detector.halo_red_gain = 0.0;
-    config.detector.halo_red_dominance = 0.0;
+    config.detector.spot_score_min = 0.0;
     config.detector.abstain_margin = 0.0;
     let img = no_spot_frame();
     let mut det = vision::detector_for(DetectorMethod::IntensityGradient, &config.detector, false);
     let m = det.detect(&img).expect("detect").expect("a highlight");
-    assert!(m.score > 0.0 && m.area >= config.detector.min_area_px);
+    // The score is the probability that the candidate is the spot: low.
+    assert!(m.score > 0.0 && m.score < Config::default().detector.spot_score_min);
+    assert!(m.area >= 1.0);
 }
 
 #[test]

@@ -255,3 +255,22 @@ fn saliency_methods_run_on_the_synthetic_set() {
         assert!(r.successes > 0, "{}", r.method);
     }
 }
+
+/// Prints the fitted constants of `vision::spot` (see `vision::spot_fit`);
+/// run by hand on the tune half of the real-photograph corpus.
+#[test]
+#[ignore = "fits the spot score on CTRVS_FIT_DIR (e.g. /tmp/corpus/tune)"]
+fn fit_spot_score() {
+    let Ok(dir) = std::env::var("CTRVS_FIT_DIR") else {
+        eprintln!("CTRVS_FIT_DIR not set");
+        return;
+    };
+    let synthetic = std::env::var("CTRVS_FIT_SYNTHETIC")
+        .ok()
+        .and_then(|n| n.parse().ok())
+        .unwrap_or(0);
+    let source =
+        vision::spot_fit::fit_dir(std::path::Path::new(&dir), synthetic, &Config::default())
+            .unwrap_or_else(|e| panic!("{e:#}"));
+    println!("{source}");
+}

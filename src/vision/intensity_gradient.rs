@@ -1,5 +1,6 @@
 //! The paper's adopted detector (Sec. III.B, Fig. 2): intensity and gradient.
 //!
+//! The paper's steps:
 //! 1. P = lambda*I + mu*R, thresholded;
 //! 2. opening then closing with a square kernel; outer contours;
 //! 3. G = 1/2 |Gx| + 1/2 |Gy| (Eq. 3, 3x3 Sobel on the grey image, each
@@ -10,50 +11,61 @@
 //!
 //! Where we go beyond the paper, because its fixed levels were fitted to one
 //! look (its cadaver frames; ours to our renderer) and fail on real frames of
-//! other tissue (issue 10):
-//! - *Threshold relative to the tissue.* A blob of P is a candidate when its
-//!   peak stands `spot_contrast` above the mean P of the tissue around it
-//!   ([`LocalSearch`]); its region is P above half-way between that
-//!   background and the peak (capped at `intensity_threshold`, the paper's
-//!   fixed level), i.e. the spot's upper half, whatever the exposure.
-//! - *Colour relative to the tissue.* The laser adds red light. In linear
-//!   light (gamma 2.2 undone: light adds there), the mean colour of a band
-//!   around the region (the halo) is compared with the median colour of a
-//!   band around the whole blob (the tissue): the halo's redness
-//!   R / max(G, B) must exceed the tissue's by `halo_red_gain` (shading
-//!   scales all channels and keeps redness; a white highlight lowers it),
-//!   and of the halo's gain over the tissue at least `halo_red_dominance`
-//!   must be red gain beyond the green and blue gains. Nothing here is an
-//!   absolute colour: a faint pink halo on pale tissue passes as a deep-red
-//!   one on dark tissue does.
-//! - *Abstain rather than guess.* When the two best candidates far apart
-//!   score within `abstain_margin` of each other, no marker is reported and
-//!   [`Detector::abstention`] says why: for servoing a wrong
+//! other tissue (issue 10; docs/vision.md has the figures):
+//! - *Candidates relative to the tissue, on a half-size image.* P is
+//!   computed on the frame halved by `pyrDown`; every local maximum of P
+//!   standing `spot_contrast` above a wide local mean is a candidate
+//!   ([`super::spot`]). Half size: a quarter of the pixels, and the smallest
+//!   spots (2 px) are still a peak.
+//! - *A spot score instead of the largest mean gradient alone.* On real
+//!   photographs hundreds of places are bright peaks; the paper's mean
+//!   gradient favours sharp texture and highlights over a soft laser spot.
+//!   Each candidate is scored by two logistic models ([`super::spot`]) on
+//!   physical features: contrast, size, roundness, the glow of the halo, the
+//!   share of red in the light added around the core relative to the tissue
+//!   (in linear light), red saturation, and the paper's mean gradient as one
+//!   term. The models were fitted on the tune half of our real-photograph
+//!   corpus only.
+//! - *The paper's region, at a level relative to the spot.* The winner's
+//!   region is the paper's binary image of P (opening, closing, outer
+//!   contour) at full resolution, at a level `LOCAL_LEVEL` of the way from
+//!   the tissue to the spot's peak (its core: a nearby highlight or bright
+//!   tissue does not merge with it), centroid by moments.
+//! - *Abstain rather than guess.* A best candidate below `spot_score_min`
+//!   (probability) gives no marker; when a second candidate far from it
+//!   scores at least (1 - `abstain_margin`) of its probability, no marker
+//!   is reported and [`Detector::abstention`] says why: for servoing a wrong
 //!   position is worse than "marker lost".
-//!
-//! For speed steps 1-4 run at full resolution in a window around each blob
-//! (see [`super::candidates`]).
+//! - *Optional colour gate* (`halo_red_gain`, `halo_red_dominance`, both 0
+//!   by default): the winner's halo must be redder than the tissue (see
+//!   [`red_halo`]); the score already weighs colour, softly.
 
 use anyhow::Result;
-use opencv::core::{Mat, Rect};
+use opencv::core::{Mat, Point, Rect};
 use opencv::prelude::*;
 
-use super::candidates::{self, LocalSearch, Region, Weights, grey, grow};
+use super::candidates::{self, Region, Weights, grey, grow};
 use super::frame::to_bgr8;
+use super::spot::{self, Candidate, SpotSearch};
 use super::{Detector, Marker};
 use crate::config::DetectorConfig;
+
+/// The winner's region at full resolution: P above this fraction of the way
+/// from the tissue to the spot's peak (0.5 merges a nearby highlight or
+/// bright tissue into the region; 0.85 is the core; chosen on tune).
+pub const LOCAL_LEVEL: f64 = 0.85;
 
 /// Constants of the intensity+gradient detector, copied from the config.
 #[derive(Debug, Clone)]
 struct Params {
     weights: Weights,
-    intensity_cap: f64,
-    spot_contrast: u8,
+    spot_contrast: i16,
     gradient_threshold: i32,
     morph_kernel_px: u32,
     min_area_px: f64,
     halo_red_gain: f64,
     halo_red_dominance: f64,
+    spot_score_min: f64,
     abstain_margin: f64,
 }
 
@@ -61,14 +73,16 @@ struct Params {
 pub struct IntensityGradient {
     params: Params,
     kernel: Option<Mat>,
-    search: LocalSearch,
+    point: Option<Mat>,
+    search: SpotSearch,
     abstention: Option<String>,
 }
 
-/// A region that passed the colour test, with its paper score.
-struct Candidate {
-    gradient: f64,
-    region: Region,
+/// A scored candidate with its probability of being the spot.
+#[derive(Debug, Clone)]
+pub struct Scored {
+    pub candidate: Candidate,
+    pub probability: f64,
 }
 
 impl IntensityGradient {
@@ -76,93 +90,175 @@ impl IntensityGradient {
         Self {
             params: Params {
                 weights: Weights::new(c.lambda, c.mu, c.intensity_threshold),
-                intensity_cap: c.intensity_threshold,
-                spot_contrast: c.spot_contrast.round().clamp(1.0, 255.0) as u8,
+                spot_contrast: c.spot_contrast.round().clamp(1.0, 255.0) as i16,
                 gradient_threshold: c.gradient_threshold.round() as i32,
                 morph_kernel_px: c.morph_kernel_px,
                 min_area_px: c.min_area_px,
                 halo_red_gain: c.halo_red_gain,
                 halo_red_dominance: c.halo_red_dominance,
+                spot_score_min: c.spot_score_min,
                 abstain_margin: c.abstain_margin,
             },
             kernel: None,
-            search: LocalSearch::default(),
+            point: None,
+            search: SpotSearch::default(),
             abstention: None,
         }
     }
 
-    /// Detects the marker whose bright core starts inside `roi` of a
-    /// continuous 8-bit BGR frame (see [`to_bgr8`]).
-    pub fn detect_in(&mut self, bgr: &Mat, roi: Rect) -> Result<Option<Marker>> {
-        self.abstention = None;
+    /// Every stage-2 candidate whose peak lies inside `roi` of a continuous
+    /// 8-bit BGR frame, best first (for the detector and for fitting the
+    /// models: `models` overrides the built-in ones).
+    pub fn candidates(
+        &mut self,
+        bgr: &Mat,
+        roi: Rect,
+        models: Option<(
+            &spot::Model<{ spot::STAGE1 }>,
+            &spot::Model<{ spot::STAGE2 }>,
+        )>,
+    ) -> Result<Vec<Scored>> {
         let (width, height) = (bgr.cols(), bgr.rows());
         let roi = roi & Rect::new(0, 0, width, height);
         if roi.width <= 0 || roi.height <= 0 {
-            return Ok(None);
+            return Ok(Vec::new());
         }
-        let kernel = match &self.kernel {
-            Some(k) => k,
-            None => self
-                .kernel
-                .insert(candidates::kernel(self.params.morph_kernel_px)?),
-        };
+        let crop = grow(roi, spot::MARGIN_PX, width, height);
+        let p = &self.params;
+        if !self.search.prepare(bgr, crop, &p.weights)? {
+            return Ok(Vec::new());
+        }
+        let (m1, m2) = models.unwrap_or((&spot::STAGE1_MODEL, &spot::STAGE2_MODEL));
+        let mut peaks = self.search.peaks(roi, p.spot_contrast, m1);
+        peaks.sort_by(|a, b| b.logit.total_cmp(&a.logit));
+        let mut out: Vec<Scored> = Vec::new();
+        for peak in peaks.iter() {
+            if out.len() >= spot::STAGE2_KEEP {
+                break;
+            }
+            let Some(c) = self.search.stage2(peak, p.gradient_threshold, m2) else {
+                continue;
+            };
+            // Two maxima of one region are one candidate.
+            if out
+                .iter()
+                .any(|o| (o.candidate.u - c.u).hypot(o.candidate.v - c.v) < 2.0)
+            {
+                continue;
+            }
+            out.push(Scored {
+                probability: spot::probability(c.logit),
+                candidate: c,
+            });
+        }
+        out.sort_by(|a, b| b.probability.total_cmp(&a.probability));
+        Ok(out)
+    }
+
+    /// The paper's region of the candidate `c` at full resolution (module
+    /// doc), or `None` when nothing of it passes.
+    pub fn localise(&mut self, bgr: &Mat, c: &Candidate) -> Result<Option<Region>> {
+        let (width, height) = (bgr.cols(), bgr.rows());
         let data = bgr.data_bytes()?;
         let p = &self.params;
-        let mut found: Vec<Candidate> = Vec::new();
-        for blob in self
-            .search
-            .find(data, width, roi, &p.weights, p.spot_contrast)
-        {
-            // Most blobs are highlights or bright tissue: the colour test on
-            // the blob's rectangle rules them out before any morphology.
-            let level =
-                (0.5 * (f64::from(blob.peak) + f64::from(blob.background))).min(p.intensity_cap);
-            let weights = p.weights.with_threshold(level);
-            let size = blob.rect.width.max(blob.rect.height);
-            let window = grow(blob.rect, (size / 2).clamp(2, 10) + 4, width, height);
-            let mask =
-                candidates::window_regions(data, width, window, &weights, kernel, p.min_area_px)?;
-            for region in mask.regions {
-                if !red_halo(data, width, height, region.rect, blob.rect, p) {
-                    continue;
+        let (cu, cv) = (c.u.round() as i32, c.v.round() as i32);
+        if cu < 0 || cv < 0 || cu >= width || cv >= height {
+            return Ok(None);
+        }
+        let centre = Rect::new(cu, cv, 1, 1);
+        let near = grow(
+            centre,
+            ((c.radius / 2.0).ceil() as i32).max(2),
+            width,
+            height,
+        );
+        let mut peak = (0u8, Point::new(cu, cv));
+        for y in near.y..near.y + near.height {
+            for x in near.x..near.x + near.width {
+                let i = ((y * width + x) * 3) as usize;
+                let v = p.weights.level(&data[i..i + 3]);
+                if v > peak.0 {
+                    peak = (v, Point::new(x, y));
                 }
-                let gradient =
-                    mean_gradient(data, width, height, region.rect, p.gradient_threshold);
-                found.push(Candidate { gradient, region });
             }
         }
-        // The paper's rule: the largest mean gradient (ties: larger area).
-        found.sort_by(|a, b| {
-            b.gradient
-                .total_cmp(&a.gradient)
-                .then(b.region.area.total_cmp(&a.region.area))
-        });
+        let level = c.tissue + LOCAL_LEVEL * (f64::from(peak.0) - c.tissue);
+        let weights = p.weights.with_threshold(level.min(f64::from(peak.0)));
+        let window = grow(centre, (2.0 * c.radius + 8.0).ceil() as i32, width, height);
+        let kernel = match &self.kernel {
+            Some(k) => k,
+            None => self.kernel.insert(candidates::kernel(p.morph_kernel_px)?),
+        };
+        let pick = |regions: Vec<Region>| -> Option<Region> {
+            regions
+                .into_iter()
+                .filter(|r| {
+                    r.rect.contains(peak.1) || (r.u - c.u).hypot(r.v - c.v) <= c.radius + 3.0
+                })
+                .min_by(|a, b| {
+                    let da = (a.u - c.u).hypot(a.v - c.v);
+                    let db = (b.u - c.u).hypot(b.v - c.v);
+                    da.total_cmp(&db)
+                })
+        };
+        let mask =
+            candidates::window_regions(data, width, window, &weights, kernel, p.min_area_px)?;
+        if let Some(r) = pick(mask.regions) {
+            return Ok(Some(r));
+        }
+        // A core smaller than the kernel: the raw binary image.
+        let point = match &self.point {
+            Some(k) => k,
+            None => self.point.insert(candidates::kernel(1)?),
+        };
+        let mask = candidates::window_regions(data, width, window, &weights, point, 1.0)?;
+        Ok(pick(mask.regions))
+    }
+
+    /// Detects the marker whose peak lies inside `roi` of a continuous
+    /// 8-bit BGR frame (see [`to_bgr8`]).
+    pub fn detect_in(&mut self, bgr: &Mat, roi: Rect) -> Result<Option<Marker>> {
+        self.abstention = None;
+        let found = self.candidates(bgr, roi, None)?;
+        let p = self.params.clone();
         let mut found = found.into_iter();
         let Some(best) = found.next() else {
             return Ok(None);
         };
-        // Regions of one spot (a core split by noise) are not rivals.
-        let reach = f64::from(best.region.rect.width.max(best.region.rect.height)) + 5.0;
-        let rival =
-            found.find(|c| (c.region.u - best.region.u).hypot(c.region.v - best.region.v) > reach);
+        if best.probability < p.spot_score_min {
+            return Ok(None);
+        }
+        let bc = &best.candidate;
+        let rival = found.find(|o| {
+            let oc = &o.candidate;
+            (oc.u - bc.u).hypot(oc.v - bc.v) > bc.radius + oc.radius + 5.0
+        });
         if let Some(r) = rival
             && p.abstain_margin > 0.0
-            && r.gradient >= (1.0 - p.abstain_margin) * best.gradient
+            && r.probability >= (1.0 - p.abstain_margin) * best.probability
         {
             self.abstention = Some(format!(
-                "two candidates score alike: ({:.0}, {:.0}) {:.1} and ({:.0}, {:.0}) {:.1}",
-                best.region.u, best.region.v, best.gradient, r.region.u, r.region.v, r.gradient
+                "two candidates score alike: ({:.0}, {:.0}) {:.2} and ({:.0}, {:.0}) {:.2}",
+                bc.u, bc.v, best.probability, r.candidate.u, r.candidate.v, r.probability
             ));
             return Ok(None);
         }
-        let (g, r) = (best.gradient, best.region);
+        let Some(region) = self.localise(bgr, bc)? else {
+            return Ok(None);
+        };
+        let (width, height) = (bgr.cols(), bgr.rows());
+        let data = bgr.data_bytes()?;
+        let around = grow(region.rect, (bc.radius.ceil() as i32).max(4), width, height);
+        if !red_halo(data, width, height, region.rect, around, &p) {
+            return Ok(None);
+        }
         Ok(Some(Marker {
-            u: r.u,
-            v: r.v,
-            area: r.area,
-            bbox: r.rect,
-            contour: r.contour,
-            score: g,
+            u: region.u,
+            v: region.v,
+            area: region.area,
+            bbox: region.rect,
+            contour: region.contour,
+            score: best.probability,
         }))
     }
 }
@@ -274,7 +370,13 @@ fn band_median(data: &[u8], width: i32, outer: Rect, inner: Rect) -> Option<[u8;
 }
 
 /// Mean of the thresholded gradient image (0 or 255, Eq. 3) over `rect`.
-fn mean_gradient(data: &[u8], width: i32, height: i32, rect: Rect, threshold: i32) -> f64 {
+pub(crate) fn mean_gradient(
+    data: &[u8],
+    width: i32,
+    height: i32,
+    rect: Rect,
+    threshold: i32,
+) -> f64 {
     let at = |x: i32, y: i32| -> i32 {
         let (x, y) = (x.clamp(0, width - 1), y.clamp(0, height - 1));
         let i = ((y * width + x) * 3) as usize;

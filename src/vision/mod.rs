@@ -19,6 +19,8 @@ pub mod overlay;
 pub mod saliency;
 pub mod saliency_bd;
 pub mod saliency_mr;
+pub mod spot;
+pub mod spot_fit;
 pub mod superpixels;
 pub mod tracked;
 
@@ -45,9 +47,9 @@ pub struct Marker {
     pub bbox: Rect,
     /// Outer contour of the marker region, full-frame pixels.
     pub contour: Vec<Point>,
-    /// Method-specific confidence: mean thresholded gradient in the bounding
-    /// rectangle (0..255) for intensity+gradient, area for intensity, mean
-    /// saliency (0..1) for MR and BD.
+    /// Method-specific confidence: the probability that the candidate is the
+    /// spot (0..1, the learned score of `spot`) for intensity+gradient, area
+    /// for intensity, mean saliency (0..1) for MR and BD.
     pub score: f64,
 }
 

@@ -1,0 +1,105 @@
+//! Reproducible fit of the spot score's two models ([`super::spot`]) on a
+//! labelled folder (the tune half of the real-photograph corpus), run by
+//! `CTRVS_FIT_DIR=/tmp/corpus/tune cargo test --release --test vision_eval
+//! -- --ignored fit_spot_score --nocapture`; it prints the constants that
+//! `spot.rs` holds.
+//!
+//! Stage 1: every local maximum of C is a sample, positive when it lies
+//! within 8 px of the labelled centre (a maximum on a clipped core may sit
+//! off-centre; the region fixes that). Stage 2: the [`STAGE2_KEEP`] best of
+//! stage 1 per frame (under the new stage-1 model), positive when the
+//! region found at full resolution is within the evaluation's tolerance.
+
+use std::path::Path;
+
+use anyhow::Result;
+use opencv::core::Rect;
+use opencv::prelude::*;
+
+use super::IntensityGradient;
+use super::candidates::Weights;
+use super::dataset::{self, Sample, labelled_dir};
+use super::frame::to_bgr8;
+use super::spot::{
+    Model, STAGE1, STAGE1_MODEL, STAGE2, STAGE2_KEEP, STAGE2_MODEL, SpotSearch, fit_logistic,
+    model_source,
+};
+use crate::config::Config;
+
+/// Ridge of the logistic fits and their iterations.
+const L2: f64 = 1e-3;
+const ITERS: usize = 3000;
+/// Seed of the synthetic frames added to the fit: not the evaluation's
+/// (`--eval synthetic --seed 1`).
+pub const SYNTHETIC_SEED: u64 = 99;
+
+/// Fits both models on `dir` (images + labels.csv) and `synthetic` frames
+/// of the renderer (seed [`SYNTHETIC_SEED`]); returns the Rust source
+/// of the two constants and a one-line summary per stage.
+pub fn fit_dir(dir: &Path, synthetic: u64, config: &Config) -> Result<String> {
+    let samples = || -> Result<Box<dyn Iterator<Item = Result<Sample>>>> {
+        let real = labelled_dir(dir)?;
+        Ok(Box::new(real.chain(dataset::synthetic(
+            config,
+            synthetic,
+            SYNTHETIC_SEED,
+        ))))
+    };
+    let config = &config.detector;
+    let weights = Weights::new(config.lambda, config.mu, config.intensity_threshold);
+    let contrast = config.spot_contrast.round().clamp(1.0, 255.0) as i16;
+    let mut search = SpotSearch::default();
+    let (mut x1, mut y1): (Vec<[f64; STAGE1]>, Vec<bool>) = (Vec::new(), Vec::new());
+    for sample in samples()? {
+        let sample = sample?;
+        let Some(bgr) = to_bgr8(&sample.image)? else {
+            continue;
+        };
+        let full = Rect::new(0, 0, bgr.cols(), bgr.rows());
+        if !search.prepare(&bgr, full, &weights)? {
+            continue;
+        }
+        for peak in search.peaks(full, contrast, &STAGE1_MODEL) {
+            let (u, v) = (2.0 * f64::from(peak.x) + 0.5, 2.0 * f64::from(peak.y) + 0.5);
+            let near = sample
+                .truth
+                .pixel
+                .is_some_and(|(tu, tv)| sample.truth.present && (u - tu).hypot(v - tv) <= 8.0);
+            x1.push(peak.features);
+            y1.push(near);
+        }
+    }
+    let m1: Model<STAGE1> = fit_logistic(&x1, &y1, L2, ITERS);
+    let mut det = IntensityGradient::new(config);
+    let (mut x2, mut y2): (Vec<[f64; STAGE2]>, Vec<bool>) = (Vec::new(), Vec::new());
+    for sample in samples()? {
+        let sample = sample?;
+        let Some(bgr) = to_bgr8(&sample.image)? else {
+            continue;
+        };
+        let full = Rect::new(0, 0, bgr.cols(), bgr.rows());
+        let found = det.candidates(&bgr, full, Some((&m1, &STAGE2_MODEL)))?;
+        for s in found.into_iter().take(STAGE2_KEEP) {
+            let region = det.localise(&bgr, &s.candidate)?;
+            let ok = match (region, sample.truth.pixel) {
+                (Some(r), Some((tu, tv))) if sample.truth.present => {
+                    (r.u - tu).hypot(r.v - tv) <= sample.truth.tolerance_px()
+                }
+                _ => false,
+            };
+            x2.push(s.candidate.features);
+            y2.push(ok);
+        }
+    }
+    let m2: Model<STAGE2> = fit_logistic(&x2, &y2, L2, ITERS);
+    let count = |y: &[bool]| y.iter().filter(|&&t| t).count();
+    Ok(format!(
+        "// stage 1: {} samples, {} positive; stage 2: {} samples, {} positive\n{}{}",
+        x1.len(),
+        count(&y1),
+        x2.len(),
+        count(&y2),
+        model_source("STAGE1_MODEL", &m1),
+        model_source("STAGE2_MODEL", &m2)
+    ))
+}
