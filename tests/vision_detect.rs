@@ -73,15 +73,47 @@ fn highlights_alone_are_not_a_marker() {
     assert!(det.detect(&img).expect("detect").is_some());
 }
 
+/// A default frame with the spot at (200, 200) and a copy of it (with its
+/// halo and the tissue around) pasted at (520, 400).
+fn two_spot_frame() -> opencv::core::Mat {
+    let mut renderer = Renderer::new(720, 576, 8, RenderStyle::default());
+    let view = ctrvs::sim::MarkerView {
+        pixel: Some((200.0, 200.0)),
+        depth_mm: 100.0,
+        radius_px: 8.0,
+        visible: true,
+    };
+    let (mut img, _) = renderer.render(&view, 0).expect("render");
+    let patch = opencv::core::Mat::roi(&img, opencv::core::Rect::new(160, 160, 80, 80))
+        .expect("roi")
+        .try_clone()
+        .expect("clone");
+    let mut dst = opencv::core::Mat::roi_mut(&mut img, opencv::core::Rect::new(480, 360, 80, 80))
+        .expect("roi");
+    patch.copy_to(&mut dst).expect("copy");
+    img
+}
+
 #[test]
-fn admitting_every_candidate_the_detector_abstains_between_alike_highlights() {
-    let mut config = Config::default();
-    config.detector.spot_score_min = 0.0;
-    let img = no_spot_frame();
+fn two_alike_spots_make_the_detector_abstain_with_a_reason() {
+    let config = Config::default();
+    let img = two_spot_frame();
     let mut det = vision::detector_for(DetectorMethod::IntensityGradient, &config.detector, false);
     assert!(det.detect(&img).expect("detect").is_none());
     let why = det.abstention().expect("a reason");
     assert!(why.contains("two candidates score alike"), "{why}");
+    // Without abstention one of the two is reported.
+    let mut config = Config::default();
+    config.detector.abstain_margin = 0.0;
+    let mut det = vision::detector_for(DetectorMethod::IntensityGradient, &config.detector, false);
+    let m = det.detect(&img).expect("detect").expect("a spot");
+    let d = |u: f64, v: f64| (m.u - u).hypot(m.v - v);
+    assert!(
+        d(200.0, 200.0) < 2.0 || d(520.0, 400.0) < 2.0,
+        "{:?}",
+        (m.u, m.v)
+    );
+    assert!(det.abstention().is_none());
 }
 
 #[test]

@@ -108,7 +108,7 @@ impl IntensityGradient {
 
     /// Every stage-2 candidate whose peak lies inside `roi` of a continuous
     /// 8-bit BGR frame, best first (for the detector and for fitting the
-    /// models: `models` overrides the built-in ones).
+    /// models: `models` overrides the built-in ones and the stage-1 floor).
     pub fn candidates(
         &mut self,
         bgr: &Mat,
@@ -116,6 +116,7 @@ impl IntensityGradient {
         models: Option<(
             &spot::Model<{ spot::STAGE1 }>,
             &spot::Model<{ spot::STAGE2 }>,
+            f64,
         )>,
     ) -> Result<Vec<Scored>> {
         let (width, height) = (bgr.cols(), bgr.rows());
@@ -128,12 +129,15 @@ impl IntensityGradient {
         if !self.search.prepare(bgr, crop, &p.weights)? {
             return Ok(Vec::new());
         }
-        let (m1, m2) = models.unwrap_or((&spot::STAGE1_MODEL, &spot::STAGE2_MODEL));
+        let (m1, m2, floor) =
+            models.unwrap_or((&spot::STAGE1_MODEL, &spot::STAGE2_MODEL, spot::STAGE1_FLOOR));
         let mut peaks = self.search.peaks(roi, p.spot_contrast, m1);
         peaks.sort_by(|a, b| b.logit.total_cmp(&a.logit));
         let mut out: Vec<Scored> = Vec::new();
-        for peak in peaks.iter() {
-            if out.len() >= spot::STAGE2_KEEP {
+        // Stage 2 for the best STAGE2_KEEP peaks of stage 1 (attempts, not
+        // successes: a frame of bright tissue must not cost more).
+        for peak in peaks.iter().take(spot::STAGE2_KEEP) {
+            if peak.logit < floor {
                 break;
             }
             let Some(c) = self.search.stage2(peak, p.gradient_threshold, m2) else {
@@ -184,7 +188,12 @@ impl IntensityGradient {
         }
         let level = c.tissue + LOCAL_LEVEL * (f64::from(peak.0) - c.tissue);
         let weights = p.weights.with_threshold(level.min(f64::from(peak.0)));
-        let window = grow(centre, (2.0 * c.radius + 8.0).ceil() as i32, width, height);
+        let window = grow(
+            centre,
+            ((2.0 * c.radius + 8.0).ceil() as i32).min(48),
+            width,
+            height,
+        );
         let kernel = match &self.kernel {
             Some(k) => k,
             None => self.kernel.insert(candidates::kernel(p.morph_kernel_px)?),
@@ -369,33 +378,35 @@ fn band_median(data: &[u8], width: i32, outer: Rect, inner: Rect) -> Option<[u8;
     }))
 }
 
-/// Mean of the thresholded gradient image (0 or 255, Eq. 3) over `rect`.
+/// Mean of the thresholded gradient image (0 or 255, Eq. 3) over `rect`,
+/// read on a grid of `step` pixels (1 = every pixel, the paper's mean).
 pub(crate) fn mean_gradient(
     data: &[u8],
     width: i32,
     height: i32,
     rect: Rect,
     threshold: i32,
+    step: usize,
 ) -> f64 {
     let at = |x: i32, y: i32| -> i32 {
         let (x, y) = (x.clamp(0, width - 1), y.clamp(0, height - 1));
         let i = ((y * width + x) * 3) as usize;
         grey(&data[i..i + 3])
     };
-    let mut on = 0u32;
-    for y in rect.y..rect.y + rect.height {
-        for x in rect.x..rect.x + rect.width {
+    let (mut on, mut n) = (0u32, 0u32);
+    for y in (rect.y..rect.y + rect.height).step_by(step.max(1)) {
+        for x in (rect.x..rect.x + rect.width).step_by(step.max(1)) {
             let (a, b, c) = (at(x - 1, y - 1), at(x, y - 1), at(x + 1, y - 1));
             let (d, f) = (at(x - 1, y), at(x + 1, y));
             let (g, h, i) = (at(x - 1, y + 1), at(x, y + 1), at(x + 1, y + 1));
             let gx = (c + 2 * f + i) - (a + 2 * d + g);
             let gy = (g + 2 * h + i) - (a + 2 * b + c);
             let grad = (gx.abs().min(255) + gy.abs().min(255)) / 2;
+            n += 1;
             if grad >= threshold {
                 on += 1;
             }
         }
     }
-    let n = (rect.width * rect.height).max(1) as f64;
-    255.0 * f64::from(on) / n
+    255.0 * f64::from(on) / f64::from(n.max(1))
 }

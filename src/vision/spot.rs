@@ -33,7 +33,7 @@
 //! standardised, so a frame unlike the corpus cannot drive a score to an
 //! extreme through one feature.
 
-use opencv::core::{Mat, Rect, Size};
+use opencv::core::{Mat, Rect};
 use opencv::imgproc;
 use opencv::prelude::*;
 
@@ -61,8 +61,17 @@ pub const STAGE2_NAMES: [&str; STAGE2] = [
 
 /// Radii of the profile rings, half-resolution pixels.
 const RADII: [i32; 10] = [0, 1, 2, 3, 4, 6, 8, 11, 15, 20];
-/// Half-size of the box whose mean P is the background of C, half pixels.
-const BG_BOX: i32 = 61;
+/// The background of C: mean P over blocks of BG_BLOCK x BG_BLOCK half
+/// pixels, averaged over the (2 BG_BLOCKS + 1)^2 blocks around a block: a
+/// 72-half-pixel (144 px) square, wider than the largest spot with its halo.
+const BG_BLOCK: i32 = 8;
+const BG_BLOCKS: i32 = 4;
+/// A stage-2 region larger than this (half pixels, a disc of radius ~20 =
+/// 40 px at full resolution: beyond the largest spot's upper half) is not
+/// a spot.
+const MAX_REGION_PX: f64 = 1200.0;
+/// Outer radius of the tissue ring of stage 2 at most, half pixels.
+const RING_REACH: f64 = 40.0;
 /// Margin added around a window so the rings and the background see tissue.
 pub const MARGIN_PX: i32 = 64;
 /// A channel at or above this level is clipped. A pixel whose green or blue
@@ -131,16 +140,24 @@ pub struct Candidate {
 /// The half-resolution image of a window and the candidates found in it.
 #[derive(Default)]
 pub struct SpotSearch {
-    half: Mat,
+    /// The window halved (2 x 2 means), BGR, continuous.
+    half: Vec<u8>,
+    /// Vertical sums of a pair of rows.
+    rows: Vec<u16>,
+    /// P of `half`, and its 5 x 5 maximum.
     p: Mat,
-    bg: Mat,
-    b3: Mat,
-    c: Vec<i16>,
+    pmax: Mat,
+    /// Background P per block of the grid (see [`BG_BLOCK`]), and the
+    /// grid's size.
+    bg: Vec<f32>,
+    grid: (usize, usize),
+    kernel5: Option<Mat>,
     mark: Vec<u32>,
     stack: Vec<(i32, i32)>,
     stamp: u32,
     /// Offset of the half image in the frame (full pixels) and its size.
     origin: (i32, i32),
+    size: (i32, i32),
 }
 
 /// Linear light of every 8-bit level (gamma 2.2), 0..1.
@@ -171,21 +188,17 @@ static RINGS: std::sync::LazyLock<Vec<Vec<(i32, i32)>>> = std::sync::LazyLock::n
 });
 
 impl SpotSearch {
-    /// Halves the `crop` of the continuous BGR frame `bgr` and computes P,
-    /// its background and contrast. Returns false when the crop is too small.
+    /// Halves the `crop` of the continuous BGR frame `bgr` (means of 2 x 2
+    /// pixels: the smallest spots stay a peak) and computes P, its 5 x 5
+    /// maximum and its summed-area table. Returns false when the crop is
+    /// too small.
     pub fn prepare(&mut self, bgr: &Mat, crop: Rect, w: &Weights) -> opencv::Result<bool> {
-        if crop.width < 8 || crop.height < 8 {
+        let (hw, hh) = (crop.width / 2, crop.height / 2);
+        if hw < 4 || hh < 4 {
             return Ok(false);
         }
-        let view = Mat::roi(bgr, crop)?;
-        imgproc::pyr_down(
-            &view,
-            &mut self.half,
-            Size::new((crop.width + 1) / 2, (crop.height + 1) / 2),
-            opencv::core::BORDER_DEFAULT,
-        )?;
         self.origin = (crop.x, crop.y);
-        let (hw, hh) = (self.half.cols(), self.half.rows());
+        self.size = (hw, hh);
         if self.p.rows() != hh || self.p.cols() != hw {
             self.p = Mat::new_rows_cols_with_default(
                 hh,
@@ -194,45 +207,118 @@ impl SpotSearch {
                 opencv::core::Scalar::all(0.0),
             )?;
         }
+        let data = bgr.data_bytes()?;
+        let stride = bgr.cols() as usize * 3;
+        let (uw, uh) = (hw as usize, hh as usize);
+        self.half.resize(uw * uh * 3, 0);
+        self.rows.resize(uw * 6, 0);
         {
-            let src = self.half.data_bytes()?;
-            let dst = self.p.data_bytes_mut()?;
-            for (d, px) in dst.iter_mut().zip(src.chunks_exact(3)) {
-                *d = w.level(px);
+            let p = self.p.data_bytes_mut()?;
+            for y in 0..uh {
+                let start = (crop.y as usize + 2 * y) * stride + crop.x as usize * 3;
+                let r0 = &data[start..start + uw * 6];
+                let r1 = &data[start + stride..start + stride + uw * 6];
+                // Vertical sums first (vectorised), then horizontal pairs.
+                for ((s, &a), &b) in self.rows.iter_mut().zip(r0).zip(r1) {
+                    *s = u16::from(a) + u16::from(b);
+                }
+                let out = &mut self.half[y * uw * 3..(y + 1) * uw * 3];
+                for (o, s) in out.chunks_exact_mut(3).zip(self.rows.chunks_exact(6)) {
+                    o[0] = ((s[0] + s[3] + 2) >> 2) as u8;
+                    o[1] = ((s[1] + s[4] + 2) >> 2) as u8;
+                    o[2] = ((s[2] + s[5] + 2) >> 2) as u8;
+                }
+                for (pv, o) in p[y * uw..(y + 1) * uw].iter_mut().zip(out.chunks_exact(3)) {
+                    *pv = w.level(o);
+                }
             }
         }
-        imgproc::blur(
+        let kernel = match &self.kernel5 {
+            Some(k) => k,
+            None => self.kernel5.insert(super::candidates::kernel(5)?),
+        };
+        imgproc::dilate(
             &self.p,
-            &mut self.bg,
-            Size::new(BG_BOX, BG_BOX),
+            &mut self.pmax,
+            kernel,
             opencv::core::Point::new(-1, -1),
-            opencv::core::BORDER_DEFAULT,
+            1,
+            opencv::core::BORDER_REPLICATE,
+            opencv::core::Scalar::all(0.0),
         )?;
-        imgproc::blur(
-            &self.p,
-            &mut self.b3,
-            Size::new(3, 3),
-            opencv::core::Point::new(-1, -1),
-            opencv::core::BORDER_DEFAULT,
-        )?;
-        let (b3, bg) = (self.b3.data_bytes()?, self.bg.data_bytes()?);
-        self.c.clear();
-        self.c.extend(
-            b3.iter()
-                .zip(bg)
-                .map(|(&a, &b)| i16::from(a) - i16::from(b)),
-        );
+        // The background: mean P over blocks of BG_BLOCK x BG_BLOCK half
+        // pixels, averaged over the (2 BG_BLOCKS + 1)^2 blocks around.
+        let p = self.p.data_bytes()?;
+        let b = BG_BLOCK as usize;
+        let (gw, gh) = (uw.div_ceil(b), uh.div_ceil(b));
+        let mut sums = vec![0u32; gw * gh];
+        for y in 0..uh {
+            let row = &p[y * uw..(y + 1) * uw];
+            let base = (y / b) * gw;
+            for (k, chunk) in row.chunks(b).enumerate() {
+                sums[base + k] += chunk.iter().map(|&v| u32::from(v)).sum::<u32>();
+            }
+        }
+        let mut sat = vec![0u64; (gw + 1) * (gh + 1)];
+        let mut cnt = vec![0u64; (gw + 1) * (gh + 1)];
+        for gy in 0..gh {
+            let (mut run, mut runc) = (0u64, 0u64);
+            for gx in 0..gw {
+                let bw = (uw - gx * b).min(b);
+                let bh = (uh - gy * b).min(b);
+                run += u64::from(sums[gy * gw + gx]);
+                runc += (bw * bh) as u64;
+                sat[(gy + 1) * (gw + 1) + gx + 1] = sat[gy * (gw + 1) + gx + 1] + run;
+                cnt[(gy + 1) * (gw + 1) + gx + 1] = cnt[gy * (gw + 1) + gx + 1] + runc;
+            }
+        }
+        let r = BG_BLOCKS as usize;
+        self.grid = (gw, gh);
+        self.bg.clear();
+        self.bg.extend((0..gw * gh).map(|i| {
+            let (gx, gy) = (i % gw, i / gw);
+            let (x0, y0) = (gx.saturating_sub(r), gy.saturating_sub(r));
+            let (x1, y1) = ((gx + r + 1).min(gw), (gy + r + 1).min(gh));
+            let box_sum = |t: &[u64]| {
+                t[y1 * (gw + 1) + x1] + t[y0 * (gw + 1) + x0]
+                    - t[y0 * (gw + 1) + x1]
+                    - t[y1 * (gw + 1) + x0]
+            };
+            (box_sum(&sat) as f64 / box_sum(&cnt).max(1) as f64) as f32
+        }));
         Ok(true)
     }
 
     /// Size of the half image.
     fn size(&self) -> (i32, i32) {
-        (self.half.cols(), self.half.rows())
+        self.size
     }
 
-    /// Local maxima of C (5 x 5, plateaus counted once) with C >=
-    /// `contrast` whose full-resolution position lies in `roi`, with their
-    /// stage-1 features and score, strongest C first.
+    /// Background P at (x, y): the block grid's value.
+    fn background(&self, x: i32, y: i32) -> f64 {
+        let b = BG_BLOCK;
+        let (gw, _) = self.grid;
+        f64::from(self.bg[(y / b) as usize * gw + (x / b) as usize])
+    }
+
+    /// Mean P over the 3 x 3 pixels around (x, y), clipped.
+    fn mean3(&self, p: &[u8], x: i32, y: i32) -> f64 {
+        let (hw, hh) = self.size;
+        let (mut s, mut n) = (0u32, 0u32);
+        for ny in (y - 1).max(0)..=(y + 1).min(hh - 1) {
+            for nx in (x - 1).max(0)..=(x + 1).min(hw - 1) {
+                s += u32::from(p[(ny * hw + nx) as usize]);
+                n += 1;
+            }
+        }
+        f64::from(s) / f64::from(n.max(1))
+    }
+
+    /// Local maxima of P (5 x 5, plateaus counted once) whose contrast C =
+    /// mean P over 3 x 3 minus the background ([`BG_BLOCK`]) is at
+    /// least `contrast` and whose full-resolution position lies in `roi`,
+    /// with their stage-1 features and score (at most [`MAX_MAXIMA`],
+    /// strongest C first).
     pub fn peaks(&self, roi: Rect, contrast: i16, model: &Model<STAGE1>) -> Vec<Peak> {
         let (hw, hh) = self.size();
         let (ox, oy) = self.origin;
@@ -240,40 +326,70 @@ impl SpotSearch {
         let y0 = ((roi.y - oy) / 2).clamp(0, hh);
         let x1 = ((roi.x + roi.width - ox + 1) / 2).clamp(0, hw);
         let y1 = ((roi.y + roi.height - oy + 1) / 2).clamp(0, hh);
-        let c = &self.c;
-        let mut maxima: Vec<(i16, i32, i32)> = Vec::new();
+        let (Ok(p), Ok(pmax)) = (self.p.data_bytes(), self.pmax.data_bytes()) else {
+            return Vec::new();
+        };
+        // Per block, the level a maximum must reach (a bound: C compares
+        // the 3 x 3 mean, which is at most the maximum, with the block's
+        // background).
+        let need: Vec<u8> = self
+            .bg
+            .iter()
+            .map(|&b| (f64::from(b) + f64::from(contrast)).ceil().min(255.0) as u8)
+            .collect();
+        let (gw, _) = self.grid;
+        let mut maxima: Vec<(f64, i32, i32)> = Vec::new();
+        let mut need_row = vec![0u8; (x1 - x0).max(0) as usize];
         for y in y0..y1 {
-            let row = &c[(y * hw) as usize..][..hw as usize];
-            for x in x0..x1 {
-                let v = row[x as usize];
-                if v < contrast {
+            let row = (y * hw) as usize;
+            let grow = (y / BG_BLOCK) as usize * gw;
+            if y == y0 || y % BG_BLOCK == 0 {
+                for (k, n) in need_row.iter_mut().enumerate() {
+                    *n = need[grow + (x0 as usize + k) / BG_BLOCK as usize];
+                }
+            }
+            let prow = &p[row + x0 as usize..row + x1 as usize];
+            let mrow = &pmax[row + x0 as usize..row + x1 as usize];
+            for (k, ((&v, &m), &n)) in prow.iter().zip(mrow).zip(&need_row).enumerate() {
+                if v < n || v != m {
                     continue;
                 }
-                let mut is_max = true;
-                'n: for ny in (y - 2).max(0)..=(y + 2).min(hh - 1) {
+                let x = x0 + k as i32;
+                // A plateau: only its first pixel in scan order.
+                let mut first = true;
+                'n: for ny in (y - 2).max(0)..=y {
                     for nx in (x - 2).max(0)..=(x + 2).min(hw - 1) {
-                        let n = c[(ny * hw + nx) as usize];
-                        // Ties: the first pixel of a plateau in scan order.
-                        let before = (ny, nx) < (y, x);
-                        if n > v || (n == v && before) {
-                            is_max = false;
+                        if (ny, nx) >= (y, x) {
+                            break 'n;
+                        }
+                        let j = (ny * hw + nx) as usize;
+                        if p[j] == v && pmax[j] == v {
+                            first = false;
                             break 'n;
                         }
                     }
                 }
-                if is_max {
-                    maxima.push((v, x, y));
+                if !first {
+                    continue;
+                }
+                let c = self.mean3(p, x, y) - self.background(x, y);
+                if c >= f64::from(contrast) {
+                    maxima.push((c, x, y));
                 }
             }
         }
-        maxima.sort_by_key(|&(v, x, y)| (std::cmp::Reverse(v), y, x));
-        maxima.truncate(MAX_MAXIMA);
-        let p = self.p.data_bytes().unwrap_or(&[]);
-        let bgr = self.half.data_bytes().unwrap_or(&[]);
+        let order = |a: &(f64, i32, i32), b: &(f64, i32, i32)| {
+            b.0.total_cmp(&a.0).then((a.2, a.1).cmp(&(b.2, b.1)))
+        };
+        if maxima.len() > MAX_MAXIMA {
+            maxima.select_nth_unstable_by(MAX_MAXIMA, order);
+            maxima.truncate(MAX_MAXIMA);
+        }
+        maxima.sort_by(order);
         maxima
             .into_iter()
             .filter_map(|(cv, x, y)| {
-                let (features, tissue) = self.stage1(p, bgr, x, y, f64::from(cv))?;
+                let (features, tissue) = self.stage1(p, &self.half, x, y, cv)?;
                 Some(Peak {
                     x,
                     y,
@@ -289,18 +405,29 @@ impl SpotSearch {
         let (hw, hh) = self.size();
         let lin = &*LINEAR;
         let n = RADII.len();
+        // The profile of P on every ring (integer sums), then the colour
+        // of the four rings the features use.
         let mut prof = [0.0f64; 10];
         let mut sd = [0.0f64; 10];
-        let mut col: [Option<[f64; 3]>; 10] = [None; 10];
+        let at = |dx: i32, dy: i32| -> usize {
+            let (px, py) = ((x + dx).clamp(0, hw - 1), (y + dy).clamp(0, hh - 1));
+            (py * hw + px) as usize
+        };
         for (k, ring) in RINGS.iter().enumerate() {
-            let (mut s, mut s2) = (0.0, 0.0);
-            let (mut cs, mut cn) = ([0.0f64; 3], 0u32);
+            let (mut s, mut s2) = (0u32, 0u32);
             for &(dx, dy) in ring {
-                let (px, py) = ((x + dx).clamp(0, hw - 1), (y + dy).clamp(0, hh - 1));
-                let i = (py * hw + px) as usize;
-                let v = f64::from(p[i]);
+                let v = u32::from(p[at(dx, dy)]);
                 s += v;
                 s2 += v * v;
+            }
+            let m = ring.len() as f64;
+            prof[k] = f64::from(s) / m;
+            sd[k] = (f64::from(s2) / m - prof[k] * prof[k]).max(0.0).sqrt();
+        }
+        let colour = |k: usize| -> Option<[f64; 3]> {
+            let (mut cs, mut cn) = ([0.0f64; 3], 0u32);
+            for &(dx, dy) in &RINGS[k] {
+                let i = at(dx, dy);
                 let q = &bgr[i * 3..i * 3 + 3];
                 if q[0].max(q[1]) < CLIPPED {
                     cn += 1;
@@ -309,25 +436,23 @@ impl SpotSearch {
                     }
                 }
             }
-            let m = ring.len() as f64;
-            prof[k] = s / m;
-            sd[k] = (s2 / m - prof[k] * prof[k]).max(0.0).sqrt();
-            if cn >= 2 {
-                col[k] = Some(cs.map(|v| v / f64::from(cn)));
-            }
-        }
+            (cn >= 2).then(|| cs.map(|v| v / f64::from(cn)))
+        };
         let tissue_p = 0.5 * (prof[n - 1] + prof[n - 2]);
-        let outer: Vec<[f64; 3]> = col[n - 2..].iter().flatten().copied().collect();
-        if outer.is_empty() {
-            return None;
-        }
-        let tcol: [f64; 3] =
-            std::array::from_fn(|ch| outer.iter().map(|c| c[ch]).sum::<f64>() / outer.len() as f64);
         let pk = f64::from(p[(y * hw + x) as usize]);
         let dp = pk - tissue_p;
         if dp <= 1.0 {
             return None;
         }
+        let outer: Vec<[f64; 3]> = [colour(n - 2), colour(n - 1)]
+            .into_iter()
+            .flatten()
+            .collect();
+        if outer.is_empty() {
+            return None;
+        }
+        let tcol: [f64; 3] =
+            std::array::from_fn(|ch| outer.iter().map(|c| c[ch]).sum::<f64>() / outer.len() as f64);
         let half = tissue_p + 0.5 * dp;
         let mut k = 1;
         while k < n - 2 && prof[k] >= half {
@@ -341,7 +466,7 @@ impl SpotSearch {
         let glow2 = (prof[j2] - tissue_p) / dp;
         let aniso = sd[k] / dp.max(1.0);
         let red = |j: usize| -> f64 {
-            match col[j] {
+            match colour(j) {
                 Some(c) => {
                     let a = [c[0] - tcol[0], c[1] - tcol[1], c[2] - tcol[2]];
                     a[2] / (a[0].abs() + a[1].abs() + a[2].abs() + 1e-4)
@@ -389,7 +514,7 @@ impl SpotSearch {
     ) -> Option<Candidate> {
         let (hw, hh) = self.size();
         let p = self.p.data_bytes().ok()?;
-        let bgr = self.half.data_bytes().ok()?;
+        let bgr = &self.half[..];
         let lin = &*LINEAR;
         // The brightest pixel next to the maximum of C seeds the region.
         let (mut sx, mut sy, mut pk) = (peak.x, peak.y, 0u8);
@@ -424,6 +549,10 @@ impl SpotSearch {
         let (mut bx0, mut by0, mut bx1, mut by1) = (sx, sy, sx, sy);
         let mut sat = 0u32;
         while let Some((x, y)) = self.stack.pop() {
+            if n >= MAX_REGION_PX {
+                // Not a compact spot (bright tissue, a large highlight).
+                return None;
+            }
             let (fx, fy) = (f64::from(x), f64::from(y));
             n += 1.0;
             mx += fx;
@@ -463,30 +592,56 @@ impl SpotSearch {
         let r0 = r.max(1.0);
         // Rings around the centroid: halo 1 [r0, 2 r0 + 1), halo 2
         // [2 r0 + 1, 3 r0 + 2), tissue [3 r0 + 2, 4.5 r0 + 4).
-        let outer = 4.5 * r0 + 4.0;
+        // (all capped at RING_REACH half pixels), in one pass with a stride
+        // that keeps about 1600 pixels.
+        let outer = (4.5 * r0 + 4.0).min(RING_REACH);
         let reach = outer.ceil() as i32;
         let (rx0, ry0) = (((cx as i32) - reach).max(0), ((cy as i32) - reach).max(0));
         let (rx1, ry1) = (
             ((cx as i32) + reach + 1).min(hw),
             ((cy as i32) + reach + 1).min(hh),
         );
-        // Tissue: sampled with a stride for about 200 samples, median per channel.
         let area = f64::from((rx1 - rx0) * (ry1 - ry0));
-        let step = ((area / 400.0).sqrt().floor() as i32).max(1);
-        let (t_in, t_out) = ((3.0 * r0 + 2.0).powi(2), outer * outer);
+        let step = ((area / 1600.0).sqrt().floor() as usize).max(1);
+        let bands = [
+            (r0 * r0, (2.0 * r0 + 1.0).powi(2)),
+            ((2.0 * r0 + 1.0).powi(2), (3.0 * r0 + 2.0).powi(2)),
+            ((3.0 * r0 + 2.0).min(outer - 1.0).powi(2), outer * outer),
+        ];
         let mut tis: [Vec<f32>; 3] = Default::default();
         let mut tis_p: Vec<u8> = Vec::new();
-        for y in (ry0..ry1).step_by(step as usize) {
-            for x in (rx0..rx1).step_by(step as usize) {
-                let d2 = (f64::from(x) - cx).powi(2) + (f64::from(y) - cy).powi(2);
-                let i = (y * hw + x) as usize;
-                if d2 < t_in || d2 >= t_out || mark[i] == stamp {
+        // Per halo band: sum of P, count, sum of linear colour, count.
+        let mut acc = [(0.0f64, 0u32, [0.0f64; 3], 0u32); 2];
+        for y in (ry0..ry1).step_by(step) {
+            let dy2 = (f64::from(y) - cy).powi(2);
+            for x in (rx0..rx1).step_by(step) {
+                let d2 = (f64::from(x) - cx).powi(2) + dy2;
+                if d2 < bands[0].0 || d2 >= outer * outer {
                     continue;
                 }
-                tis_p.push(p[i]);
+                let i = (y * hw + x) as usize;
+                if mark[i] == stamp {
+                    continue;
+                }
                 let q = &bgr[i * 3..i * 3 + 3];
-                for ch in 0..3 {
-                    tis[ch].push(lin[usize::from(q[ch])]);
+                if d2 >= bands[2].0 {
+                    tis_p.push(p[i]);
+                    for ch in 0..3 {
+                        tis[ch].push(lin[usize::from(q[ch])]);
+                    }
+                    continue;
+                }
+                let Some(k) = (0..2).find(|&k| d2 < bands[k].1) else {
+                    continue;
+                };
+                let a = &mut acc[k];
+                a.0 += f64::from(p[i]);
+                a.1 += 1;
+                if q[0].max(q[1]) < CLIPPED {
+                    a.3 += 1;
+                    for ch in 0..3 {
+                        a.2[ch] += f64::from(lin[usize::from(q[ch])]);
+                    }
                 }
             }
         }
@@ -506,28 +661,8 @@ impl SpotSearch {
             let mid = tis_p.len() / 2;
             f64::from(*tis_p.select_nth_unstable(mid).1)
         };
-        let ring = |a: f64, b: f64| -> (f64, f64, f64) {
-            let (a2, b2) = (a * a, b * b);
-            let (mut ps, mut pn) = (0.0, 0u32);
-            let (mut cs, mut cn) = ([0.0f64; 3], 0u32);
-            for y in ry0..ry1 {
-                for x in rx0..rx1 {
-                    let d2 = (f64::from(x) - cx).powi(2) + (f64::from(y) - cy).powi(2);
-                    let i = (y * hw + x) as usize;
-                    if d2 < a2 || d2 >= b2 || mark[i] == stamp {
-                        continue;
-                    }
-                    ps += f64::from(p[i]);
-                    pn += 1;
-                    let q = &bgr[i * 3..i * 3 + 3];
-                    if q[0].max(q[1]) < CLIPPED {
-                        cn += 1;
-                        for ch in 0..3 {
-                            cs[ch] += f64::from(lin[usize::from(q[ch])]);
-                        }
-                    }
-                }
-            }
+        let ring = |k: usize| -> (f64, f64, f64) {
+            let (ps, pn, cs, cn) = acc[k];
             if pn == 0 {
                 return (0.0, 0.0, 0.0);
             }
@@ -540,11 +675,14 @@ impl SpotSearch {
             let rg = (a[2] - a[1].max(a[0])) / (tcol[0].max(tcol[1]).max(tcol[2]) + 0.02);
             (red, rg, glow)
         };
-        let (rr1, rg1, glow1) = ring(r0, 2.0 * r0 + 1.0);
-        let (rr2, rg2, glow2) = ring(2.0 * r0 + 1.0, 3.0 * r0 + 2.0);
+        let (rr1, rg1, glow1) = ring(0);
+        let (rr2, rg2, glow2) = ring(1);
         let bbox = Rect::new(bx0, by0, bw, bh);
+        // The paper's mean gradient, read on a grid of at most ~400 points.
+        let gstep = ((f64::from(bw * bh) / 400.0).sqrt().floor() as usize).max(1);
         let grad =
-            super::intensity_gradient::mean_gradient(bgr, hw, hh, bbox, gradient_threshold) / 255.0;
+            super::intensity_gradient::mean_gradient(bgr, hw, hh, bbox, gradient_threshold, gstep)
+                / 255.0;
         let tred = tcol[2] / (tcol[0] + tcol[1] + tcol[2] + 1e-4);
         let features = [
             peak.logit,
@@ -661,180 +799,180 @@ pub fn model_source<const N: usize>(name: &str, m: &Model<N>) -> String {
     )
 }
 
-// stage 1: 129302 samples, 458 positive; stage 2: 4676 samples, 341 positive
-// stage 1: 187535 samples, 1367 positive; stage 2: 12480 samples, 1219 positive
-// stage 1: 305331 samples, 3172 positive; stage 2: 28097 samples, 2971 positive
-// stage 1: 305956 samples, 3188 positive; stage 2: 28098 samples, 3142 positive
+// stage 1: 622880 samples, 3251 positive; stage 2: 24050 samples, 3032 positive
 /// Stage-1 model, fitted on the tune corpus ([`super::spot_fit`]).
 pub const STAGE1_MODEL: Model<13> = Model {
     lo: [
-        1.500000e1,
-        5.625000e0,
+        1.502951e1,
+        3.937500e0,
         1.000000e0,
-        -8.327759e-1,
-        -8.560000e-1,
-        4.270014e-2,
-        -6.409812e-1,
-        -8.565670e-1,
+        -6.400911e-1,
+        -6.633663e-1,
+        9.165570e-2,
+        -4.487895e-1,
+        -8.139417e-1,
         0.000000e0,
-        1.541895e-1,
-        2.215625e1,
-        4.561404e-2,
+        1.824061e-1,
+        2.556250e1,
+        3.753789e-2,
         0.000000e0,
     ],
     hi: [
-        1.760000e2,
-        1.988750e2,
+        1.643576e2,
+        1.959688e2,
         1.500000e1,
-        5.668524e-1,
-        5.305164e-1,
-        1.790832e0,
-        9.328465e-1,
-        9.148855e-1,
+        6.000000e-1,
+        6.015936e-1,
+        1.601034e0,
+        9.172697e-1,
+        9.090177e-1,
         1.000000e0,
-        8.936328e-1,
-        2.315625e2,
+        8.866392e-1,
+        2.297812e2,
         1.000000e0,
         1.000000e0,
     ],
     mean: [
-        3.612298e1,
-        3.944076e1,
-        8.199427e0,
-        -5.933414e-2,
-        -7.198886e-2,
-        5.897482e-1,
-        4.871224e-1,
-        3.284184e-1,
-        1.363399e-1,
-        5.687872e-1,
-        1.280342e2,
-        3.326410e-1,
-        9.647171e-1,
+        3.069688e1,
+        3.158192e1,
+        9.129906e0,
+        -3.980823e-2,
+        -8.240923e-2,
+        5.468493e-1,
+        5.122446e-1,
+        4.341834e-1,
+        1.311280e-1,
+        5.884822e-1,
+        1.363813e2,
+        2.792588e-1,
+        9.670595e-1,
     ],
     sd: [
-        3.143236e1,
-        3.832463e1,
-        4.597128e0,
-        2.052381e-1,
-        1.898956e-1,
-        3.219800e-1,
-        2.408225e-1,
-        4.305981e-1,
-        3.431491e-1,
-        1.674012e-1,
-        4.093511e1,
-        2.914221e-1,
-        1.844938e-1,
+        2.695884e1,
+        3.447855e1,
+        4.510429e0,
+        2.171446e-1,
+        1.928739e-1,
+        2.715304e-1,
+        1.999651e-1,
+        3.321788e-1,
+        3.375403e-1,
+        1.422171e-1,
+        3.633106e1,
+        2.725340e-1,
+        1.784810e-1,
     ],
     w: [
-        4.829823e-1,
-        -2.251033e-2,
-        4.622364e-2,
-        -1.843349e-1,
-        3.181640e-2,
-        -1.308836e0,
-        2.003553e0,
-        5.145230e-2,
-        3.541113e-1,
-        -2.961737e-1,
-        5.243811e-1,
-        7.946120e-1,
-        -1.477419e-2,
+        4.618718e-1,
+        9.882338e-2,
+        -1.285300e-1,
+        -2.629033e-1,
+        5.726498e-2,
+        -9.028823e-1,
+        1.538662e0,
+        -4.020158e-2,
+        2.341371e-1,
+        -1.616451e-1,
+        4.775355e-1,
+        7.600682e-1,
+        8.819525e-2,
     ],
-    b: -7.526316e0,
+    b: -7.427717e0,
 };
 /// Stage-2 model, fitted on the tune corpus ([`super::spot_fit`]).
 pub const STAGE2_MODEL: Model<16> = Model {
     lo: [
-        -8.433479e0,
-        -4.000000e0,
-        9.772050e-1,
+        -6.424242e0,
+        5.000000e0,
+        7.978846e-1,
         1.000000e0,
-        2.115385e-1,
+        1.860465e-1,
         0.000000e0,
-        -8.647692e-1,
-        -8.976454e-1,
-        -4.264224e-1,
-        -3.767684e-1,
-        -2.795423e1,
-        -1.725176e1,
+        -8.712190e-1,
+        -9.060270e-1,
+        -2.882285e-1,
+        -2.494463e-1,
+        -2.299641e0,
+        -8.949419e-1,
         0.000000e0,
-        1.956966e-1,
-        2.100000e1,
-        -4.545455e-2,
+        2.041711e-1,
+        2.200000e1,
+        5.511811e-2,
     ],
     hi: [
-        2.058560e0,
-        2.240000e2,
-        3.469193e1,
-        7.535617e0,
+        1.502159e0,
+        2.290000e2,
+        1.905759e1,
+        7.123971e0,
         1.000000e0,
         1.000000e0,
-        9.521736e-1,
-        9.396007e-1,
-        1.203889e0,
-        6.032810e-1,
-        7.263170e-1,
-        5.389370e-1,
+        9.546576e-1,
+        9.414591e-1,
+        1.249658e0,
+        5.077960e-1,
+        6.461219e-1,
+        4.094695e-1,
         1.000000e0,
-        9.466876e-1,
-        2.270000e2,
+        8.895631e-1,
+        2.110000e2,
         1.000000e0,
     ],
     mean: [
-        -3.888541e0,
-        9.839893e1,
-        6.593697e0,
-        1.442939e0,
-        7.330436e-1,
-        2.468501e-1,
-        3.274096e-1,
-        1.205756e-1,
-        7.625926e-2,
-        9.031907e-3,
-        -2.847889e-1,
-        -1.995657e-1,
-        6.924053e-1,
-        5.900951e-1,
-        1.252628e2,
-        7.491064e-1,
+        -3.525587e0,
+        1.157725e2,
+        3.913382e0,
+        1.362545e0,
+        7.531330e-1,
+        3.769822e-1,
+        3.355120e-1,
+        8.427867e-2,
+        7.514287e-2,
+        2.581088e-3,
+        4.530231e-2,
+        -7.640867e-3,
+        8.016884e-1,
+        5.936722e-1,
+        1.237024e2,
+        8.640880e-1,
     ],
     sd: [
-        2.189378e0,
-        5.617717e1,
-        7.654558e0,
-        8.190705e-1,
-        1.663581e-1,
-        3.051576e-1,
-        3.876730e-1,
-        5.553530e-1,
-        2.041059e-1,
-        9.256743e-2,
-        2.710604e0,
-        1.620192e0,
-        4.113556e-1,
-        1.330383e-1,
-        4.099595e1,
-        3.284043e-1,
+        1.762453e0,
+        5.319044e1,
+        4.196522e0,
+        7.454909e-1,
+        1.729086e-1,
+        3.008156e-1,
+        3.547290e-1,
+        5.548247e-1,
+        2.000002e-1,
+        6.753373e-2,
+        2.526358e-1,
+        1.236661e-1,
+        3.358259e-1,
+        1.228629e-1,
+        4.020710e1,
+        2.699490e-1,
     ],
     w: [
-        1.829755e0,
-        -1.210612e0,
-        -3.742078e-1,
-        -5.785860e-1,
-        4.625018e-1,
-        9.603386e-1,
-        3.096516e-1,
-        1.414458e-1,
-        1.522110e0,
-        -7.818409e-1,
-        -1.735618e-1,
-        6.505890e-1,
-        1.500441e-1,
-        -3.248505e-1,
-        -5.837195e-2,
-        -9.603361e-1,
+        1.723436e0,
+        -1.089132e0,
+        -1.200810e-1,
+        -7.491541e-1,
+        2.317166e-1,
+        1.061985e0,
+        9.607178e-1,
+        -8.735804e-3,
+        1.788023e0,
+        -8.486888e-1,
+        -1.806922e-1,
+        1.344358e-1,
+        4.655468e-1,
+        -4.226230e-1,
+        3.442339e-1,
+        -1.088187e0,
     ],
-    b: -4.573529e0,
+    b: -5.086304e0,
 };
+/// Stage 2 skips peaks scoring below this in stage 1 (the 1st percentile
+/// of the spots' stage-1 scores in the fit).
+pub const STAGE1_FLOOR: f64 = -6.7330;

@@ -70,6 +70,19 @@ pub fn fit_dir(dir: &Path, synthetic: u64, config: &Config) -> Result<String> {
         }
     }
     let m1: Model<STAGE1> = fit_logistic(&x1, &y1, L2, ITERS);
+    // Stage 2 skips peaks below the 1st percentile of the spots' stage-1
+    // scores (most of the cost of a frame is stage 2).
+    let mut pos: Vec<f64> = x1
+        .iter()
+        .zip(&y1)
+        .filter(|(_, t)| **t)
+        .map(|(x, _)| m1.logit(x))
+        .collect();
+    pos.sort_by(f64::total_cmp);
+    let floor = pos
+        .get(pos.len() / 100)
+        .copied()
+        .unwrap_or(f64::NEG_INFINITY);
     let mut det = IntensityGradient::new(config);
     let (mut x2, mut y2): (Vec<[f64; STAGE2]>, Vec<bool>) = (Vec::new(), Vec::new());
     for sample in samples()? {
@@ -78,7 +91,7 @@ pub fn fit_dir(dir: &Path, synthetic: u64, config: &Config) -> Result<String> {
             continue;
         };
         let full = Rect::new(0, 0, bgr.cols(), bgr.rows());
-        let found = det.candidates(&bgr, full, Some((&m1, &STAGE2_MODEL)))?;
+        let found = det.candidates(&bgr, full, Some((&m1, &STAGE2_MODEL, floor)))?;
         for s in found.into_iter().take(STAGE2_KEEP) {
             let region = det.localise(&bgr, &s.candidate)?;
             let ok = match (region, sample.truth.pixel) {
@@ -94,7 +107,7 @@ pub fn fit_dir(dir: &Path, synthetic: u64, config: &Config) -> Result<String> {
     let m2: Model<STAGE2> = fit_logistic(&x2, &y2, L2, ITERS);
     let count = |y: &[bool]| y.iter().filter(|&&t| t).count();
     Ok(format!(
-        "// stage 1: {} samples, {} positive; stage 2: {} samples, {} positive\n{}{}",
+        "// stage 1: {} samples, {} positive; stage 2: {} samples, {} positive\n{}{}/// Stage 2 skips peaks scoring below this in stage 1 (the 1st percentile\n/// of the spots' stage-1 scores in the fit).\npub const STAGE1_FLOOR: f64 = {floor:.4};\n",
         x1.len(),
         count(&y1),
         x2.len(),
