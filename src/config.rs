@@ -410,8 +410,9 @@ pub struct DetectorConfig {
     /// Threshold on P, 0..255. The intensity-only method uses it as the
     /// paper does; intensity+gradient as a cap on its relative threshold.
     pub intensity_threshold: f64,
-    /// Intensity+gradient: a blob's peak P must stand this far above the
-    /// mean P of the tissue around it, 0..255.
+    /// Intensity+gradient: a local maximum of P on the half-size frame is a
+    /// candidate when its 3x3 mean stands this far above the mean P of the
+    /// tissue around it, 1..255.
     pub spot_contrast: f64,
     /// Side of the square morphological kernel, pixels (odd).
     pub morph_kernel_px: u32,
@@ -419,17 +420,18 @@ pub struct DetectorConfig {
     pub min_area_px: f64,
     /// Half-size of the first tracking window, pixels.
     pub track_window_px: u32,
-    /// Intensity+gradient: the halo (a band around a candidate) must be
-    /// redder, R / max(G, B) in linear light, than the tissue around the
-    /// blob by this fraction, 0..1 (shading keeps redness, white lowers it).
+    /// Intensity+gradient, optional gate on the winner (0 = off): the halo
+    /// (a band around it) must be redder, R / max(G, B) in linear light,
+    /// than the tissue by this fraction, 0..1.
     pub halo_red_gain: f64,
     /// ... and this fraction of the halo's red gain over the tissue must
     /// exceed its green and blue gains (a white highlight gains all alike),
-    /// 0..1. Both halo keys 0 = the paper's pure gradient criterion.
+    /// 0..1. Both 0 (the default): no gate; the spot score weighs colour.
     pub halo_red_dominance: f64,
     /// Intensity+gradient: when a second candidate (not part of the best
-    /// one) scores at least (1 - this) of the best mean gradient, report no
-    /// marker rather than guess, 0..1 (0 = never abstain, the paper's rule).
+    /// one) has at least (1 - this) of the best's probability of being the
+    /// spot, report no marker rather than guess, 0..1 (0 = never abstain,
+    /// the paper's rule).
     pub abstain_margin: f64,
     /// Intensity+gradient: the best candidate's probability of being the
     /// spot (the learned score, see `vision::spot`) must reach this for a

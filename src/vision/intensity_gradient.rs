@@ -13,7 +13,7 @@
 //! look (its cadaver frames; ours to our renderer) and fail on real frames of
 //! other tissue (issue 10; docs/vision.md has the figures):
 //! - *Candidates relative to the tissue, on a half-size image.* P is
-//!   computed on the frame halved by `pyrDown`; every local maximum of P
+//!   computed on the frame halved (2 x 2 means); every local maximum of P
 //!   standing `spot_contrast` above a wide local mean is a candidate
 //!   ([`super::spot`]). Half size: a quarter of the pixels, and the smallest
 //!   spots (2 px) are still a peak.

@@ -7,17 +7,21 @@
 //! peaks of P (texture, edges, specular highlights), so no single absolute or
 //! relative level separates the spot from them. Here:
 //!
-//! 1. the frame (or a window of it) is halved with `pyrDown`; P is computed
-//!    per pixel; its local contrast C = box3(P) - box61(P) (61 half pixels =
-//!    122 px: wider than the largest spot with its halo);
-//! 2. every local maximum of C (5 x 5) with C >= `spot_contrast` is a
-//!    candidate (at most [`MAX_MAXIMA`], strongest first);
+//! 1. the frame (or a window of it with a margin) is halved (means of 2 x 2
+//!    pixels: a quarter of the work, and the smallest spots, 2 px, are
+//!    still a peak); P is computed per pixel of the half image;
+//! 2. every local maximum of P (5 x 5) whose contrast C = mean P over 3 x 3
+//!    minus the background (mean P over a 72-half-pixel square of blocks,
+//!    wider than the largest spot with its halo) is at least
+//!    `spot_contrast` is a candidate (at most [`MAX_MAXIMA`], strongest C
+//!    first);
 //! 3. *stage 1*: each candidate's radial profile of P and of the colour in
 //!    linear light (rings of 0-20 half pixels) gives [`STAGE1`] cheap
 //!    features (contrast, half-maximum radius, glow, anisotropy, the share
 //!    of red in the light added in the halo relative to the tissue ring,
 //!    red saturation at the peak, ...); a logistic model scores them;
-//! 4. *stage 2*: for the best [`STAGE2_KEEP`] of stage 1, the region of P
+//! 4. *stage 2*: for the best [`STAGE2_KEEP`] of stage 1 (above
+//!    [`STAGE1_FLOOR`]), the region of P
 //!    above half-way between peak and tissue (the paper's binary image of P,
 //!    with a relative level) gives [`STAGE2`] features: area, elongation,
 //!    fill of its bounding box, red saturation, the halo's added light in
@@ -976,3 +980,92 @@ pub const STAGE2_MODEL: Model<16> = Model {
 /// Stage 2 skips peaks scoring below this in stage 1 (the 1st percentile
 /// of the spots' stage-1 scores in the fit).
 pub const STAGE1_FLOOR: f64 = -6.7330;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use opencv::core::{CV_8UC3, Scalar};
+
+    /// A pinkish tissue frame with a white highlight (disc of radius 6 at
+    /// (100, 100)) and a laser spot (white core, red halo, at (300, 200)),
+    /// both added in linear light.
+    fn frame() -> Mat {
+        let (w, h) = (400, 300);
+        let mut img = Mat::new_rows_cols_with_default(h, w, CV_8UC3, Scalar::all(0.0))
+            .unwrap_or_else(|e| panic!("{e}"));
+        let data = img.data_bytes_mut().unwrap_or_else(|e| panic!("{e}"));
+        let lin = |v: f64| (v / 255.0).powf(2.2);
+        let enc = |v: f64| (v.clamp(0.0, 1.0).powf(1.0 / 2.2) * 255.0).round() as u8;
+        for y in 0..h {
+            for x in 0..w {
+                let tissue = [lin(120.0), lin(110.0), lin(170.0)];
+                let dh = f64::from((x - 100).pow(2) + (y - 100).pow(2)).sqrt();
+                let ds = f64::from((x - 300).pow(2) + (y - 200).pow(2)).sqrt();
+                let white = (1.25 - dh / 6.0).clamp(0.0, 0.5) / 0.5;
+                let e = 4.0 * ((-ds * ds / 8.0).exp() + 0.4 * (-ds / 5.0).exp());
+                let mut px = [0.0; 3];
+                for (c, t) in tissue.iter().enumerate() {
+                    let laser = if c == 2 { e } else { 0.2 * e };
+                    px[c] = (t + laser) * (1.0 - white) + 1.5 * white;
+                }
+                let i = ((y * w + x) * 3) as usize;
+                for c in 0..3 {
+                    data[i + c] = enc(px[c]);
+                }
+            }
+        }
+        img
+    }
+
+    #[test]
+    fn the_spot_outscores_a_highlight_and_its_halo_reads_red() {
+        let img = frame();
+        let w = Weights::new(0.6, 0.4, 220.0);
+        let mut s = SpotSearch::default();
+        let full = Rect::new(0, 0, img.cols(), img.rows());
+        assert!(s.prepare(&img, full, &w).unwrap_or(false));
+        let peaks = s.peaks(full, 15, &STAGE1_MODEL);
+        let near = |u: i32, v: i32| {
+            peaks
+                .iter()
+                .find(|p| (2 * p.x - u).abs() <= 4 && (2 * p.y - v).abs() <= 4)
+                .unwrap_or_else(|| panic!("no peak near ({u}, {v}) in {}", peaks.len()))
+        };
+        let (spot, highlight) = (near(300, 200), near(100, 100));
+        // red1: the share of red in the light added in the halo ring; white
+        // light adds about a third to each channel (less to red here: the
+        // tissue is reddest, so red has the least headroom), the laser with
+        // 20 % crosstalk 1 / 1.4.
+        let red1 = STAGE1_NAMES.iter().position(|&n| n == "red1").unwrap_or(0);
+        assert!(spot.features[red1] > 0.6, "{:?}", spot.features);
+        assert!(highlight.features[red1] < 0.34, "{:?}", highlight.features);
+        assert!(spot.logit > highlight.logit);
+        let (cs, ch) = (
+            s.stage2(spot, 40, &STAGE2_MODEL)
+                .unwrap_or_else(|| panic!("spot region")),
+            s.stage2(highlight, 40, &STAGE2_MODEL)
+                .unwrap_or_else(|| panic!("highlight")),
+        );
+        assert!(cs.logit > ch.logit, "{} vs {}", cs.logit, ch.logit);
+        assert!(
+            (cs.u - 300.0).hypot(cs.v - 200.0) < 2.0,
+            "{:?}",
+            (cs.u, cs.v)
+        );
+    }
+
+    #[test]
+    fn logistic_fit_separates_an_informative_feature() {
+        // Feature 0 decides the label, feature 1 is noise.
+        let x: Vec<[f64; 2]> = (0..200)
+            .map(|i| [f64::from(i % 2) + 0.1 * f64::from(i % 7), f64::from(i % 5)])
+            .collect();
+        let y: Vec<bool> = (0..200).map(|i| i % 2 == 1).collect();
+        let m = fit_logistic(&x, &y, 1e-3, 2000);
+        assert!(m.w[0] > 1.0 && m.w[0].abs() > 5.0 * m.w[1].abs(), "{m:?}");
+        assert!(probability(m.logit(&[1.2, 3.0])) > 0.9);
+        assert!(probability(m.logit(&[0.1, 3.0])) < 0.1);
+        // Clamping: an extreme value cannot push the score beyond the fit's range.
+        assert_eq!(m.logit(&[1e9, 0.0]), m.logit(&[m.hi[0], 0.0]));
+    }
+}
