@@ -165,7 +165,9 @@ impl IntensityGradient {
         let (width, height) = (bgr.cols(), bgr.rows());
         let data = bgr.data_bytes()?;
         let p = &self.params;
-        let (cu, cv) = (c.u.round() as i32, c.v.round() as i32);
+        // Centred on the peak: the half-image region may have merged with a
+        // neighbour (a highlight, bright tissue) and its centroid with it.
+        let (cu, cv) = (c.peak_u.round() as i32, c.peak_v.round() as i32);
         if cu < 0 || cv < 0 || cu >= width || cv >= height {
             return Ok(None);
         }
@@ -202,12 +204,13 @@ impl IntensityGradient {
             regions
                 .into_iter()
                 .filter(|r| {
-                    r.rect.contains(peak.1) || (r.u - c.u).hypot(r.v - c.v) <= c.radius + 3.0
+                    r.rect.contains(peak.1)
+                        || (r.u - c.peak_u).hypot(r.v - c.peak_v) <= c.radius + 3.0
                 })
                 .min_by(|a, b| {
-                    let da = (a.u - c.u).hypot(a.v - c.v);
-                    let db = (b.u - c.u).hypot(b.v - c.v);
-                    da.total_cmp(&db)
+                    let d =
+                        |r: &Region| (r.u - f64::from(peak.1.x)).hypot(r.v - f64::from(peak.1.y));
+                    d(a).total_cmp(&d(b))
                 })
         };
         let mask =

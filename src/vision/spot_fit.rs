@@ -1,7 +1,7 @@
 //! Reproducible fit of the spot score's two models ([`super::spot`]) on a
 //! labelled folder (the tune half of the real-photograph corpus), run by
-//! `CTRVS_FIT_DIR=/tmp/corpus/tune cargo test --release --test vision_eval
-//! -- --ignored fit_spot_score --nocapture`; it prints the constants that
+//! `CTRVS_FIT_DIR=/tmp/corpus/tune CTRVS_FIT_SYNTHETIC=3000 cargo test --release
+//! --test vision_eval -- --ignored fit_spot_score --nocapture`; it prints the constants that
 //! `spot.rs` holds.
 //!
 //! Stage 1: every local maximum of C is a sample, positive when it lies
