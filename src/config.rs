@@ -457,7 +457,7 @@ impl Default for DetectorConfig {
             morph_kernel_px: 3,
             min_area_px: 4.0,
             track_window_px: 48,
-            spot_contrast: 15.0,
+            spot_contrast: 20.0,
             halo_red_gain: 0.0,
             halo_red_dominance: 0.0,
             abstain_margin: 0.15,
