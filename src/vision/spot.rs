@@ -1,0 +1,1078 @@
+//! Candidate spots on a half-resolution image and the learned spot score of
+//! the intensity+gradient detector (issue 10, second round).
+//!
+//! The laser spot is light *added* to the tissue: a bright, round, smooth
+//! peak of P = lambda I + mu R over its surroundings, with a halo that adds
+//! mostly red light. On real photographs hundreds of other places are local
+//! peaks of P (texture, edges, specular highlights), so no single absolute or
+//! relative level separates the spot from them. Here:
+//!
+//! 1. the frame (or a window of it with a margin) is halved (means of 2 x 2
+//!    pixels: a quarter of the work, and the smallest spots, 2 px, are
+//!    still a peak); P is computed per pixel of the half image;
+//! 2. every local maximum of P (5 x 5) whose contrast C = mean P over 3 x 3
+//!    minus the background (mean P over a 72-half-pixel square of blocks,
+//!    wider than the largest spot with its halo) is at least
+//!    `spot_contrast` is a candidate (at most [`MAX_MAXIMA`], strongest C
+//!    first);
+//! 3. *stage 1*: each candidate's radial profile of P and of the colour in
+//!    linear light (rings of 0-20 half pixels) gives [`STAGE1`] cheap
+//!    features (contrast, half-maximum radius, glow, anisotropy, the share
+//!    of red in the light added in the halo relative to the tissue ring,
+//!    red saturation at the peak, ...); a logistic model scores them;
+//! 4. *stage 2*: for the best [`STAGE2_KEEP`] of stage 1 (above
+//!    [`STAGE1_FLOOR`]), the region of P
+//!    above half-way between peak and tissue (the paper's binary image of P,
+//!    with a relative level) gives [`STAGE2`] features: area, elongation,
+//!    fill of its bounding box, red saturation, the halo's added light in
+//!    two rings, glow, and **the paper's mean thresholded gradient** over
+//!    the region's bounding rectangle; a second logistic model gives the
+//!    probability that the candidate is the spot.
+//!
+//! Both models were fitted on the tune half of the real-photograph corpus
+//! (`scripts/build_real_corpus.py`), never its test half, plus 3000
+//! synthetic frames of seed 99 (not the evaluation's seed 1). The fit is
+//! reproducible: `CTRVS_FIT_DIR=/tmp/corpus/tune CTRVS_FIT_SYNTHETIC=3000
+//! cargo test --release --test it vision_eval::fit_spot_score -- --ignored
+//! --nocapture` prints the constants below ([`super::spot_fit`]). Features are clamped to the range seen in the fit and
+//! standardised, so a frame unlike the corpus cannot drive a score to an
+//! extreme through one feature.
+
+use opencv::core::{Mat, Rect};
+use opencv::imgproc;
+use opencv::prelude::*;
+
+use super::candidates::Weights;
+
+/// Local maxima of C analysed per frame, strongest first.
+pub const MAX_MAXIMA: usize = 250;
+/// Candidates of stage 1 passed on to stage 2.
+pub const STAGE2_KEEP: usize = 8;
+/// Number of stage-1 features.
+pub const STAGE1: usize = 13;
+/// Number of stage-2 features.
+pub const STAGE2: usize = 16;
+
+/// Stage-1 feature names, in order.
+pub const STAGE1_NAMES: [&str; STAGE1] = [
+    "C", "dP", "rh", "glow1", "glow2", "aniso", "red1", "red2", "sat0", "tred", "tP", "dPrel",
+    "mono",
+];
+/// Stage-2 feature names, in order.
+pub const STAGE2_NAMES: [&str; STAGE2] = [
+    "s1", "dP", "r", "elong", "fill", "satR", "rr1", "rr2", "rg1", "rg2", "glow1", "glow2", "grad",
+    "tred", "tP", "dPrel",
+];
+
+/// Radii of the profile rings, half-resolution pixels.
+const RADII: [i32; 10] = [0, 1, 2, 3, 4, 6, 8, 11, 15, 20];
+/// The background of C: mean P over blocks of BG_BLOCK x BG_BLOCK half
+/// pixels, averaged over the (2 BG_BLOCKS + 1)^2 blocks around a block: a
+/// 72-half-pixel (144 px) square, wider than the largest spot with its halo.
+const BG_BLOCK: i32 = 8;
+const BG_BLOCKS: i32 = 4;
+/// A stage-2 region larger than this (half pixels, a disc of radius ~20 =
+/// 40 px at full resolution: beyond the largest spot's upper half) is not
+/// a spot.
+const MAX_REGION_PX: f64 = 1200.0;
+/// Outer radius of the tissue ring of stage 2 at most, half pixels.
+const RING_REACH: f64 = 40.0;
+/// Margin added around a window so the rings and the background see tissue.
+pub const MARGIN_PX: i32 = 64;
+/// A channel at or above this level is clipped. A pixel whose green or blue
+/// is clipped has an unknown colour (a highlight, a white core) and is left
+/// out of the colour of a ring; one with only red clipped stays in: its red
+/// gain is then a lower bound, so the ring's red share is, if anything,
+/// underestimated.
+const CLIPPED: u8 = 250;
+
+/// A logistic model on clamped, standardised features.
+#[derive(Debug, Clone, Copy)]
+pub struct Model<const N: usize> {
+    pub lo: [f64; N],
+    pub hi: [f64; N],
+    pub mean: [f64; N],
+    pub sd: [f64; N],
+    pub w: [f64; N],
+    pub b: f64,
+}
+
+impl<const N: usize> Model<N> {
+    /// Log-odds that the features belong to the spot.
+    pub fn logit(&self, x: &[f64; N]) -> f64 {
+        let mut s = self.b;
+        for (i, &xi) in x.iter().enumerate() {
+            let v = xi.clamp(self.lo[i], self.hi[i]);
+            s += self.w[i] * (v - self.mean[i]) / self.sd[i];
+        }
+        s
+    }
+}
+
+/// Logistic function.
+pub fn probability(logit: f64) -> f64 {
+    1.0 / (1.0 + (-logit).exp())
+}
+
+/// One local maximum of C with its stage-1 features (half-resolution
+/// coordinates of the analysed image).
+#[derive(Debug, Clone)]
+pub struct Peak {
+    pub x: i32,
+    pub y: i32,
+    pub features: [f64; STAGE1],
+    /// Tissue P around the peak (ring median proxy: mean of the two outer
+    /// rings).
+    pub tissue: f64,
+    pub logit: f64,
+}
+
+/// A stage-2 candidate: region of P on the half image.
+#[derive(Debug, Clone)]
+pub struct Candidate {
+    /// Region centroid, full-resolution pixels of the whole frame.
+    pub u: f64,
+    pub v: f64,
+    /// The peak the region grew from (its brightest pixel on the half
+    /// image), full-resolution pixels of the whole frame.
+    pub peak_u: f64,
+    pub peak_v: f64,
+    /// Equivalent radius of the half-image region, full-resolution pixels.
+    pub radius: f64,
+    /// Peak P and tissue P.
+    pub peak: f64,
+    pub tissue: f64,
+    pub features: [f64; STAGE2],
+    pub logit: f64,
+}
+
+/// The half-resolution image of a window and the candidates found in it.
+#[derive(Default)]
+pub struct SpotSearch {
+    /// The window halved (2 x 2 means), BGR, continuous.
+    half: Vec<u8>,
+    /// Vertical sums of a pair of rows.
+    rows: Vec<u16>,
+    /// P of `half`, and its 5 x 5 maximum.
+    p: Mat,
+    pmax: Mat,
+    /// Background P per block of the grid (see [`BG_BLOCK`]), and the
+    /// grid's size.
+    bg: Vec<f32>,
+    grid: (usize, usize),
+    kernel5: Option<Mat>,
+    mark: Vec<u32>,
+    stack: Vec<(i32, i32)>,
+    stamp: u32,
+    /// Offset of the half image in the frame (full pixels) and its size.
+    origin: (i32, i32),
+    size: (i32, i32),
+}
+
+/// Linear light of every 8-bit level (gamma 2.2), 0..1.
+static LINEAR: std::sync::LazyLock<[f32; 256]> =
+    std::sync::LazyLock::new(|| std::array::from_fn(|i| (i as f32 / 255.0).powf(2.2)));
+
+/// Ring sample offsets: 1 point at r = 0, 8 up to r = 3, 16 beyond.
+static RINGS: std::sync::LazyLock<Vec<Vec<(i32, i32)>>> = std::sync::LazyLock::new(|| {
+    RADII
+        .iter()
+        .map(|&r| {
+            let n = match r {
+                0 => 1,
+                1..=3 => 8,
+                _ => 16,
+            };
+            (0..n)
+                .map(|k| {
+                    let a = k as f64 * std::f64::consts::TAU / n as f64;
+                    (
+                        (f64::from(r) * a.cos()).round() as i32,
+                        (f64::from(r) * a.sin()).round() as i32,
+                    )
+                })
+                .collect()
+        })
+        .collect()
+});
+
+impl SpotSearch {
+    /// Halves the `crop` of the continuous BGR frame `bgr` (means of 2 x 2
+    /// pixels: the smallest spots stay a peak) and computes P, its 5 x 5
+    /// maximum and its summed-area table. Returns false when the crop is
+    /// too small.
+    pub fn prepare(&mut self, bgr: &Mat, crop: Rect, w: &Weights) -> opencv::Result<bool> {
+        let (hw, hh) = (crop.width / 2, crop.height / 2);
+        if hw < 4 || hh < 4 {
+            return Ok(false);
+        }
+        self.origin = (crop.x, crop.y);
+        self.size = (hw, hh);
+        if self.p.rows() != hh || self.p.cols() != hw {
+            self.p = Mat::new_rows_cols_with_default(
+                hh,
+                hw,
+                opencv::core::CV_8UC1,
+                opencv::core::Scalar::all(0.0),
+            )?;
+        }
+        let data = bgr.data_bytes()?;
+        let stride = bgr.cols() as usize * 3;
+        let (uw, uh) = (hw as usize, hh as usize);
+        self.half.resize(uw * uh * 3, 0);
+        self.rows.resize(uw * 6, 0);
+        {
+            let p = self.p.data_bytes_mut()?;
+            for y in 0..uh {
+                let start = (crop.y as usize + 2 * y) * stride + crop.x as usize * 3;
+                let r0 = &data[start..start + uw * 6];
+                let r1 = &data[start + stride..start + stride + uw * 6];
+                // Vertical sums first (vectorised), then horizontal pairs.
+                for ((s, &a), &b) in self.rows.iter_mut().zip(r0).zip(r1) {
+                    *s = u16::from(a) + u16::from(b);
+                }
+                let out = &mut self.half[y * uw * 3..(y + 1) * uw * 3];
+                for (o, s) in out.chunks_exact_mut(3).zip(self.rows.chunks_exact(6)) {
+                    o[0] = ((s[0] + s[3] + 2) >> 2) as u8;
+                    o[1] = ((s[1] + s[4] + 2) >> 2) as u8;
+                    o[2] = ((s[2] + s[5] + 2) >> 2) as u8;
+                }
+                for (pv, o) in p[y * uw..(y + 1) * uw].iter_mut().zip(out.chunks_exact(3)) {
+                    *pv = w.level(o);
+                }
+            }
+        }
+        let kernel = match &self.kernel5 {
+            Some(k) => k,
+            None => self.kernel5.insert(super::candidates::kernel(5)?),
+        };
+        imgproc::dilate(
+            &self.p,
+            &mut self.pmax,
+            kernel,
+            opencv::core::Point::new(-1, -1),
+            1,
+            opencv::core::BORDER_REPLICATE,
+            opencv::core::Scalar::all(0.0),
+        )?;
+        // The background: mean P over blocks of BG_BLOCK x BG_BLOCK half
+        // pixels, averaged over the (2 BG_BLOCKS + 1)^2 blocks around.
+        let p = self.p.data_bytes()?;
+        let b = BG_BLOCK as usize;
+        let (gw, gh) = (uw.div_ceil(b), uh.div_ceil(b));
+        let mut sums = vec![0u32; gw * gh];
+        for y in 0..uh {
+            let row = &p[y * uw..(y + 1) * uw];
+            let base = (y / b) * gw;
+            for (k, chunk) in row.chunks(b).enumerate() {
+                sums[base + k] += chunk.iter().map(|&v| u32::from(v)).sum::<u32>();
+            }
+        }
+        let mut sat = vec![0u64; (gw + 1) * (gh + 1)];
+        let mut cnt = vec![0u64; (gw + 1) * (gh + 1)];
+        for gy in 0..gh {
+            let (mut run, mut runc) = (0u64, 0u64);
+            for gx in 0..gw {
+                let bw = (uw - gx * b).min(b);
+                let bh = (uh - gy * b).min(b);
+                run += u64::from(sums[gy * gw + gx]);
+                runc += (bw * bh) as u64;
+                sat[(gy + 1) * (gw + 1) + gx + 1] = sat[gy * (gw + 1) + gx + 1] + run;
+                cnt[(gy + 1) * (gw + 1) + gx + 1] = cnt[gy * (gw + 1) + gx + 1] + runc;
+            }
+        }
+        let r = BG_BLOCKS as usize;
+        self.grid = (gw, gh);
+        self.bg.clear();
+        self.bg.extend((0..gw * gh).map(|i| {
+            let (gx, gy) = (i % gw, i / gw);
+            let (x0, y0) = (gx.saturating_sub(r), gy.saturating_sub(r));
+            let (x1, y1) = ((gx + r + 1).min(gw), (gy + r + 1).min(gh));
+            let box_sum = |t: &[u64]| {
+                t[y1 * (gw + 1) + x1] + t[y0 * (gw + 1) + x0]
+                    - t[y0 * (gw + 1) + x1]
+                    - t[y1 * (gw + 1) + x0]
+            };
+            (box_sum(&sat) as f64 / box_sum(&cnt).max(1) as f64) as f32
+        }));
+        Ok(true)
+    }
+
+    /// Size of the half image.
+    fn size(&self) -> (i32, i32) {
+        self.size
+    }
+
+    /// Background P at (x, y): the block grid's value.
+    fn background(&self, x: i32, y: i32) -> f64 {
+        let b = BG_BLOCK;
+        let (gw, _) = self.grid;
+        f64::from(self.bg[(y / b) as usize * gw + (x / b) as usize])
+    }
+
+    /// Mean P over the 3 x 3 pixels around (x, y), clipped.
+    fn mean3(&self, p: &[u8], x: i32, y: i32) -> f64 {
+        let (hw, hh) = self.size;
+        let (mut s, mut n) = (0u32, 0u32);
+        for ny in (y - 1).max(0)..=(y + 1).min(hh - 1) {
+            for nx in (x - 1).max(0)..=(x + 1).min(hw - 1) {
+                s += u32::from(p[(ny * hw + nx) as usize]);
+                n += 1;
+            }
+        }
+        f64::from(s) / f64::from(n.max(1))
+    }
+
+    /// Local maxima of P (5 x 5, plateaus counted once) whose contrast C =
+    /// mean P over 3 x 3 minus the background ([`BG_BLOCK`]) is at
+    /// least `contrast` and whose full-resolution position lies in `roi`,
+    /// with their stage-1 features and score (at most [`MAX_MAXIMA`],
+    /// strongest C first).
+    pub fn peaks(&self, roi: Rect, contrast: i16, model: &Model<STAGE1>) -> Vec<Peak> {
+        let (hw, hh) = self.size();
+        let (ox, oy) = self.origin;
+        let x0 = ((roi.x - ox) / 2).clamp(0, hw);
+        let y0 = ((roi.y - oy) / 2).clamp(0, hh);
+        let x1 = ((roi.x + roi.width - ox + 1) / 2).clamp(0, hw);
+        let y1 = ((roi.y + roi.height - oy + 1) / 2).clamp(0, hh);
+        let (Ok(p), Ok(pmax)) = (self.p.data_bytes(), self.pmax.data_bytes()) else {
+            return Vec::new();
+        };
+        // Per block, the level a maximum must reach (a bound: C compares
+        // the 3 x 3 mean, which is at most the maximum, with the block's
+        // background).
+        let need: Vec<u8> = self
+            .bg
+            .iter()
+            .map(|&b| (f64::from(b) + f64::from(contrast)).ceil().min(255.0) as u8)
+            .collect();
+        let (gw, _) = self.grid;
+        let mut maxima: Vec<(f64, i32, i32)> = Vec::new();
+        let mut need_row = vec![0u8; (x1 - x0).max(0) as usize];
+        for y in y0..y1 {
+            let row = (y * hw) as usize;
+            let grow = (y / BG_BLOCK) as usize * gw;
+            if y == y0 || y % BG_BLOCK == 0 {
+                for (k, n) in need_row.iter_mut().enumerate() {
+                    *n = need[grow + (x0 as usize + k) / BG_BLOCK as usize];
+                }
+            }
+            let prow = &p[row + x0 as usize..row + x1 as usize];
+            let mrow = &pmax[row + x0 as usize..row + x1 as usize];
+            for (k, ((&v, &m), &n)) in prow.iter().zip(mrow).zip(&need_row).enumerate() {
+                if v < n || v != m {
+                    continue;
+                }
+                let x = x0 + k as i32;
+                // A plateau: only its first pixel in scan order.
+                let mut first = true;
+                'n: for ny in (y - 2).max(0)..=y {
+                    for nx in (x - 2).max(0)..=(x + 2).min(hw - 1) {
+                        if (ny, nx) >= (y, x) {
+                            break 'n;
+                        }
+                        let j = (ny * hw + nx) as usize;
+                        if p[j] == v && pmax[j] == v {
+                            first = false;
+                            break 'n;
+                        }
+                    }
+                }
+                if !first {
+                    continue;
+                }
+                let c = self.mean3(p, x, y) - self.background(x, y);
+                if c >= f64::from(contrast) {
+                    maxima.push((c, x, y));
+                }
+            }
+        }
+        let order = |a: &(f64, i32, i32), b: &(f64, i32, i32)| {
+            b.0.total_cmp(&a.0).then((a.2, a.1).cmp(&(b.2, b.1)))
+        };
+        if maxima.len() > MAX_MAXIMA {
+            maxima.select_nth_unstable_by(MAX_MAXIMA, order);
+            maxima.truncate(MAX_MAXIMA);
+        }
+        maxima.sort_by(order);
+        maxima
+            .into_iter()
+            .filter_map(|(cv, x, y)| {
+                let (features, tissue) = self.stage1(p, &self.half, x, y, cv)?;
+                Some(Peak {
+                    x,
+                    y,
+                    features,
+                    tissue,
+                    logit: model.logit(&features),
+                })
+            })
+            .collect()
+    }
+
+    fn stage1(&self, p: &[u8], bgr: &[u8], x: i32, y: i32, c: f64) -> Option<([f64; STAGE1], f64)> {
+        let (hw, hh) = self.size();
+        let lin = &*LINEAR;
+        let n = RADII.len();
+        // The profile of P on every ring (integer sums), then the colour
+        // of the four rings the features use.
+        let mut prof = [0.0f64; 10];
+        let mut sd = [0.0f64; 10];
+        let at = |dx: i32, dy: i32| -> usize {
+            let (px, py) = ((x + dx).clamp(0, hw - 1), (y + dy).clamp(0, hh - 1));
+            (py * hw + px) as usize
+        };
+        for (k, ring) in RINGS.iter().enumerate() {
+            let (mut s, mut s2) = (0u32, 0u32);
+            for &(dx, dy) in ring {
+                let v = u32::from(p[at(dx, dy)]);
+                s += v;
+                s2 += v * v;
+            }
+            let m = ring.len() as f64;
+            prof[k] = f64::from(s) / m;
+            sd[k] = (f64::from(s2) / m - prof[k] * prof[k]).max(0.0).sqrt();
+        }
+        let colour = |k: usize| -> Option<[f64; 3]> {
+            let (mut cs, mut cn) = ([0.0f64; 3], 0u32);
+            for &(dx, dy) in &RINGS[k] {
+                let i = at(dx, dy);
+                let q = &bgr[i * 3..i * 3 + 3];
+                if q[0].max(q[1]) < CLIPPED {
+                    cn += 1;
+                    for ch in 0..3 {
+                        cs[ch] += f64::from(lin[usize::from(q[ch])]);
+                    }
+                }
+            }
+            (cn >= 2).then(|| cs.map(|v| v / f64::from(cn)))
+        };
+        let tissue_p = 0.5 * (prof[n - 1] + prof[n - 2]);
+        let pk = f64::from(p[(y * hw + x) as usize]);
+        let dp = pk - tissue_p;
+        if dp <= 1.0 {
+            return None;
+        }
+        let outer: Vec<[f64; 3]> = [colour(n - 2), colour(n - 1)]
+            .into_iter()
+            .flatten()
+            .collect();
+        if outer.is_empty() {
+            return None;
+        }
+        let tcol: [f64; 3] =
+            std::array::from_fn(|ch| outer.iter().map(|c| c[ch]).sum::<f64>() / outer.len() as f64);
+        let half = tissue_p + 0.5 * dp;
+        let mut k = 1;
+        while k < n - 2 && prof[k] >= half {
+            k += 1;
+        }
+        let rh = RADII[k];
+        let nearest =
+            |r: i32| -> usize { (0..n).min_by_key(|&j| (RADII[j] - r).abs()).unwrap_or(0) };
+        let (j1, j2) = (nearest(2 * rh), nearest(3 * rh));
+        let glow1 = (prof[j1] - tissue_p) / dp;
+        let glow2 = (prof[j2] - tissue_p) / dp;
+        let aniso = sd[k] / dp.max(1.0);
+        let red = |j: usize| -> f64 {
+            match colour(j) {
+                Some(c) => {
+                    let a = [c[0] - tcol[0], c[1] - tcol[1], c[2] - tcol[2]];
+                    a[2] / (a[0].abs() + a[1].abs() + a[2].abs() + 1e-4)
+                }
+                None => 0.0,
+            }
+        };
+        let red1 = red(k);
+        let red2 = red(j1.min(n - 3));
+        let centre = &bgr[((y * hw + x) * 3) as usize..][..3];
+        let sat0 = f64::from(u8::from(centre[2] >= CLIPPED));
+        let tred = tcol[2] / (tcol[0] + tcol[1] + tcol[2] + 1e-4);
+        let dprel = dp / (255.0 - tissue_p).max(1.0);
+        let mono = f64::from(u8::from(
+            (0..=k.min(n - 2)).all(|i| prof[i + 1] - prof[i] <= 2.0),
+        ));
+        Some((
+            [
+                c,
+                dp,
+                f64::from(rh),
+                glow1,
+                glow2,
+                aniso,
+                red1,
+                red2,
+                sat0,
+                tred,
+                tissue_p,
+                dprel,
+                mono,
+            ],
+            tissue_p,
+        ))
+    }
+
+    /// Stage 2 for one peak: the region of P above half-way between its
+    /// peak and the tissue, and its features; `None` when the region is
+    /// empty or the tissue ring holds no pixel.
+    pub fn stage2(
+        &mut self,
+        peak: &Peak,
+        gradient_threshold: i32,
+        model: &Model<STAGE2>,
+    ) -> Option<Candidate> {
+        let (hw, hh) = self.size();
+        let p = self.p.data_bytes().ok()?;
+        let bgr = &self.half[..];
+        let lin = &*LINEAR;
+        // The brightest pixel next to the maximum of C seeds the region.
+        let (mut sx, mut sy, mut pk) = (peak.x, peak.y, 0u8);
+        for y in (peak.y - 1).max(0)..=(peak.y + 1).min(hh - 1) {
+            for x in (peak.x - 1).max(0)..=(peak.x + 1).min(hw - 1) {
+                let v = p[(y * hw + x) as usize];
+                if v > pk {
+                    (sx, sy, pk) = (x, y, v);
+                }
+            }
+        }
+        let pkf = f64::from(pk);
+        let level = (0.5 * (pkf + peak.tissue)).min(220.0);
+        let level = level.ceil().clamp(0.0, 255.0) as u8;
+        // Flood fill (8-connected) within +-40 half pixels.
+        const REACH: i32 = 40;
+        let (wx0, wy0) = ((sx - REACH).max(0), (sy - REACH).max(0));
+        let (wx1, wy1) = ((sx + REACH + 1).min(hw), (sy + REACH + 1).min(hh));
+        let ww = wx1 - wx0;
+        self.mark.resize((hw * hh) as usize, 0);
+        self.stamp = self.stamp.wrapping_add(1);
+        if self.stamp == 0 {
+            self.mark.iter_mut().for_each(|m| *m = 0);
+            self.stamp = 1;
+        }
+        let stamp = self.stamp;
+        let mark = &mut self.mark;
+        self.stack.clear();
+        self.stack.push((sx, sy));
+        mark[(sy * hw + sx) as usize] = stamp;
+        let (mut n, mut mx, mut my, mut mxx, mut myy, mut mxy) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+        let (mut bx0, mut by0, mut bx1, mut by1) = (sx, sy, sx, sy);
+        let mut sat = 0u32;
+        while let Some((x, y)) = self.stack.pop() {
+            if n >= MAX_REGION_PX {
+                // Not a compact spot (bright tissue, a large highlight).
+                return None;
+            }
+            let (fx, fy) = (f64::from(x), f64::from(y));
+            n += 1.0;
+            mx += fx;
+            my += fy;
+            mxx += fx * fx;
+            myy += fy * fy;
+            mxy += fx * fy;
+            (bx0, by0, bx1, by1) = (bx0.min(x), by0.min(y), bx1.max(x), by1.max(y));
+            sat += u32::from(bgr[((y * hw + x) * 3 + 2) as usize] >= CLIPPED);
+            for ny in (y - 1).max(wy0)..=(y + 1).min(wy1 - 1) {
+                for nx in (x - 1).max(wx0)..=(x + 1).min(wx0 + ww - 1) {
+                    let i = (ny * hw + nx) as usize;
+                    if mark[i] != stamp && p[i] >= level {
+                        mark[i] = stamp;
+                        self.stack.push((nx, ny));
+                    }
+                }
+            }
+        }
+        let (cx, cy) = (mx / n, my / n);
+        let (vxx, vyy, vxy) = (
+            mxx / n - cx * cx + 0.08,
+            myy / n - cy * cy + 0.08,
+            mxy / n - cx * cy,
+        );
+        let elong = if n >= 3.0 {
+            let tr = vxx + vyy;
+            let det = (vxx * vyy - vxy * vxy).max(1e-9);
+            let disc = (tr * tr / 4.0 - det).max(0.0).sqrt();
+            ((tr / 2.0 + disc) / (tr / 2.0 - disc).max(1e-9)).sqrt()
+        } else {
+            1.0
+        };
+        let (bw, bh) = (bx1 - bx0 + 1, by1 - by0 + 1);
+        let fill = n / f64::from(bw * bh);
+        let r = (n / std::f64::consts::PI).sqrt();
+        let r0 = r.max(1.0);
+        // Rings around the centroid: halo 1 [r0, 2 r0 + 1), halo 2
+        // [2 r0 + 1, 3 r0 + 2), tissue [3 r0 + 2, 4.5 r0 + 4).
+        // (all capped at RING_REACH half pixels), in one pass with a stride
+        // that keeps about 1600 pixels.
+        let outer = (4.5 * r0 + 4.0).min(RING_REACH);
+        let reach = outer.ceil() as i32;
+        let (rx0, ry0) = (((cx as i32) - reach).max(0), ((cy as i32) - reach).max(0));
+        let (rx1, ry1) = (
+            ((cx as i32) + reach + 1).min(hw),
+            ((cy as i32) + reach + 1).min(hh),
+        );
+        let area = f64::from((rx1 - rx0) * (ry1 - ry0));
+        let step = ((area / 1600.0).sqrt().floor() as usize).max(1);
+        let bands = [
+            (r0 * r0, (2.0 * r0 + 1.0).powi(2)),
+            ((2.0 * r0 + 1.0).powi(2), (3.0 * r0 + 2.0).powi(2)),
+            ((3.0 * r0 + 2.0).min(outer - 1.0).powi(2), outer * outer),
+        ];
+        let mut tis: [Vec<f32>; 3] = Default::default();
+        let mut tis_p: Vec<u8> = Vec::new();
+        // Per halo band: sum of P, count, sum of linear colour, count.
+        let mut acc = [(0.0f64, 0u32, [0.0f64; 3], 0u32); 2];
+        for y in (ry0..ry1).step_by(step) {
+            let dy2 = (f64::from(y) - cy).powi(2);
+            for x in (rx0..rx1).step_by(step) {
+                let d2 = (f64::from(x) - cx).powi(2) + dy2;
+                if d2 < bands[0].0 || d2 >= outer * outer {
+                    continue;
+                }
+                let i = (y * hw + x) as usize;
+                if mark[i] == stamp {
+                    continue;
+                }
+                let q = &bgr[i * 3..i * 3 + 3];
+                if d2 >= bands[2].0 {
+                    tis_p.push(p[i]);
+                    for ch in 0..3 {
+                        tis[ch].push(lin[usize::from(q[ch])]);
+                    }
+                    continue;
+                }
+                let Some(k) = (0..2).find(|&k| d2 < bands[k].1) else {
+                    continue;
+                };
+                let a = &mut acc[k];
+                a.0 += f64::from(p[i]);
+                a.1 += 1;
+                if q[0].max(q[1]) < CLIPPED {
+                    a.3 += 1;
+                    for ch in 0..3 {
+                        a.2[ch] += f64::from(lin[usize::from(q[ch])]);
+                    }
+                }
+            }
+        }
+        if tis_p.len() < 8 {
+            return None;
+        }
+        let median_f = |v: &mut Vec<f32>| -> f64 {
+            let mid = v.len() / 2;
+            f64::from(*v.select_nth_unstable_by(mid, f32::total_cmp).1)
+        };
+        let tcol = [
+            median_f(&mut tis[0]),
+            median_f(&mut tis[1]),
+            median_f(&mut tis[2]),
+        ];
+        let tp = {
+            let mid = tis_p.len() / 2;
+            f64::from(*tis_p.select_nth_unstable(mid).1)
+        };
+        let ring = |k: usize| -> (f64, f64, f64) {
+            let (ps, pn, cs, cn) = acc[k];
+            if pn == 0 {
+                return (0.0, 0.0, 0.0);
+            }
+            let glow = (ps / f64::from(pn) - tp) / (pkf - tp).max(1.0);
+            if cn < 2 {
+                return (0.0, 0.0, glow);
+            }
+            let a = [0, 1, 2].map(|ch| cs[ch] / f64::from(cn) - tcol[ch]);
+            let red = a[2] / (a[0].abs() + a[1].abs() + a[2].abs() + 1e-4);
+            let rg = (a[2] - a[1].max(a[0])) / (tcol[0].max(tcol[1]).max(tcol[2]) + 0.02);
+            (red, rg, glow)
+        };
+        let (rr1, rg1, glow1) = ring(0);
+        let (rr2, rg2, glow2) = ring(1);
+        let bbox = Rect::new(bx0, by0, bw, bh);
+        // The paper's mean gradient, read on a grid of at most ~400 points.
+        let gstep = ((f64::from(bw * bh) / 400.0).sqrt().floor() as usize).max(1);
+        let grad =
+            super::intensity_gradient::mean_gradient(bgr, hw, hh, bbox, gradient_threshold, gstep)
+                / 255.0;
+        let tred = tcol[2] / (tcol[0] + tcol[1] + tcol[2] + 1e-4);
+        let features = [
+            peak.logit,
+            pkf - tp,
+            r,
+            elong,
+            fill,
+            f64::from(sat) / n,
+            rr1,
+            rr2,
+            rg1,
+            rg2,
+            glow1,
+            glow2,
+            grad,
+            tred,
+            tp,
+            (pkf - tp) / (255.0 - tp).max(1.0),
+        ];
+        let (ox, oy) = self.origin;
+        Some(Candidate {
+            u: f64::from(ox) + 2.0 * cx + 0.5,
+            v: f64::from(oy) + 2.0 * cy + 0.5,
+            peak_u: f64::from(ox + 2 * sx) + 0.5,
+            peak_v: f64::from(oy + 2 * sy) + 0.5,
+            radius: 2.0 * r,
+            peak: pkf,
+            tissue: tp,
+            features,
+            logit: model.logit(&features),
+        })
+    }
+}
+
+/// Fits a logistic model (L2-regularised, full-batch gradient descent) on
+/// `x` with labels `y`: features are clamped to their 0.5-99.5 percentiles
+/// and standardised first. Used by the reproducible fit (see module doc).
+#[allow(clippy::needless_range_loop)] // index loops over N features read best
+pub fn fit_logistic<const N: usize>(x: &[[f64; N]], y: &[bool], l2: f64, iters: usize) -> Model<N> {
+    let m = x.len().max(1);
+    let mut lo = [0.0; N];
+    let mut hi = [0.0; N];
+    for i in 0..N {
+        let mut col: Vec<f64> = x.iter().map(|r| r[i]).collect();
+        col.sort_by(f64::total_cmp);
+        let q = |f: f64| {
+            col.get(((col.len() as f64 - 1.0) * f).round() as usize)
+                .copied()
+        };
+        lo[i] = q(0.005).unwrap_or(0.0);
+        hi[i] = q(0.995).unwrap_or(0.0);
+    }
+    let clamped: Vec<[f64; N]> = x
+        .iter()
+        .map(|r| std::array::from_fn(|i| r[i].clamp(lo[i], hi[i])))
+        .collect();
+    let mut mean = [0.0; N];
+    let mut sd = [0.0; N];
+    for i in 0..N {
+        mean[i] = clamped.iter().map(|r| r[i]).sum::<f64>() / m as f64;
+        let var = clamped
+            .iter()
+            .map(|r| (r[i] - mean[i]).powi(2))
+            .sum::<f64>()
+            / m as f64;
+        sd[i] = var.sqrt().max(1e-9);
+    }
+    let z: Vec<[f64; N]> = clamped
+        .iter()
+        .map(|r| std::array::from_fn(|i| (r[i] - mean[i]) / sd[i]))
+        .collect();
+    let (mut w, mut b) = ([0.0; N], 0.0);
+    let rate = 0.5;
+    for _ in 0..iters {
+        let mut gw = [0.0; N];
+        let mut gb = 0.0;
+        for (row, &t) in z.iter().zip(y) {
+            let s = b + (0..N).map(|i| w[i] * row[i]).sum::<f64>();
+            let g = probability(s) - f64::from(u8::from(t));
+            for i in 0..N {
+                gw[i] += g * row[i];
+            }
+            gb += g;
+        }
+        for i in 0..N {
+            w[i] -= rate * (gw[i] / m as f64 + l2 * w[i]);
+        }
+        b -= rate * gb / m as f64;
+    }
+    Model {
+        lo,
+        hi,
+        mean,
+        sd,
+        w,
+        b,
+    }
+}
+
+/// Rust source of a model constant (for pasting the fit into this file).
+pub fn model_source<const N: usize>(name: &str, m: &Model<N>) -> String {
+    let arr = |a: &[f64; N]| {
+        a.iter()
+            .map(|v| format!("{v:.6e}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    format!(
+        "pub const {name}: Model<{N}> = Model {{\n    lo: [{}],\n    hi: [{}],\n    mean: [{}],\n    sd: [{}],\n    w: [{}],\n    b: {:.6e},\n}};\n",
+        arr(&m.lo),
+        arr(&m.hi),
+        arr(&m.mean),
+        arr(&m.sd),
+        arr(&m.w),
+        m.b
+    )
+}
+
+// stage 1: 255411 samples, 3205 positive; stage 2: 23795 samples, 3036 positive
+/// Stage-1 model, fitted on the tune corpus ([`super::spot_fit`]).
+pub const STAGE1_MODEL: Model<13> = Model {
+    lo: [
+        2.003915e1,
+        6.218750e0,
+        1.000000e0,
+        -6.432964e-1,
+        -6.519174e-1,
+        4.708465e-2,
+        -4.957823e-1,
+        -8.352985e-1,
+        0.000000e0,
+        1.668652e-1,
+        2.231250e1,
+        5.761844e-2,
+        0.000000e0,
+    ],
+    hi: [
+        1.855573e2,
+        2.125000e2,
+        1.500000e1,
+        5.428571e-1,
+        5.207373e-1,
+        1.507531e0,
+        9.285566e-1,
+        9.151129e-1,
+        1.000000e0,
+        9.058017e-1,
+        2.295938e2,
+        1.000000e0,
+        1.000000e0,
+    ],
+    mean: [
+        4.542477e1,
+        4.870350e1,
+        8.565281e0,
+        -3.884925e-2,
+        -7.925077e-2,
+        5.126539e-1,
+        4.806664e-1,
+        3.932948e-1,
+        2.461444e-1,
+        5.672428e-1,
+        1.338806e2,
+        4.168158e-1,
+        9.631927e-1,
+    ],
+    sd: [
+        3.485250e1,
+        4.468614e1,
+        4.585263e0,
+        1.951827e-1,
+        1.668696e-1,
+        2.510568e-1,
+        2.180212e-1,
+        3.565546e-1,
+        4.307637e-1,
+        1.615608e-1,
+        4.042987e1,
+        3.256451e-1,
+        1.882885e-1,
+    ],
+    w: [
+        6.066084e-1,
+        8.109465e-2,
+        -2.375011e-1,
+        -3.734152e-1,
+        1.247903e-1,
+        -1.146399e0,
+        2.055097e0,
+        -4.825829e-2,
+        2.738615e-1,
+        -2.537465e-1,
+        7.070131e-1,
+        1.018416e0,
+        9.352638e-2,
+    ],
+    b: -7.366397e0,
+};
+/// Stage-2 model, fitted on the tune corpus ([`super::spot_fit`]).
+pub const STAGE2_MODEL: Model<16> = Model {
+    lo: [
+        -6.863390e0,
+        1.300000e1,
+        7.978846e-1,
+        1.000000e0,
+        1.935897e-1,
+        0.000000e0,
+        -8.675677e-1,
+        -9.045613e-1,
+        -3.048727e-1,
+        -2.683117e-1,
+        -2.279605e0,
+        -9.348777e-1,
+        0.000000e0,
+        2.034373e-1,
+        2.100000e1,
+        1.360000e-1,
+    ],
+    hi: [
+        2.382855e0,
+        2.300000e2,
+        1.899904e1,
+        6.975808e0,
+        1.000000e0,
+        1.000000e0,
+        9.543029e-1,
+        9.418427e-1,
+        1.261846e0,
+        5.077960e-1,
+        6.630937e-1,
+        4.047619e-1,
+        1.000000e0,
+        8.922415e-1,
+        2.110000e2,
+        1.000000e0,
+    ],
+    mean: [
+        -3.719956e0,
+        1.165848e2,
+        3.818793e0,
+        1.351819e0,
+        7.600906e-1,
+        3.779609e-1,
+        3.276675e-1,
+        8.109394e-2,
+        7.517606e-2,
+        2.212396e-3,
+        3.440658e-2,
+        -1.147496e-2,
+        8.156618e-1,
+        5.922871e-1,
+        1.238681e2,
+        8.763958e-1,
+    ],
+    sd: [
+        2.122084e0,
+        5.119540e1,
+        4.075986e0,
+        7.311886e-1,
+        1.656459e-1,
+        3.009549e-1,
+        3.538614e-1,
+        5.530608e-1,
+        2.013710e-1,
+        6.833738e-2,
+        2.569283e-1,
+        1.238068e-1,
+        3.231156e-1,
+        1.223980e-1,
+        3.991473e1,
+        2.493449e-1,
+    ],
+    w: [
+        1.699451e0,
+        -8.691165e-1,
+        -2.291685e-1,
+        -6.870289e-1,
+        1.621690e-1,
+        1.187946e0,
+        1.027204e0,
+        -1.296885e-2,
+        1.849599e0,
+        -9.107025e-1,
+        -1.752566e-1,
+        2.024766e-1,
+        3.795750e-1,
+        -4.455263e-1,
+        3.413292e-1,
+        -1.086969e0,
+    ],
+    b: -5.230461e0,
+};
+/// Stage 2 skips peaks scoring below this in stage 1 (the 1st percentile
+/// of the spots' stage-1 scores in the fit).
+pub const STAGE1_FLOOR: f64 = -6.9746;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use opencv::core::{CV_8UC3, Scalar};
+
+    /// A pinkish tissue frame with a white highlight (disc of radius 6 at
+    /// (100, 100)) and a laser spot (white core, red halo, at (300, 200)),
+    /// both added in linear light.
+    fn frame() -> Mat {
+        let (w, h) = (400, 300);
+        let mut img = Mat::new_rows_cols_with_default(h, w, CV_8UC3, Scalar::all(0.0))
+            .unwrap_or_else(|e| panic!("{e}"));
+        let data = img.data_bytes_mut().unwrap_or_else(|e| panic!("{e}"));
+        let lin = |v: f64| (v / 255.0).powf(2.2);
+        let enc = |v: f64| (v.clamp(0.0, 1.0).powf(1.0 / 2.2) * 255.0).round() as u8;
+        for y in 0..h {
+            for x in 0..w {
+                let tissue = [lin(120.0), lin(110.0), lin(170.0)];
+                let dh = f64::from((x - 100).pow(2) + (y - 100).pow(2)).sqrt();
+                let ds = f64::from((x - 300).pow(2) + (y - 200).pow(2)).sqrt();
+                let white = (1.25 - dh / 6.0).clamp(0.0, 0.5) / 0.5;
+                let e = 4.0 * ((-ds * ds / 8.0).exp() + 0.4 * (-ds / 5.0).exp());
+                let mut px = [0.0; 3];
+                for (c, t) in tissue.iter().enumerate() {
+                    let laser = if c == 2 { e } else { 0.2 * e };
+                    px[c] = (t + laser) * (1.0 - white) + 1.5 * white;
+                }
+                let i = ((y * w + x) * 3) as usize;
+                for c in 0..3 {
+                    data[i + c] = enc(px[c]);
+                }
+            }
+        }
+        img
+    }
+
+    #[test]
+    fn the_spot_outscores_a_highlight_and_its_halo_reads_red() {
+        let img = frame();
+        let w = Weights::new(0.6, 0.4, 220.0);
+        let mut s = SpotSearch::default();
+        let full = Rect::new(0, 0, img.cols(), img.rows());
+        assert!(s.prepare(&img, full, &w).unwrap_or(false));
+        let peaks = s.peaks(full, 15, &STAGE1_MODEL);
+        let near = |u: i32, v: i32| {
+            peaks
+                .iter()
+                .find(|p| (2 * p.x - u).abs() <= 4 && (2 * p.y - v).abs() <= 4)
+                .unwrap_or_else(|| panic!("no peak near ({u}, {v}) in {}", peaks.len()))
+        };
+        let (spot, highlight) = (near(300, 200), near(100, 100));
+        // red1: the share of red in the light added in the halo ring; white
+        // light adds about a third to each channel (less to red here: the
+        // tissue is reddest, so red has the least headroom), the laser with
+        // 20 % crosstalk 1 / 1.4.
+        let red1 = STAGE1_NAMES.iter().position(|&n| n == "red1").unwrap_or(0);
+        assert!(spot.features[red1] > 0.6, "{:?}", spot.features);
+        assert!(highlight.features[red1] < 0.34, "{:?}", highlight.features);
+        assert!(spot.logit > highlight.logit);
+        let (cs, ch) = (
+            s.stage2(spot, 40, &STAGE2_MODEL)
+                .unwrap_or_else(|| panic!("spot region")),
+            s.stage2(highlight, 40, &STAGE2_MODEL)
+                .unwrap_or_else(|| panic!("highlight")),
+        );
+        assert!(cs.logit > ch.logit, "{} vs {}", cs.logit, ch.logit);
+        assert!(
+            (cs.u - 300.0).hypot(cs.v - 200.0) < 2.0,
+            "{:?}",
+            (cs.u, cs.v)
+        );
+    }
+
+    #[test]
+    fn logistic_fit_separates_an_informative_feature() {
+        // Feature 0 decides the label, feature 1 is noise.
+        let x: Vec<[f64; 2]> = (0..200)
+            .map(|i| [f64::from(i % 2) + 0.1 * f64::from(i % 7), f64::from(i % 5)])
+            .collect();
+        let y: Vec<bool> = (0..200).map(|i| i % 2 == 1).collect();
+        let m = fit_logistic(&x, &y, 1e-3, 2000);
+        assert!(m.w[0] > 1.0 && m.w[0].abs() > 5.0 * m.w[1].abs(), "{m:?}");
+        assert!(probability(m.logit(&[1.2, 3.0])) > 0.9);
+        assert!(probability(m.logit(&[0.1, 3.0])) < 0.1);
+        // Clamping: an extreme value cannot push the score beyond the fit's range.
+        assert_eq!(m.logit(&[1e9, 0.0]), m.logit(&[m.hi[0], 0.0]));
+    }
+}
