@@ -3,10 +3,12 @@
 //! run with
 //!
 //!   CTRVS_GRBL_PORT=/dev/ttyUSB0 [CTRVS_GRBL_CONFIG=config/grbl-bench.toml] \
-//!     cargo test --test grbl_real -- --ignored --nocapture
+//!     cargo test --test it grbl_real:: -- --ignored --nocapture
 //!
-//! It moves q1 by +0.5 mm and back, and stops a 5 mm jog midway: clear the
-//! workspace first. Without CTRVS_GRBL_PORT it prints why and returns.
+//! `real_controller_jog_and_stop` moves q1 by +0.5 mm and back, and stops a
+//! 5 mm jog midway: clear the workspace first. Run with `--ignored` but
+//! without a controller, every test here fails and says which variable to
+//! set: none of them can pass without testing something.
 //!
 //! The `hil_*` tests run the whole console (runtime, laws, detector) in
 //! hardware-in-the-loop mode (config/grbl-sim.toml: real motors, simulated
@@ -16,7 +18,7 @@
 //! test, which kills it), else uses the one on `CTRVS_GRBL_PORT`:
 //!
 //!   CTRVS_GRBL_SIM=PATH/TO/grbl_sim.exe \
-//!     cargo test --test grbl_real -- --ignored --nocapture
+//!     cargo test --test it grbl_real:: -- --ignored --nocapture --test-threads=1
 
 use std::path::Path;
 use std::time::{Duration, Instant};
@@ -26,19 +28,20 @@ use ctrvs::hw::{AtJointLimit, GrblMotors, LimitedMotors, MotorState, Motors, mov
 use ctrvs::units::JointVector;
 
 #[test]
-#[ignore = "needs a real GRBL 1.1 controller: set CTRVS_GRBL_PORT and run with --ignored"]
+#[ignore = "needs grbl-sim or a GRBL 1.1 controller: set CTRVS_GRBL_SIM or CTRVS_GRBL_PORT, run with --ignored"]
 fn real_controller_jog_and_stop() {
-    let Ok(port) = std::env::var("CTRVS_GRBL_PORT") else {
-        eprintln!(
-            "SKIPPED grbl_real: CTRVS_GRBL_PORT is not set (e.g. /dev/ttyUSB0); nothing was tested"
-        );
-        return;
+    let ctl = Controller::get("real_controller", false);
+    // The simulator has grbl-sim.toml's settings; a bench controller those
+    // of CTRVS_GRBL_CONFIG (default grbl-bench.toml).
+    let default = if ctl.pid_file.is_some() {
+        "config/grbl-sim.toml"
+    } else {
+        "config/grbl-bench.toml"
     };
-    let path =
-        std::env::var("CTRVS_GRBL_CONFIG").unwrap_or_else(|_| "config/grbl-bench.toml".into());
+    let path = std::env::var("CTRVS_GRBL_CONFIG").unwrap_or_else(|_| default.into());
     let mut c = load_config(Path::new(&path)).unwrap_or_else(|e| panic!("{e}"));
     c.motors.driver = MotorDriver::Grbl;
-    c.motors.port = port;
+    c.motors.port = ctl.port.clone();
     // Through the same limits decorator as the console: nothing leaves the
     // host outside the configured joint limits and max step.
     let grbl = GrblMotors::open(&c).unwrap_or_else(|e| panic!("connect: {e}"));
@@ -117,8 +120,8 @@ struct Controller {
 }
 
 impl Controller {
-    /// None (with the reason printed) when neither variable is set.
-    fn get(test: &str, must_own: bool) -> Option<Controller> {
+    /// Panics with the reason when neither variable is set.
+    fn get(test: &str, must_own: bool) -> Controller {
         if let Ok(sim) = std::env::var("CTRVS_GRBL_SIM") {
             let port = std::env::temp_dir()
                 .join(format!("ctrvs-grbl-sim-{test}-{}", std::process::id()))
@@ -135,23 +138,22 @@ impl Controller {
                 String::from_utf8_lossy(&out.stderr)
             );
             let pid_file = port.with_file_name("socat.pid");
-            return Some(Controller {
+            return Controller {
                 port: port.display().to_string(),
                 pid_file: Some(pid_file),
-            });
+            };
         }
         match std::env::var("CTRVS_GRBL_PORT") {
-            Ok(port) if !must_own => Some(Controller {
+            Ok(port) if !must_own => Controller {
                 port,
                 pid_file: None,
-            }),
-            _ => {
-                eprintln!(
-                    "SKIPPED {test}: set CTRVS_GRBL_SIM=PATH/TO/grbl_sim.exe{}; nothing was tested",
-                    if must_own { "" } else { " or CTRVS_GRBL_PORT" }
-                );
-                None
-            }
+            },
+            // Run on purpose (`--ignored`) without a controller: a failure
+            // that says why, never a pass that tested nothing.
+            _ => panic!(
+                "{test}: set CTRVS_GRBL_SIM=PATH/TO/grbl_sim.exe{} (docs/grbl.md); nothing can be tested without a controller",
+                if must_own { "" } else { " or CTRVS_GRBL_PORT" }
+            ),
         }
     }
 
@@ -293,9 +295,7 @@ async fn settled(position: &tokio::sync::watch::Receiver<MotorTelemetry>) -> Opt
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 #[ignore = "needs grbl-sim or a GRBL 1.1 controller: set CTRVS_GRBL_SIM or CTRVS_GRBL_PORT, run with --ignored"]
 async fn hil_every_law_reaches_the_target_on_real_firmware() {
-    let Some(ctl) = Controller::get("hil_every_law", false) else {
-        return;
-    };
+    let ctl = Controller::get("hil_every_law", false);
     let mut s = Hil::start(&ctl.port);
     s.arm().await;
     s.init().await;
@@ -351,9 +351,7 @@ async fn hil_every_law_reaches_the_target_on_real_firmware() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 #[ignore = "needs grbl-sim or a GRBL 1.1 controller: set CTRVS_GRBL_SIM or CTRVS_GRBL_PORT, run with --ignored"]
 async fn hil_stop_mid_servo_ends_motion_on_the_wire() {
-    let Some(ctl) = Controller::get("hil_stop", false) else {
-        return;
-    };
+    let ctl = Controller::get("hil_stop", false);
     let mut s = Hil::start(&ctl.port);
     s.arm().await;
     s.init().await;
@@ -383,9 +381,7 @@ async fn hil_stop_mid_servo_ends_motion_on_the_wire() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 #[ignore = "needs grbl-sim or a GRBL 1.1 controller: set CTRVS_GRBL_SIM or CTRVS_GRBL_PORT, run with --ignored"]
 async fn hil_sighup_mid_jog_ends_motion_on_the_wire() {
-    let Some(ctl) = Controller::get("hil_sighup", false) else {
-        return;
-    };
+    let ctl = Controller::get("hil_sighup", false);
     let mut s = Hil::start(&ctl.port);
     s.arm().await;
     let before = s.position.borrow().position_rad.expect("position known");
@@ -431,9 +427,7 @@ async fn hil_sighup_mid_jog_ends_motion_on_the_wire() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 #[ignore = "needs grbl-sim: set CTRVS_GRBL_SIM (the test kills the simulator), run with --ignored"]
 async fn hil_link_loss_latches_stop_with_a_readable_reason() {
-    let Some(mut ctl) = Controller::get("hil_link_loss", true) else {
-        return;
-    };
+    let mut ctl = Controller::get("hil_link_loss", true);
     let mut s = Hil::start(&ctl.port);
     s.arm().await;
     ctl.kill();
@@ -547,9 +541,7 @@ impl WireTap {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 #[ignore = "needs grbl-sim or a GRBL 1.1 controller: set CTRVS_GRBL_SIM or CTRVS_GRBL_PORT, run with --ignored"]
 async fn hil_stop_reaches_the_wire_at_once_while_the_motor_thread_waits_on_a_reply() {
-    let Some(ctl) = Controller::get("hil_stop_wire", false) else {
-        return;
-    };
+    let ctl = Controller::get("hil_stop_wire", false);
     let tap = WireTap::between(&ctl.port);
     let mut s = Hil::start(&tap.port);
     s.arm().await;
