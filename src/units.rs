@@ -124,8 +124,7 @@ impl StepLimits {
 
     /// Whether motor position `at` is within the joint limits.
     pub fn within(&self, at: &JointVector) -> bool {
-        let q = self.map.joint_from_motor(at);
-        (0..3).all(|i| q[i] >= self.q_min[i] - 1e-9 && q[i] <= self.q_max[i] + 1e-9)
+        self.violation(at, &JointVector::zeros()).is_none()
     }
 }
 
