@@ -30,10 +30,14 @@ Laser spot model (linear light, sRGB-ish gamma 2.2):
   length l = radius * (0.6-1.4) (red light scatters under the surface).
   The laser is red: it adds E * (1, c_g, c_b) to (R, G, B) of the photo's
   linear light, with sensor crosstalk c_g, c_b in 0-0.25, times the
-  tissue's own red albedo (0.5 + 0.5 * R_lin).  A (peak) in 2-12: with a
-  large A every channel clips at the core (a saturated white core inside a
-  red halo); "no-core" spots use A in 0.6-1.6, so only red clips (a red
-  core).  Halos run from faint pink (pale tissue, small h) to deep red.
+  tissue's own red albedo (0.5 + 0.5 * R_lin).  A (peak) in 2-12, or
+  0.6-1.6 for "no-core" spots (only red clips: a red core).
+  Blooming: light far above full scale does not stay red.  Where the red
+  light exceeds `bloom` (1.5-3x full scale) the excess spills into green
+  and blue (charge blooming into the neighbouring Bayer sites, and the
+  ISP's desaturation of clipped highlights), so a bright spot has a
+  saturated white core inside its red halo, as laser spots on endoscope
+  frames do; no-core spots mostly stay below it.  Halos run from faint pink (pale tissue, small h) to deep red.
   Radius 2-30 px; 15 % of spots sit within one radius of the frame edge
   (cut by it).  The label is the centroid of the visible pixels whose
   irradiance exceeds half its peak (equal to the centre unless cut).
@@ -43,10 +47,16 @@ Then: motion blur (half the frames, 3-15 px at a random angle), Gaussian
 sensor noise (sigma 0-8), JPEG quality 35-95.  10 % of frames have no spot.
 
 Labels: DIR/<split>/labels.csv, `file,u,v` with paths relative to the split
-folder, empty u,v for no spot.  Deterministic: same --seed, same corpus.
+folder, empty u,v for no spot.  DIR/<split>/params.csv says what was drawn
+per frame (radius, bright_core = the large-amplitude draw, white_core = some
+core pixel clipped in every channel, visible_px = pixels the spot changes
+by >= 16 levels before blur, noise and JPEG (0: invisible, e.g. on clipped
+tissue), amplitude, halo strength, highlights,
+blur length, noise sigma, JPEG quality), to break failures down by variant.  Deterministic: same --seed, same corpus.
 
 Usage:
   python3 scripts/build_real_corpus.py --out /tmp/corpus [--n 600] [--seed 1]
+      [--profile broad|issue-reserved]
   ctrvs detect --eval /tmp/corpus/tune --method all
   ctrvs detect --eval /tmp/corpus/test --method all
 Needs: python3, numpy, opencv-python-headless, apt-get, dpkg-deb.
@@ -173,12 +183,19 @@ def add_highlights(lin, n, max_r, near, rng):
         lin[y0:y1, x0:x1] = lin[y0:y1, x0:x1] * (1 - a) + 1.5 * a
 
 
-def add_spot(lin, cx, cy, radius, core, rng):
+# A pixel the spot changes by at least this many 8-bit levels (in some
+# channel, before blur, noise and JPEG) is a visible pixel of the spot; a
+# spot on clipped white tissue may have none.
+VISIBLE_LEVELS = 16
+
+
+def add_spot(lin, cx, cy, radius, core, rng, params):
     """The laser spot (model in the module doc); returns the label."""
     s = radius / 2.0
     h = rng.uniform(0.15, 0.6)
     ell = radius * rng.uniform(0.6, 1.4)
     amp = rng.uniform(2.0, 12.0) if core else rng.uniform(0.6, 1.6)
+    params.update(halo=h, amplitude=amp)
     reach = int(radius * 6 + 10)
     x0, x1 = int(max(cx - reach, 0)), int(min(cx + reach + 1, WIDTH))
     y0, y1 = int(max(cy - reach, 0)), int(min(cy + reach + 1, HEIGHT))
@@ -187,10 +204,20 @@ def add_spot(lin, cx, cy, radius, core, rng):
     e = amp * (np.exp(-d * d / (2 * s * s)) + h * np.exp(-d / ell))
     albedo = 0.5 + 0.5 * lin[y0:y1, x0:x1, 2]
     cross = np.array([rng.uniform(0, 0.25), rng.uniform(0, 0.25), 1.0], np.float32)
-    lin[y0:y1, x0:x1] += (e * albedo)[..., None] * cross
+    patch = lin[y0:y1, x0:x1]
+    before = to_8(patch)
+    patch += (e * albedo)[..., None] * cross
+    bloom = rng.uniform(1.5, 3.0)
+    excess = np.maximum(patch[..., 2] - bloom, 0.0)
+    patch[..., 0] += excess
+    patch[..., 1] += excess
+    changed = np.abs(to_8(patch).astype(np.int16) - before).max(axis=2)
+    params["visible_px"] = int((changed >= VISIBLE_LEVELS).sum())
     inside = e >= 0.5 * amp * (1 + h)
     if not inside.any():
         return None
+    core_px = lin[y0:y1, x0:x1][inside]
+    params["white_core"] = bool((core_px >= 1.0).all(axis=1).any())
     return float(xx[inside].mean()), float(yy[inside].mean())
 
 
@@ -202,11 +229,24 @@ def motion_blur(img, length, angle):
     return cv2.filter2D(img, -1, k / k.sum())
 
 
-def frame(photo, family, rng):
-    """One frame: image (8-bit BGR) and label (u, v) or None."""
+# --profile: "broad" is the corpus above; "issue-reserved" follows the
+# issue's description of the reserved set (every spot with a saturated
+# core, radius 4-14 px, 0-5 highlights, 10 % without a spot), as a proxy
+# for it built from our own photographs.
+PROFILES = {
+    "broad": dict(radius=(2.0, 30.0), highlights=6, core_share=0.75),
+    "issue-reserved": dict(radius=(4.0, 14.0), highlights=5, core_share=1.0),
+}
+
+
+def frame(photo, family, rng, profile):
+    """One frame: image (8-bit BGR), label (u, v) or None, and the drawn
+    parameters (for `params.csv`: which variants a detector misses)."""
+    params = {}
     lin = background(photo, family, rng)
     has_spot = rng.random() >= 0.10
-    radius = float(np.exp(rng.uniform(np.log(2.0), np.log(30.0))))
+    r_lo, r_hi = profile["radius"]
+    radius = float(np.exp(rng.uniform(np.log(r_lo), np.log(r_hi))))
     label = None
     cx = cy = None
     if has_spot:
@@ -218,22 +258,43 @@ def frame(photo, family, rng):
         else:
             m = radius + 8
             cx, cy = rng.uniform(m, WIDTH - m), rng.uniform(m, HEIGHT - m)
-    n_hl = int(rng.integers(0, 7))
+    n_hl = int(rng.integers(0, profile["highlights"] + 1))
     max_r = min(40.0, max(6.0, 1.5 * radius))
     near = (cx, cy, radius) if has_spot and rng.random() < 0.3 else None
     add_highlights(lin, n_hl, max_r, near, rng)
+    params.update(highlights=n_hl, highlight_near=near is not None)
     if has_spot:
-        core = rng.random() >= 0.25
-        label = add_spot(lin, cx, cy, radius, core, rng)
+        core = rng.random() < profile["core_share"]
+        params.update(radius=radius, bright_core=core)
+        label = add_spot(lin, cx, cy, radius, core, rng, params)
     img = to_8(lin)
+    params["blur"] = 0
     if rng.random() < 0.5:
-        img = motion_blur(img, int(rng.integers(3, 16)), rng.uniform(0, np.pi))
+        params["blur"] = int(rng.integers(3, 16))
+        img = motion_blur(img, params["blur"], rng.uniform(0, np.pi))
     sigma = rng.uniform(0, 8)
     img = np.clip(img + rng.normal(0, sigma, img.shape), 0, 255).astype(np.uint8)
-    ok, buf = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, int(rng.integers(35, 96))])
+    quality = int(rng.integers(35, 96))
+    params.update(noise_sigma=sigma, jpeg_quality=quality)
+    ok, buf = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, quality])
     if not ok:
         raise RuntimeError("JPEG encoding failed")
-    return buf, label
+    return buf, label, params
+
+
+# params.csv: what was drawn for each frame (empty when not applicable).
+PARAM_COLUMNS = ["radius", "bright_core", "white_core", "visible_px", "amplitude", "halo",
+                 "highlights", "highlight_near", "blur", "noise_sigma", "jpeg_quality"]
+
+
+def param_text(value):
+    if value is None:
+        return ""
+    if isinstance(value, bool):
+        return str(int(value))
+    if isinstance(value, float):
+        return f"{value:.3f}"
+    return str(value)
 
 
 def main():
@@ -242,6 +303,7 @@ def main():
     ap.add_argument("--n", type=int, default=600, help="frames per split")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--split", choices=["tune", "test", "both"], default="both")
+    ap.add_argument("--profile", choices=sorted(PROFILES), default="broad")
     ap.add_argument("--cache", default=os.path.expanduser("~/.cache/ctrvs-corpus"))
     args = ap.parse_args()
     photos = fetch_sources(args.cache)
@@ -253,16 +315,20 @@ def main():
         rng = np.random.default_rng([args.seed, ["tune", "test"].index(split)])
         root = os.path.join(args.out, split)
         rows = ["file,u,v"]
+        param_rows = ["file," + ",".join(PARAM_COLUMNS)]
         for i in range(args.n):
             family = FAMILIES[i % len(FAMILIES)]
             k = int(rng.integers(len(mine)))
-            buf, label = frame(images[k], family, rng)
+            buf, label, params = frame(images[k], family, rng, PROFILES[args.profile])
             name = f"{family}/{i:05d}_{os.path.splitext(os.path.basename(mine[k]))[0]}.jpg"
             os.makedirs(os.path.join(root, family), exist_ok=True)
             buf.tofile(os.path.join(root, name))
             rows.append(f"{name},," if label is None else f"{name},{label[0]:.2f},{label[1]:.2f}")
+            param_rows.append(name + "," + ",".join(param_text(params.get(c)) for c in PARAM_COLUMNS))
         with open(os.path.join(root, "labels.csv"), "w") as f:
             f.write("\n".join(rows) + "\n")
+        with open(os.path.join(root, "params.csv"), "w") as f:
+            f.write("\n".join(param_rows) + "\n")
         print(f"{root}: {args.n} frames from {len(mine)} photographs: "
               + ", ".join(os.path.basename(p) for p in mine), file=sys.stderr)
 
