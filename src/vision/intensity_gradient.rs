@@ -44,6 +44,7 @@ use anyhow::Result;
 use opencv::core::{Mat, Point, Rect};
 use opencv::prelude::*;
 
+use super::boost::Forest;
 use super::candidates::{self, Region, Weights, grey, grow};
 use super::frame::to_bgr8;
 use super::spot::{self, Candidate, SpotSearch};
@@ -113,11 +114,7 @@ impl IntensityGradient {
         &mut self,
         bgr: &Mat,
         roi: Rect,
-        models: Option<(
-            &spot::Model<{ spot::STAGE1 }>,
-            &spot::Model<{ spot::STAGE2 }>,
-            f64,
-        )>,
+        models: Option<(&spot::Model<{ spot::STAGE1 }>, &Forest, f64)>,
     ) -> Result<Vec<Scored>> {
         let (width, height) = (bgr.cols(), bgr.rows());
         let roi = roi & Rect::new(0, 0, width, height);
@@ -129,8 +126,11 @@ impl IntensityGradient {
         if !self.search.prepare(bgr, crop, &p.weights)? {
             return Ok(Vec::new());
         }
-        let (m1, m2, floor) =
-            models.unwrap_or((&spot::STAGE1_MODEL, &spot::STAGE2_MODEL, spot::STAGE1_FLOOR));
+        let (m1, m2, floor) = models.unwrap_or((
+            &spot::STAGE1_MODEL,
+            &spot::STAGE2_FOREST,
+            spot::STAGE1_FLOOR,
+        ));
         let mut peaks = self.search.peaks(roi, p.spot_contrast, m1);
         peaks.sort_by(|a, b| b.logit.total_cmp(&a.logit));
         let mut out: Vec<Scored> = Vec::new();

@@ -9,6 +9,7 @@
 //! search window around the last marker, grown and then dropped for the full
 //! frame when the marker is not in it.
 
+pub mod boost;
 pub mod candidates;
 pub mod dataset;
 pub mod frame;

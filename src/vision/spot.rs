@@ -21,27 +21,30 @@
 //!    of red in the light added in the halo relative to the tissue ring,
 //!    red saturation at the peak, ...); a logistic model scores them;
 //! 4. *stage 2*: for the best [`STAGE2_KEEP`] of stage 1 (above
-//!    [`STAGE1_FLOOR`]), the region of P
-//!    above half-way between peak and tissue (the paper's binary image of P,
-//!    with a relative level) gives [`STAGE2`] features: area, elongation,
+//!    [`STAGE1_FLOOR`]), the region of P above half-way between peak and
+//!    tissue (the paper's binary image of P, with a relative level; grown
+//!    again at three quarters of the way when it floods bright tissue or
+//!    runs into a neighbour) gives [`STAGE2`] features: area, elongation,
 //!    fill of its bounding box, red saturation, the halo's added light in
-//!    two rings, glow, and **the paper's mean thresholded gradient** over
-//!    the region's bounding rectangle; a second logistic model gives the
-//!    probability that the candidate is the spot.
+//!    two rings, glow, the peak's contrast against the tissue's own
+//!    texture, and **the paper's mean thresholded gradient** over the
+//!    region's bounding rectangle; a boosted forest of depth-4 trees
+//!    ([`super::boost`]) gives the log-odds that the candidate is the spot.
 //!
-//! Both models were fitted on the tune half of the real-photograph corpus
+//! Both stages were fitted on the tune half of the real-photograph corpus
 //! (`scripts/build_real_corpus.py`), never its test half, plus 3000
 //! synthetic frames of seed 99 (not the evaluation's seed 1). The fit is
-//! reproducible: `CTRVS_FIT_DIR=/tmp/corpus/tune CTRVS_FIT_SYNTHETIC=3000
-//! cargo test --release --test it vision_eval::fit_spot_score -- --ignored
-//! --nocapture` prints the constants below ([`super::spot_fit`]). Features are clamped to the range seen in the fit and
-//! standardised, so a frame unlike the corpus cannot drive a score to an
-//! extreme through one feature.
+//! reproducible ([`super::spot_fit`] says how): it prints the stage-1
+//! constants below and writes `spot_stage2.forest`. Stage-1 features are
+//! clamped to the range seen in the fit and standardised, so a frame unlike
+//! the corpus cannot drive a score to an extreme through one feature; the
+//! forest's leaves are bounded by construction.
 
 use opencv::core::{Mat, Rect};
 use opencv::imgproc;
 use opencv::prelude::*;
 
+use super::boost::Forest;
 use super::candidates::Weights;
 
 /// Local maxima of C analysed per frame, strongest first.
@@ -49,19 +52,19 @@ pub const MAX_MAXIMA: usize = 250;
 /// Candidates of stage 1 passed on to stage 2.
 pub const STAGE2_KEEP: usize = 8;
 /// Number of stage-1 features.
-pub const STAGE1: usize = 13;
+pub const STAGE1: usize = 14;
 /// Number of stage-2 features.
-pub const STAGE2: usize = 16;
+pub const STAGE2: usize = 17;
 
 /// Stage-1 feature names, in order.
 pub const STAGE1_NAMES: [&str; STAGE1] = [
     "C", "dP", "rh", "glow1", "glow2", "aniso", "red1", "red2", "sat0", "tred", "tP", "dPrel",
-    "mono",
+    "mono", "snr",
 ];
 /// Stage-2 feature names, in order.
 pub const STAGE2_NAMES: [&str; STAGE2] = [
     "s1", "dP", "r", "elong", "fill", "satR", "rr1", "rr2", "rg1", "rg2", "glow1", "glow2", "grad",
-    "tred", "tP", "dPrel",
+    "tred", "tP", "dPrel", "snr",
 ];
 
 /// Radii of the profile rings, half-resolution pixels.
@@ -75,6 +78,9 @@ const BG_BLOCKS: i32 = 4;
 /// 40 px at full resolution: beyond the largest spot's upper half) is not
 /// a spot.
 const MAX_REGION_PX: f64 = 1200.0;
+/// A stage-2 region more elongated than this has run into a neighbour (a
+/// highlight, bright tissue) and is grown again at a higher level.
+const RETRY_ELONGATION: f64 = 2.0;
 /// Outer radius of the tissue ring of stage 2 at most, half pixels.
 const RING_REACH: f64 = 40.0;
 /// Margin added around a window so the rings and the background see tissue.
@@ -144,6 +150,33 @@ pub struct Candidate {
     pub tissue: f64,
     pub features: [f64; STAGE2],
     pub logit: f64,
+}
+
+/// A region grown on the half image: size, centroid, second moments
+/// (with a pixel's own variance), bounding box and red-clipped pixels.
+#[derive(Debug, Clone, Copy)]
+struct Flood {
+    n: f64,
+    cx: f64,
+    cy: f64,
+    vxx: f64,
+    vyy: f64,
+    vxy: f64,
+    bbox: (i32, i32, i32, i32),
+    sat: u32,
+}
+
+impl Flood {
+    /// Ratio of the principal axes (1 for a disc).
+    fn elongation(&self) -> f64 {
+        if self.n < 3.0 {
+            return 1.0;
+        }
+        let tr = self.vxx + self.vyy;
+        let det = (self.vxx * self.vyy - self.vxy * self.vxy).max(1e-9);
+        let disc = (tr * tr / 4.0 - det).max(0.0).sqrt();
+        ((tr / 2.0 + disc) / (tr / 2.0 - disc).max(1e-9)).sqrt()
+    }
 }
 
 /// The half-resolution image of a window and the candidates found in it.
@@ -507,42 +540,23 @@ impl SpotSearch {
                 tissue_p,
                 dprel,
                 mono,
+                dp / (0.5 * (sd[n - 1] + sd[n - 2]) + 2.0),
             ],
             tissue_p,
         ))
     }
 
-    /// Stage 2 for one peak: the region of P above half-way between its
-    /// peak and the tissue, and its features; `None` when the region is
-    /// empty or the tissue ring holds no pixel.
-    pub fn stage2(
-        &mut self,
-        peak: &Peak,
-        gradient_threshold: i32,
-        model: &Model<STAGE2>,
-    ) -> Option<Candidate> {
+    /// The 8-connected region of half-image pixels with P >= `level` grown
+    /// from (sx, sy) within +-40 half pixels, marked with a new stamp in
+    /// `mark`; `None` when it exceeds [`MAX_REGION_PX`] (not a compact
+    /// spot: bright tissue, a large highlight).
+    fn flood(&mut self, sx: i32, sy: i32, level: u8) -> Option<Flood> {
+        const REACH: i32 = 40;
         let (hw, hh) = self.size();
         let p = self.p.data_bytes().ok()?;
         let bgr = &self.half[..];
-        let lin = &*LINEAR;
-        // The brightest pixel next to the maximum of C seeds the region.
-        let (mut sx, mut sy, mut pk) = (peak.x, peak.y, 0u8);
-        for y in (peak.y - 1).max(0)..=(peak.y + 1).min(hh - 1) {
-            for x in (peak.x - 1).max(0)..=(peak.x + 1).min(hw - 1) {
-                let v = p[(y * hw + x) as usize];
-                if v > pk {
-                    (sx, sy, pk) = (x, y, v);
-                }
-            }
-        }
-        let pkf = f64::from(pk);
-        let level = (0.5 * (pkf + peak.tissue)).min(220.0);
-        let level = level.ceil().clamp(0.0, 255.0) as u8;
-        // Flood fill (8-connected) within +-40 half pixels.
-        const REACH: i32 = 40;
         let (wx0, wy0) = ((sx - REACH).max(0), (sy - REACH).max(0));
         let (wx1, wy1) = ((sx + REACH + 1).min(hw), (sy + REACH + 1).min(hh));
-        let ww = wx1 - wx0;
         self.mark.resize((hw * hh) as usize, 0);
         self.stamp = self.stamp.wrapping_add(1);
         if self.stamp == 0 {
@@ -559,7 +573,6 @@ impl SpotSearch {
         let mut sat = 0u32;
         while let Some((x, y)) = self.stack.pop() {
             if n >= MAX_REGION_PX {
-                // Not a compact spot (bright tissue, a large highlight).
                 return None;
             }
             let (fx, fy) = (f64::from(x), f64::from(y));
@@ -572,7 +585,7 @@ impl SpotSearch {
             (bx0, by0, bx1, by1) = (bx0.min(x), by0.min(y), bx1.max(x), by1.max(y));
             sat += u32::from(bgr[((y * hw + x) * 3 + 2) as usize] >= CLIPPED);
             for ny in (y - 1).max(wy0)..=(y + 1).min(wy1 - 1) {
-                for nx in (x - 1).max(wx0)..=(x + 1).min(wx0 + ww - 1) {
+                for nx in (x - 1).max(wx0)..=(x + 1).min(wx1 - 1) {
                     let i = (ny * hw + nx) as usize;
                     if mark[i] != stamp && p[i] >= level {
                         mark[i] = stamp;
@@ -582,19 +595,72 @@ impl SpotSearch {
             }
         }
         let (cx, cy) = (mx / n, my / n);
-        let (vxx, vyy, vxy) = (
-            mxx / n - cx * cx + 0.08,
-            myy / n - cy * cy + 0.08,
-            mxy / n - cx * cy,
-        );
-        let elong = if n >= 3.0 {
-            let tr = vxx + vyy;
-            let det = (vxx * vyy - vxy * vxy).max(1e-9);
-            let disc = (tr * tr / 4.0 - det).max(0.0).sqrt();
-            ((tr / 2.0 + disc) / (tr / 2.0 - disc).max(1e-9)).sqrt()
-        } else {
-            1.0
+        Some(Flood {
+            n,
+            cx,
+            cy,
+            vxx: mxx / n - cx * cx + 0.08,
+            vyy: myy / n - cy * cy + 0.08,
+            vxy: mxy / n - cx * cy,
+            bbox: (bx0, by0, bx1, by1),
+            sat,
+        })
+    }
+
+    /// Stage 2 for one peak: the region of P above half-way between its
+    /// peak and the tissue, and its features; `None` when the region is
+    /// empty or the tissue ring holds no pixel.
+    pub fn stage2(
+        &mut self,
+        peak: &Peak,
+        gradient_threshold: i32,
+        model: &Forest,
+    ) -> Option<Candidate> {
+        let (hw, hh) = self.size();
+        // The brightest pixel next to the maximum of C seeds the region.
+        let (mut sx, mut sy, mut pk) = (peak.x, peak.y, 0u8);
+        {
+            let p = self.p.data_bytes().ok()?;
+            for y in (peak.y - 1).max(0)..=(peak.y + 1).min(hh - 1) {
+                for x in (peak.x - 1).max(0)..=(peak.x + 1).min(hw - 1) {
+                    let v = p[(y * hw + x) as usize];
+                    if v > pk {
+                        (sx, sy, pk) = (x, y, v);
+                    }
+                }
+            }
+        }
+        let pkf = f64::from(pk);
+        // The paper's binary image of P at a level relative to the spot:
+        // half-way between peak and tissue (at most 220, so a clipped core
+        // keeps its halo), never below a quarter of the way (bright tissue
+        // would otherwise flood in). A region that floods beyond a spot's
+        // size or runs into a neighbour (elongated) is grown again at
+        // three quarters of the way: the spot's core without the neighbour.
+        let at = |f: f64| {
+            (peak.tissue + f * (pkf - peak.tissue))
+                .ceil()
+                .clamp(0.0, 255.0) as u8
         };
+        let half_way = ((0.5 * (pkf + peak.tissue)).min(220.0).ceil() as u8).max(at(0.25));
+        let region = match self.flood(sx, sy, half_way) {
+            Some(r) if r.elongation() <= RETRY_ELONGATION => r,
+            _ => self.flood(sx, sy, at(0.75))?,
+        };
+        let Flood {
+            n,
+            cx,
+            cy,
+            bbox: (bx0, by0, bx1, by1),
+            sat,
+            ..
+        } = region;
+        let elong = region.elongation();
+        let stamp = self.stamp;
+        let mark = &self.mark;
+        let p = self.p.data_bytes().ok()?;
+        let bgr = &self.half[..];
+        let lin = &*LINEAR;
         let (bw, bh) = (bx1 - bx0 + 1, by1 - by0 + 1);
         let fill = n / f64::from(bw * bh);
         let r = (n / std::f64::consts::PI).sqrt();
@@ -670,6 +736,13 @@ impl SpotSearch {
             let mid = tis_p.len() / 2;
             f64::from(*tis_p.select_nth_unstable(mid).1)
         };
+        // The tissue's own texture: a spot stands out of it, a texture peak
+        // does not (mean absolute deviation of the tissue band's P).
+        let texture = tis_p
+            .iter()
+            .map(|&v| (f64::from(v) - tp).abs())
+            .sum::<f64>()
+            / tis_p.len() as f64;
         let ring = |k: usize| -> (f64, f64, f64) {
             let (ps, pn, cs, cn) = acc[k];
             if pn == 0 {
@@ -710,6 +783,7 @@ impl SpotSearch {
             tred,
             tp,
             (pkf - tp) / (255.0 - tp).max(1.0),
+            (pkf - tp) / (texture + 2.0),
         ];
         let (ox, oy) = self.origin;
         Some(Candidate {
@@ -810,188 +884,111 @@ pub fn model_source<const N: usize>(name: &str, m: &Model<N>) -> String {
     )
 }
 
-// stage 1: 255411 samples, 3205 positive; stage 2: 23795 samples, 3036 positive
+// stage 1: 518402 samples, 4653 positive; stage 2: 32426 samples, 4037 positive
 /// Stage-1 model, fitted on the tune corpus ([`super::spot_fit`]).
-pub const STAGE1_MODEL: Model<13> = Model {
+pub const STAGE1_MODEL: Model<14> = Model {
     lo: [
-        2.003915e1,
-        6.218750e0,
+        2.006579e1,
+        6.093750e0,
         1.000000e0,
-        -6.432964e-1,
-        -6.519174e-1,
-        4.708465e-2,
-        -4.957823e-1,
-        -8.352985e-1,
+        -7.333333e-1,
+        -7.461078e-1,
+        7.539724e-2,
+        -5.925734e-1,
+        -8.551784e-1,
         0.000000e0,
-        1.668652e-1,
-        2.231250e1,
-        5.761844e-2,
+        1.405885e-1,
+        1.937500e1,
+        5.859842e-2,
         0.000000e0,
+        3.940314e-1,
     ],
     hi: [
-        1.855573e2,
-        2.125000e2,
+        1.883785e2,
+        2.109062e2,
         1.500000e1,
-        5.428571e-1,
-        5.207373e-1,
-        1.507531e0,
-        9.285566e-1,
-        9.151129e-1,
+        5.740741e-1,
+        5.549550e-1,
+        1.601185e0,
+        9.341307e-1,
+        9.289886e-1,
         1.000000e0,
-        9.058017e-1,
-        2.295938e2,
+        9.372020e-1,
+        2.352500e2,
         1.000000e0,
         1.000000e0,
+        2.167067e1,
     ],
     mean: [
-        4.542477e1,
-        4.870350e1,
-        8.565281e0,
-        -3.884925e-2,
-        -7.925077e-2,
-        5.126539e-1,
-        4.806664e-1,
-        3.932948e-1,
-        2.461444e-1,
-        5.672428e-1,
-        1.338806e2,
-        4.168158e-1,
-        9.631927e-1,
+        5.098537e1,
+        5.398314e1,
+        7.560438e0,
+        -2.691274e-3,
+        -5.053042e-2,
+        5.405606e-1,
+        4.478574e-1,
+        3.404982e-1,
+        3.104405e-1,
+        5.262567e-1,
+        1.346408e2,
+        4.898246e-1,
+        9.484879e-1,
+        2.125863e0,
     ],
     sd: [
-        3.485250e1,
-        4.468614e1,
-        4.585263e0,
-        1.951827e-1,
-        1.668696e-1,
-        2.510568e-1,
-        2.180212e-1,
-        3.565546e-1,
-        4.307637e-1,
-        1.615608e-1,
-        4.042987e1,
-        3.256451e-1,
-        1.882885e-1,
+        3.438661e1,
+        4.211734e1,
+        4.493717e0,
+        2.097902e-1,
+        1.844297e-1,
+        2.668417e-1,
+        2.563898e-1,
+        3.872282e-1,
+        4.626740e-1,
+        1.951611e-1,
+        4.890112e1,
+        3.216644e-1,
+        2.210399e-1,
+        2.723337e0,
     ],
     w: [
-        6.066084e-1,
-        8.109465e-2,
-        -2.375011e-1,
-        -3.734152e-1,
-        1.247903e-1,
-        -1.146399e0,
-        2.055097e0,
-        -4.825829e-2,
-        2.738615e-1,
-        -2.537465e-1,
-        7.070131e-1,
-        1.018416e0,
-        9.352638e-2,
+        4.906692e-1,
+        -2.081738e-1,
+        9.976529e-2,
+        -1.449643e-1,
+        5.204478e-2,
+        -1.184307e0,
+        1.801401e0,
+        4.218714e-2,
+        3.032429e-1,
+        -2.651005e-1,
+        6.028182e-1,
+        8.745403e-1,
+        1.238553e-1,
+        3.995321e-1,
     ],
-    b: -7.366397e0,
+    b: -7.065200e0,
 };
-/// Stage-2 model, fitted on the tune corpus ([`super::spot_fit`]).
-pub const STAGE2_MODEL: Model<16> = Model {
-    lo: [
-        -6.863390e0,
-        1.300000e1,
-        7.978846e-1,
-        1.000000e0,
-        1.935897e-1,
-        0.000000e0,
-        -8.675677e-1,
-        -9.045613e-1,
-        -3.048727e-1,
-        -2.683117e-1,
-        -2.279605e0,
-        -9.348777e-1,
-        0.000000e0,
-        2.034373e-1,
-        2.100000e1,
-        1.360000e-1,
-    ],
-    hi: [
-        2.382855e0,
-        2.300000e2,
-        1.899904e1,
-        6.975808e0,
-        1.000000e0,
-        1.000000e0,
-        9.543029e-1,
-        9.418427e-1,
-        1.261846e0,
-        5.077960e-1,
-        6.630937e-1,
-        4.047619e-1,
-        1.000000e0,
-        8.922415e-1,
-        2.110000e2,
-        1.000000e0,
-    ],
-    mean: [
-        -3.719956e0,
-        1.165848e2,
-        3.818793e0,
-        1.351819e0,
-        7.600906e-1,
-        3.779609e-1,
-        3.276675e-1,
-        8.109394e-2,
-        7.517606e-2,
-        2.212396e-3,
-        3.440658e-2,
-        -1.147496e-2,
-        8.156618e-1,
-        5.922871e-1,
-        1.238681e2,
-        8.763958e-1,
-    ],
-    sd: [
-        2.122084e0,
-        5.119540e1,
-        4.075986e0,
-        7.311886e-1,
-        1.656459e-1,
-        3.009549e-1,
-        3.538614e-1,
-        5.530608e-1,
-        2.013710e-1,
-        6.833738e-2,
-        2.569283e-1,
-        1.238068e-1,
-        3.231156e-1,
-        1.223980e-1,
-        3.991473e1,
-        2.493449e-1,
-    ],
-    w: [
-        1.699451e0,
-        -8.691165e-1,
-        -2.291685e-1,
-        -6.870289e-1,
-        1.621690e-1,
-        1.187946e0,
-        1.027204e0,
-        -1.296885e-2,
-        1.849599e0,
-        -9.107025e-1,
-        -1.752566e-1,
-        2.024766e-1,
-        3.795750e-1,
-        -4.455263e-1,
-        3.413292e-1,
-        -1.086969e0,
-    ],
-    b: -5.230461e0,
-};
+/// Stage-2 model: a boosted forest fitted on the tune corpus
+/// ([`super::spot_fit`]), stored in `spot_stage2.forest`.
+pub static STAGE2_FOREST: std::sync::LazyLock<Forest> = std::sync::LazyLock::new(|| {
+    Forest::parse(include_str!("spot_stage2.forest"))
+        .expect("spot_stage2.forest is checked by the unit test `the_stored_forest_parses`")
+});
 /// Stage 2 skips peaks scoring below this in stage 1 (the 1st percentile
 /// of the spots' stage-1 scores in the fit).
-pub const STAGE1_FLOOR: f64 = -6.9746;
+pub const STAGE1_FLOOR: f64 = -6.8182;
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use opencv::core::{CV_8UC3, Scalar};
+
+    #[test]
+    fn the_stored_forest_parses() {
+        let forest = Forest::parse(include_str!("spot_stage2.forest")).expect("parses");
+        assert_eq!(forest.features(), STAGE2);
+    }
 
     /// A pinkish tissue frame with a white highlight (disc of radius 6 at
     /// (100, 100)) and a laser spot (white core, red halo, at (300, 200)),
@@ -1048,9 +1045,9 @@ mod tests {
         assert!(highlight.features[red1] < 0.34, "{:?}", highlight.features);
         assert!(spot.logit > highlight.logit);
         let (cs, ch) = (
-            s.stage2(spot, 40, &STAGE2_MODEL)
+            s.stage2(spot, 40, &STAGE2_FOREST)
                 .unwrap_or_else(|| panic!("spot region")),
-            s.stage2(highlight, 40, &STAGE2_MODEL)
+            s.stage2(highlight, 40, &STAGE2_FOREST)
                 .unwrap_or_else(|| panic!("highlight")),
         );
         assert!(cs.logit > ch.logit, "{} vs {}", cs.logit, ch.logit);

@@ -1,14 +1,17 @@
-//! Reproducible fit of the spot score's two models ([`super::spot`]) on a
+//! Reproducible fit of the spot score's two stages ([`super::spot`]) on a
 //! labelled folder (the tune half of the real-photograph corpus), run by
-//! `CTRVS_FIT_DIR=/tmp/corpus/tune CTRVS_FIT_SYNTHETIC=3000 cargo test --release
-//! --test it vision_eval::fit_spot_score -- --ignored --nocapture`; it prints the constants that
-//! `spot.rs` holds.
+//! `CTRVS_FIT_DIR=/tmp/corpus/tune CTRVS_FIT_SYNTHETIC=3000
+//! CTRVS_FIT_FOREST=src/vision/spot_stage2.forest cargo test --release --test it
+//! vision_eval::fit_spot_score -- --ignored --nocapture`: it prints the
+//! stage-1 constants that `spot.rs` holds and writes the stage-2 forest.
 //!
 //! Stage 1: every local maximum of C is a sample, positive when it lies
 //! within 8 px of the labelled centre (a maximum on a clipped core may sit
 //! off-centre; the region fixes that). Stage 2: the [`STAGE2_KEEP`] best of
 //! stage 1 per frame (under the new stage-1 model), positive when the
-//! region found at full resolution is within the evaluation's tolerance.
+//! region found at full resolution is within the evaluation's tolerance;
+//! a boosted forest ([`super::boost`], default [`FitParams`]) is fitted on
+//! them.
 
 use std::path::Path;
 
@@ -17,12 +20,12 @@ use opencv::core::Rect;
 use opencv::prelude::*;
 
 use super::IntensityGradient;
+use super::boost::{FitParams, Forest};
 use super::candidates::Weights;
 use super::dataset::{self, Sample, labelled_dir};
 use super::frame::to_bgr8;
 use super::spot::{
-    Model, STAGE1, STAGE1_MODEL, STAGE2, STAGE2_KEEP, STAGE2_MODEL, SpotSearch, fit_logistic,
-    model_source,
+    Model, STAGE1, STAGE1_MODEL, STAGE2_FOREST, STAGE2_KEEP, SpotSearch, fit_logistic, model_source,
 };
 use crate::config::Config;
 
@@ -33,10 +36,17 @@ const ITERS: usize = 3000;
 /// (`--eval synthetic --seed 1`).
 pub const SYNTHETIC_SEED: u64 = 99;
 
-/// Fits both models on `dir` (images + labels.csv) and `synthetic` frames
-/// of the renderer (seed [`SYNTHETIC_SEED`]); returns the Rust source
-/// of the two constants and a one-line summary per stage.
-pub fn fit_dir(dir: &Path, synthetic: u64, config: &Config) -> Result<String> {
+/// What a fit produces: the Rust source of the stage-1 constants (with a
+/// one-line summary of the samples) and the stage-2 forest, whose
+/// [`Forest::to_text`] belongs in `src/vision/spot_stage2.forest`.
+pub struct Fitted {
+    pub stage1_source: String,
+    pub forest: Forest,
+}
+
+/// Fits both stages on `dir` (images + labels.csv) and `synthetic` frames
+/// of the renderer (seed [`SYNTHETIC_SEED`]).
+pub fn fit_dir(dir: &Path, synthetic: u64, config: &Config) -> Result<Fitted> {
     let samples = || -> Result<Box<dyn Iterator<Item = Result<Sample>>>> {
         let real = labelled_dir(dir)?;
         Ok(Box::new(real.chain(dataset::synthetic(
@@ -84,14 +94,14 @@ pub fn fit_dir(dir: &Path, synthetic: u64, config: &Config) -> Result<String> {
         .copied()
         .unwrap_or(f64::NEG_INFINITY);
     let mut det = IntensityGradient::new(config);
-    let (mut x2, mut y2): (Vec<[f64; STAGE2]>, Vec<bool>) = (Vec::new(), Vec::new());
+    let (mut x2, mut y2): (Vec<Vec<f64>>, Vec<bool>) = (Vec::new(), Vec::new());
     for sample in samples()? {
         let sample = sample?;
         let Some(bgr) = to_bgr8(&sample.image)? else {
             continue;
         };
         let full = Rect::new(0, 0, bgr.cols(), bgr.rows());
-        let found = det.candidates(&bgr, full, Some((&m1, &STAGE2_MODEL, floor)))?;
+        let found = det.candidates(&bgr, full, Some((&m1, &STAGE2_FOREST, floor)))?;
         for s in found.into_iter().take(STAGE2_KEEP) {
             let region = det.localise(&bgr, &s.candidate)?;
             let ok = match (region, sample.truth.pixel) {
@@ -100,19 +110,22 @@ pub fn fit_dir(dir: &Path, synthetic: u64, config: &Config) -> Result<String> {
                 }
                 _ => false,
             };
-            x2.push(s.candidate.features);
+            x2.push(s.candidate.features.to_vec());
             y2.push(ok);
         }
     }
-    let m2: Model<STAGE2> = fit_logistic(&x2, &y2, L2, ITERS);
+    let forest = Forest::fit(&x2, &y2, &FitParams::default());
     let count = |y: &[bool]| y.iter().filter(|&&t| t).count();
-    Ok(format!(
-        "// stage 1: {} samples, {} positive; stage 2: {} samples, {} positive\n{}{}/// Stage 2 skips peaks scoring below this in stage 1 (the 1st percentile\n/// of the spots' stage-1 scores in the fit).\npub const STAGE1_FLOOR: f64 = {floor:.4};\n",
+    let stage1_source = format!(
+        "// stage 1: {} samples, {} positive; stage 2: {} samples, {} positive\n{}/// Stage 2 skips peaks scoring below this in stage 1 (the 1st percentile\n/// of the spots' stage-1 scores in the fit).\npub const STAGE1_FLOOR: f64 = {floor:.4};\n",
         x1.len(),
         count(&y1),
         x2.len(),
         count(&y2),
         model_source("STAGE1_MODEL", &m1),
-        model_source("STAGE2_MODEL", &m2)
-    ))
+    );
+    Ok(Fitted {
+        stage1_source,
+        forest,
+    })
 }

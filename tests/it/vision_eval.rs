@@ -269,8 +269,75 @@ fn fit_spot_score() {
         .ok()
         .and_then(|n| n.parse().ok())
         .unwrap_or(0);
-    let source =
+    let fitted =
         vision::spot_fit::fit_dir(std::path::Path::new(&dir), synthetic, &Config::default())
             .unwrap_or_else(|e| panic!("{e:#}"));
-    println!("{source}");
+    println!("{}", fitted.stage1_source);
+    let out =
+        std::env::var("CTRVS_FIT_FOREST").expect("CTRVS_FIT_FOREST: where to write the forest");
+    std::fs::write(&out, fitted.forest.to_text()).unwrap_or_else(|e| panic!("{out}: {e}"));
+    println!("// stage-2 forest written to {out}");
+}
+
+/// Where the intensity+gradient detector loses the spot, frame by frame
+/// on a labelled folder (`CTRVS_DIAG_DIR`): the first stage of
+/// docs/vision.md's pipeline that the spot does not pass, then a count per
+/// stage. Run by hand to see what to work on next.
+#[test]
+#[ignore = "diagnoses the detector on CTRVS_DIAG_DIR (e.g. /tmp/corpus/tune)"]
+fn diagnose_where_spots_are_lost() {
+    use ctrvs::vision::candidates::Weights;
+    use ctrvs::vision::dataset::Verdict;
+    use ctrvs::vision::spot::{STAGE1_MODEL, STAGE2_KEEP, SpotSearch};
+    use opencv::core::Rect;
+    use opencv::prelude::*;
+    let dir = std::env::var("CTRVS_DIAG_DIR").expect("CTRVS_DIAG_DIR: a folder with labels.csv");
+    let config = Config::default();
+    let c = &config.detector;
+    let weights = Weights::new(c.lambda, c.mu, c.intensity_threshold);
+    let mut search = SpotSearch::default();
+    let mut det = vision::IntensityGradient::new(c);
+    let mut counts = std::collections::BTreeMap::<&str, usize>::new();
+    for sample in vision::dataset::labelled_dir(std::path::Path::new(&dir)).expect("labels") {
+        let sample = sample.expect("frame");
+        let Some((u, v)) = sample.truth.pixel.filter(|_| sample.truth.present) else {
+            continue;
+        };
+        let bgr = vision::frame::to_bgr8(&sample.image)
+            .expect("frame")
+            .expect("8-bit");
+        let full = Rect::new(0, 0, bgr.cols(), bgr.rows());
+        search.prepare(&bgr, full, &weights).expect("prepare");
+        let mut peaks = search.peaks(full, c.spot_contrast.round() as i16, &STAGE1_MODEL);
+        peaks.sort_by(|a, b| b.logit.total_cmp(&a.logit));
+        // As in the fit: a peak within 8 px of the label is the spot's.
+        let rank1 = peaks.iter().position(|p| {
+            (f64::from(2 * p.x) + 0.5 - u).hypot(f64::from(2 * p.y) + 0.5 - v) <= 8.0
+        });
+        let candidates = det.candidates(&bgr, full, None).expect("candidates");
+        let rank2 = candidates.iter().position(|o| {
+            (o.candidate.u - u).hypot(o.candidate.v - v) <= sample.truth.tolerance_px()
+        });
+        let found = vision::Detector::detect(&mut det, &sample.image).expect("detect");
+        let stage = match (sample.truth.verdict(found.as_ref()), rank1, rank2) {
+            (Verdict::Ok, _, _) => "found",
+            (_, None, _) => "no peak near the spot",
+            (_, Some(r), None) if r >= STAGE2_KEEP => "peak ranked out by stage 1",
+            (_, Some(_), None) => "stage-2 region off the spot",
+            (_, _, Some(r)) if r > 0 => "outscored by another candidate",
+            (Verdict::WrongPlace, _, _) => "best, but localised elsewhere",
+            _ => "best, but below the score floor or abstained",
+        };
+        *counts.entry(stage).or_default() += 1;
+        println!(
+            "{}: {stage} (stage-1 rank {}, stage-2 rank {})",
+            sample.name,
+            rank1.map_or("-".into(), |r| r.to_string()),
+            rank2.map_or("-".into(), |r| r.to_string())
+        );
+    }
+    for (stage, n) in &counts {
+        println!("{n:5}  {stage}");
+    }
+    assert!(!counts.is_empty(), "no frame with a spot in {dir}");
 }
