@@ -197,6 +197,10 @@ pub struct SpotSearch {
     mark: Vec<u32>,
     stack: Vec<(i32, i32)>,
     stamp: u32,
+    /// Floods of this frame that exceeded [`MAX_REGION_PX`]: stamp and
+    /// level. A seed inside one of them, at the same or a lower level,
+    /// would flood it again (textured frames offer many such seeds).
+    overflowed: Vec<(u32, u8)>,
     /// Offset of the half image in the frame (full pixels) and its size.
     origin: (i32, i32),
     size: (i32, i32),
@@ -240,6 +244,7 @@ impl SpotSearch {
             return Ok(false);
         }
         self.origin = (crop.x, crop.y);
+        self.overflowed.clear();
         self.size = (hw, hh);
         if self.p.rows() != hh || self.p.cols() != hw {
             self.p = Mat::new_rows_cols_with_default(
@@ -558,42 +563,83 @@ impl SpotSearch {
         let (wx0, wy0) = ((sx - REACH).max(0), (sy - REACH).max(0));
         let (wx1, wy1) = ((sx + REACH + 1).min(hw), (sy + REACH + 1).min(hh));
         self.mark.resize((hw * hh) as usize, 0);
+        let seed = (sy * hw + sx) as usize;
+        if self
+            .overflowed
+            .iter()
+            .any(|&(st, l)| st == self.mark[seed] && l >= level)
+        {
+            return None;
+        }
         self.stamp = self.stamp.wrapping_add(1);
         if self.stamp == 0 {
             self.mark.iter_mut().for_each(|m| *m = 0);
+            self.overflowed.clear();
             self.stamp = 1;
         }
         let stamp = self.stamp;
         let mark = &mut self.mark;
+        // Scanline fill: each popped seed is extended to its whole run on
+        // its row, then one seed per run of fillable pixels is pushed for
+        // the rows above and below (from one pixel left of the run to one
+        // right: 8-connected). The first seed is taken whatever its level.
+        let fillable = |mark: &[u32], i: usize| mark[i] != stamp && p[i] >= level;
         self.stack.clear();
         self.stack.push((sx, sy));
-        mark[(sy * hw + sx) as usize] = stamp;
-        let (mut n, mut mx, mut my, mut mxx, mut myy, mut mxy) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+        let (mut n, mut mx, mut my, mut mxx, mut myy, mut mxy) =
+            (0i64, 0i64, 0i64, 0i64, 0i64, 0i64);
         let (mut bx0, mut by0, mut bx1, mut by1) = (sx, sy, sx, sy);
         let mut sat = 0u32;
         while let Some((x, y)) = self.stack.pop() {
-            if n >= MAX_REGION_PX {
+            let row = y * hw;
+            if mark[(row + x) as usize] == stamp {
+                continue;
+            }
+            let (mut l, mut r) = (x, x);
+            while l > wx0 && fillable(mark, (row + l - 1) as usize) {
+                l -= 1;
+            }
+            while r + 1 < wx1 && fillable(mark, (row + r + 1) as usize) {
+                r += 1;
+            }
+            for xi in l..=r {
+                let i = (row + xi) as usize;
+                mark[i] = stamp;
+                let (fx, fy) = (i64::from(xi), i64::from(y));
+                mx += fx;
+                mxx += fx * fx;
+                mxy += fx * fy;
+                sat += u32::from(bgr[i * 3 + 2] >= CLIPPED);
+            }
+            let len = i64::from(r - l + 1);
+            n += len;
+            my += len * i64::from(y);
+            myy += len * i64::from(y) * i64::from(y);
+            if n as f64 > MAX_REGION_PX {
+                self.overflowed.push((stamp, level));
                 return None;
             }
-            let (fx, fy) = (f64::from(x), f64::from(y));
-            n += 1.0;
-            mx += fx;
-            my += fy;
-            mxx += fx * fx;
-            myy += fy * fy;
-            mxy += fx * fy;
-            (bx0, by0, bx1, by1) = (bx0.min(x), by0.min(y), bx1.max(x), by1.max(y));
-            sat += u32::from(bgr[((y * hw + x) * 3 + 2) as usize] >= CLIPPED);
-            for ny in (y - 1).max(wy0)..=(y + 1).min(wy1 - 1) {
-                for nx in (x - 1).max(wx0)..=(x + 1).min(wx1 - 1) {
-                    let i = (ny * hw + nx) as usize;
-                    if mark[i] != stamp && p[i] >= level {
-                        mark[i] = stamp;
-                        self.stack.push((nx, ny));
+            (bx0, by0, bx1, by1) = (bx0.min(l), by0.min(y), bx1.max(r), by1.max(y));
+            for ny in [y - 1, y + 1] {
+                if ny < wy0 || ny >= wy1 {
+                    continue;
+                }
+                let (mut xi, end) = ((l - 1).max(wx0), (r + 1).min(wx1 - 1));
+                while xi <= end {
+                    if fillable(mark, (ny * hw + xi) as usize) {
+                        self.stack.push((xi, ny));
+                        while xi <= end && fillable(mark, (ny * hw + xi) as usize) {
+                            xi += 1;
+                        }
+                    } else {
+                        xi += 1;
                     }
                 }
             }
         }
+        let n_px = n as f64;
+        let (mx, my, mxx, myy, mxy) = (mx as f64, my as f64, mxx as f64, myy as f64, mxy as f64);
+        let n = n_px;
         let (cx, cy) = (mx / n, my / n);
         Some(Flood {
             n,
@@ -983,6 +1029,85 @@ pub const STAGE1_FLOOR: f64 = -6.6915;
 mod tests {
     use super::*;
     use opencv::core::{CV_8UC3, Scalar};
+
+    /// The scanline flood grows exactly the 8-connected region within its
+    /// window that a plain pixel-by-pixel fill grows, and a seed inside a
+    /// region that already overflowed at the same level is not grown again.
+    #[test]
+    fn the_scanline_flood_is_the_8_connected_region() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand::rngs::StdRng::seed_from_u64(5);
+        let (w, h) = (160, 120);
+        let mut img =
+            Mat::new_rows_cols_with_default(h, w, CV_8UC3, Scalar::all(0.0)).expect("frame");
+        for v in img.data_bytes_mut().expect("bytes") {
+            *v = rng.random_range(0..=255);
+        }
+        let mut s = SpotSearch::default();
+        assert!(
+            s.prepare(&img, Rect::new(0, 0, w, h), &Weights::new(0.6, 0.4, 220.0))
+                .expect("prepare")
+        );
+        let (hw, hh) = s.size();
+        let p = s.p.data_bytes().expect("P").to_vec();
+        let (mut grown, mut overflowed) = (0, 0);
+        for (sx, sy, level) in [
+            (40, 30, 120u8),
+            (10, 50, 140),
+            (70, 5, 100),
+            (35, 35, 160),
+            (20, 20, 175),
+            (60, 40, 185),
+            (5, 5, 200),
+        ] {
+            // Reference: 8-connected breadth-first fill within +-40.
+            let (wx0, wy0, wx1, wy1) = (
+                (sx - 40).max(0),
+                (sy - 40).max(0),
+                (sx + 41).min(hw),
+                (sy + 41).min(hh),
+            );
+            let mut seen = vec![false; (hw * hh) as usize];
+            let mut todo = vec![(sx, sy)];
+            seen[(sy * hw + sx) as usize] = true;
+            let (mut n, mut mx) = (0usize, 0i64);
+            while let Some((x, y)) = todo.pop() {
+                n += 1;
+                mx += i64::from(x);
+                for ny in (y - 1).max(wy0)..=(y + 1).min(wy1 - 1) {
+                    for nx in (x - 1).max(wx0)..=(x + 1).min(wx1 - 1) {
+                        let i = (ny * hw + nx) as usize;
+                        if !seen[i] && p[i] >= level {
+                            seen[i] = true;
+                            todo.push((nx, ny));
+                        }
+                    }
+                }
+            }
+            match s.flood(sx, sy, level) {
+                Some(f) => {
+                    assert!(n as f64 <= MAX_REGION_PX);
+                    assert_eq!(f.n as usize, n, "seed ({sx}, {sy}) level {level}");
+                    assert!((f.cx - mx as f64 / n as f64).abs() < 1e-9);
+                    grown += 1;
+                }
+                None => {
+                    assert!(
+                        n as f64 > MAX_REGION_PX,
+                        "seed ({sx}, {sy}) level {level}: {n}"
+                    );
+                    assert!(s.flood(sx, sy, level).is_none());
+                    assert!(s.overflowed.len() == 1, "the second call was skipped");
+                    s.overflowed.clear();
+                    overflowed += 1;
+                }
+            }
+        }
+        assert!(
+            grown > 0 && overflowed > 0,
+            "grown {grown}, overflowed {overflowed}"
+        );
+    }
 
     #[test]
     fn the_stored_forest_parses() {
