@@ -50,7 +50,7 @@ use super::candidates::Weights;
 /// Local maxima of C analysed per frame, strongest first.
 pub const MAX_MAXIMA: usize = 250;
 /// Candidates of stage 1 passed on to stage 2.
-pub const STAGE2_KEEP: usize = 8;
+pub const STAGE2_KEEP: usize = 6;
 /// Number of stage-1 features.
 pub const STAGE1: usize = 14;
 /// Number of stage-2 features.
@@ -930,7 +930,7 @@ pub fn model_source<const N: usize>(name: &str, m: &Model<N>) -> String {
     )
 }
 
-// stage 1: 1255430 samples, 8623 positive; stage 2: 53298 samples, 6759 positive
+// stage 1: 1255430 samples, 8623 positive; stage 2: 42339 samples, 6640 positive
 /// Stage-1 model, fitted on the tune corpus ([`super::spot_fit`]).
 pub const STAGE1_MODEL: Model<14> = Model {
     lo: [
