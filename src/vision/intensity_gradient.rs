@@ -20,12 +20,13 @@
 //! - *A spot score instead of the largest mean gradient alone.* On real
 //!   photographs hundreds of places are bright peaks; the paper's mean
 //!   gradient favours sharp texture and highlights over a soft laser spot.
-//!   Each candidate is scored by two logistic models ([`super::spot`]) on
-//!   physical features: contrast, size, roundness, the glow of the halo, the
-//!   share of red in the light added around the core relative to the tissue
-//!   (in linear light), red saturation, and the paper's mean gradient as one
-//!   term. The models were fitted on the tune half of our real-photograph
-//!   corpus only.
+//!   Each candidate is scored in two stages ([`super::spot`]: a logistic
+//!   model, then a boosted forest, [`super::boost`]) on physical features:
+//!   contrast, size, roundness, the glow of the halo, the share of red in
+//!   the light added around the core relative to the tissue (in linear
+//!   light), red saturation, contrast against the tissue's texture, and the
+//!   paper's mean gradient as one term. Both were fitted on the tune
+//!   photographs of our real-photograph corpus only.
 //! - *The paper's region, at a level relative to the spot.* The winner's
 //!   region is the paper's binary image of P (opening, closing, outer
 //!   contour) at full resolution, at a level `LOCAL_LEVEL` of the way from

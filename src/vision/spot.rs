@@ -637,9 +637,8 @@ impl SpotSearch {
                 }
             }
         }
-        let n_px = n as f64;
-        let (mx, my, mxx, myy, mxy) = (mx as f64, my as f64, mxx as f64, myy as f64, mxy as f64);
-        let n = n_px;
+        // Integer sums are exact; the moments are taken in f64.
+        let [n, mx, my, mxx, myy, mxy] = [n, mx, my, mxx, myy, mxy].map(|v| v as f64);
         let (cx, cy) = (mx / n, my / n);
         Some(Flood {
             n,
