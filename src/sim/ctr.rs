@@ -87,27 +87,36 @@ impl CtrKinematics {
             .compose(&arc(self.inner_curvature, q[1].max(0.0)))
     }
 
-    /// Whether `hit` is true for any point of [`Self::backbone`], stopping
-    /// at the first (contact checks run this thousands of times per run, so
-    /// it neither allocates nor visits points past a hit).
+    /// Whether `hit` is true for any point of [`Self::backbone`] at least
+    /// `from_arc_mm` of arc length from the base, stopping at the first
+    /// (contact checks run this thousands of times per run, so it neither
+    /// allocates nor visits points past a hit). A point within arc length s
+    /// of the base is within s of it, so a caller whose obstacles all lie
+    /// beyond z = Z passes Z and skips the points that cannot touch them.
     pub fn any_backbone_point(
         &self,
         q: &JointVector,
         spacing_mm: f64,
+        from_arc_mm: f64,
         mut hit: impl FnMut(&Vector3<f64>) -> bool,
     ) -> bool {
         let s1 = q[0].max(0.0);
         let s2 = q[1].max(0.0);
         let n1 = (s1 / spacing_mm).ceil().max(1.0) as usize;
         let n2 = (s2 / spacing_mm).ceil().max(1.0) as usize;
-        (1..=n1).any(|i| hit(&arc(self.outer_curvature, s1 * i as f64 / n1 as f64).position)) || {
-            let outer_end = arc(self.outer_curvature, s1).compose(&roll(q[2]));
-            (1..=n2).any(|i| {
-                hit(&outer_end
-                    .compose(&arc(self.inner_curvature, s2 * i as f64 / n2 as f64))
-                    .position)
-            })
-        }
+        let outer = |i: usize| s1 * i as f64 / n1 as f64;
+        let inner = |i: usize| s2 * i as f64 / n2 as f64;
+        (1..=n1)
+            .filter(|&i| outer(i) >= from_arc_mm)
+            .any(|i| hit(&arc(self.outer_curvature, outer(i)).position))
+            || {
+                let outer_end = arc(self.outer_curvature, s1).compose(&roll(q[2]));
+                (1..=n2).filter(|&i| s1 + inner(i) >= from_arc_mm).any(|i| {
+                    hit(&outer_end
+                        .compose(&arc(self.inner_curvature, inner(i)))
+                        .position)
+                })
+            }
     }
 
     /// Points along the backbone, base to tip, at most `spacing_mm` apart;
@@ -162,10 +171,18 @@ mod tests {
         let pts = k.backbone(&q, 2.0);
         assert!((pts.last().copied().unwrap_or_default() - k.tip_pose(&q).position).norm() < 1e-9);
         let mut visited = Vec::new();
-        k.any_backbone_point(&q, 2.0, |p| {
+        k.any_backbone_point(&q, 2.0, 0.0, |p| {
             visited.push(*p);
             false
         });
         assert_eq!(visited, pts);
+        // From 60 mm of arc: the outer tube's 25 points (50 mm) are skipped,
+        // and the inner tube's first 4 (58 mm at most).
+        let mut visited = Vec::new();
+        k.any_backbone_point(&q, 2.0, 60.0, |p| {
+            visited.push(*p);
+            false
+        });
+        assert_eq!(visited, pts[29..]);
     }
 }

@@ -42,6 +42,15 @@ impl Obstacle {
         }
     }
 
+    /// The lowest z of its solid material, mm: no point below it is
+    /// blocked.
+    pub fn lowest_z_mm(&self) -> f64 {
+        match self {
+            Obstacle::Channel { z, .. } => z[0],
+            Obstacle::Block { min, .. } => min[2],
+        }
+    }
+
     /// Whether a point lies inside solid material.
     pub fn blocks(&self, p: &Vector3<f64>) -> bool {
         match self {

@@ -39,6 +39,9 @@ pub struct MarkerView {
 pub struct Plant {
     kinematics: CtrKinematics,
     obstacles: Vec<Obstacle>,
+    /// Backbone points closer to the base than this arc length cannot touch
+    /// any obstacle (the lowest z of them all, at least 0).
+    contact_from_mm: f64,
     pinhole: Pinhole,
     joint_map: JointMap,
     marker_mm: Vector3<f64>,
@@ -75,6 +78,12 @@ impl Plant {
                 inner_curvature: p.inner_curvature_per_mm,
             },
             obstacles: p.obstacles.iter().map(Obstacle::from_config).collect(),
+            contact_from_mm: p
+                .obstacles
+                .iter()
+                .map(|o| Obstacle::from_config(o).lowest_z_mm())
+                .fold(f64::INFINITY, f64::min)
+                .max(0.0),
             pinhole: Pinhole::from_config(&config.camera),
             joint_map: JointMap::new(
                 config.motors.lead_mm_per_rev,
@@ -238,7 +247,7 @@ impl Plant {
 
     fn nominal_free(&self, q: &JointVector, k: &CtrKinematics) -> bool {
         self.obstacles.is_empty()
-            || !k.any_backbone_point(q, BACKBONE_SPACING_MM, |p| {
+            || !k.any_backbone_point(q, BACKBONE_SPACING_MM, self.contact_from_mm, |p| {
                 self.obstacles.iter().any(|o| o.blocks(p))
             })
     }
