@@ -72,18 +72,19 @@ impl Plant {
     pub fn new(config: &Config) -> Self {
         let p = &config.plant;
         let start = p.start_joint();
+        let obstacles: Vec<Obstacle> = p.obstacles.iter().map(Obstacle::from_config).collect();
+        let contact_from_mm = obstacles
+            .iter()
+            .map(Obstacle::lowest_z_mm)
+            .fold(f64::INFINITY, f64::min)
+            .max(0.0);
         Self {
             kinematics: CtrKinematics {
                 outer_curvature: p.outer_curvature_per_mm,
                 inner_curvature: p.inner_curvature_per_mm,
             },
-            obstacles: p.obstacles.iter().map(Obstacle::from_config).collect(),
-            contact_from_mm: p
-                .obstacles
-                .iter()
-                .map(|o| Obstacle::from_config(o).lowest_z_mm())
-                .fold(f64::INFINITY, f64::min)
-                .max(0.0),
+            obstacles,
+            contact_from_mm,
             pinhole: Pinhole::from_config(&config.camera),
             joint_map: JointMap::new(
                 config.motors.lead_mm_per_rev,

@@ -207,6 +207,8 @@ impl Forest {
                 threshold: [f32::INFINITY; INNER],
                 leaf: [0.0; LEAVES],
             };
+            // Per inner node, the last bin that goes left (all: no split).
+            let mut left_bins = [usize::MAX; INNER];
             for depth in 0..DEPTH {
                 let first = (1 << depth) - 1;
                 let width = 1 << depth;
@@ -228,12 +230,15 @@ impl Forest {
                         tree.feature[first + k] = f as u8;
                         tree.threshold[first + k] =
                             edges[f].get(b).map_or(f32::INFINITY, |&e| e as f32);
+                        left_bins[first + k] = b;
                     }
                 }
+                // x <= edge[b] exactly when x's bin is at most b, so the fit
+                // routes by bin as prediction will by threshold.
                 for i in 0..n {
                     let k = node[i];
                     let f = usize::from(tree.feature[k]);
-                    let left = f64::from(tree.threshold[k]) >= edge_value(&edges[f], binned[i][f]);
+                    let left = usize::from(binned[i][f]) <= left_bins[k];
                     node[i] = 2 * k + if left { 1 } else { 2 };
                 }
             }
@@ -271,12 +276,6 @@ fn quantile_edges(values: impl Iterator<Item = f64>, bins: usize) -> Vec<f64> {
         .collect();
     edges.dedup();
     edges
-}
-
-/// A value inside bin `b` for the routing during the fit: the bin's upper
-/// edge (the last bin: above every edge).
-fn edge_value(edges: &[f64], b: u8) -> f64 {
-    edges.get(usize::from(b)).copied().unwrap_or(f64::INFINITY)
 }
 
 /// The best (feature, bin) split of node `k`'s histograms: samples in bins
@@ -331,6 +330,17 @@ mod tests {
         (x, y)
     }
 
+    fn fit_rounds(x: &[Vec<f64>], y: &[bool], rounds: usize) -> Forest {
+        Forest::fit(
+            x,
+            y,
+            &FitParams {
+                rounds,
+                ..FitParams::default()
+            },
+        )
+    }
+
     #[test]
     fn a_forest_learns_an_interaction_a_linear_score_cannot() {
         let (x, y) = xor_samples();
@@ -350,12 +360,8 @@ mod tests {
     #[test]
     fn the_fit_is_deterministic_and_its_text_round_trips() {
         let (x, y) = xor_samples();
-        let params = FitParams {
-            rounds: 20,
-            ..FitParams::default()
-        };
-        let a = Forest::fit(&x, &y, &params);
-        let b = Forest::fit(&x, &y, &params);
+        let a = fit_rounds(&x, &y, 20);
+        let b = fit_rounds(&x, &y, 20);
         assert_eq!(a, b);
         let back = Forest::parse(&a.to_text()).expect("parses");
         for r in &x {
@@ -366,15 +372,7 @@ mod tests {
     #[test]
     fn malformed_text_is_an_error_naming_the_line() {
         let (x, y) = xor_samples();
-        let text = Forest::fit(
-            &x,
-            &y,
-            &FitParams {
-                rounds: 2,
-                ..FitParams::default()
-            },
-        )
-        .to_text();
+        let text = fit_rounds(&x, &y, 2).to_text();
         assert!(Forest::parse("").is_err());
         assert!(Forest::parse("tree 3 0 1\n").is_err());
         let cut: String = text.lines().take(2).collect::<Vec<_>>().join("\n");
@@ -399,14 +397,7 @@ mod tests {
     #[test]
     fn a_short_or_nan_sample_scores_without_panicking() {
         let (x, y) = xor_samples();
-        let forest = Forest::fit(
-            &x,
-            &y,
-            &FitParams {
-                rounds: 5,
-                ..FitParams::default()
-            },
-        );
+        let forest = fit_rounds(&x, &y, 5);
         assert!(forest.logit(&[]).is_finite());
         assert!(forest.logit(&[f64::NAN, 0.2, 0.5]).is_finite());
     }

@@ -653,8 +653,9 @@ impl SpotSearch {
     }
 
     /// Stage 2 for one peak: the region of P above half-way between its
-    /// peak and the tissue, and its features; `None` when the region is
-    /// empty or the tissue ring holds no pixel.
+    /// peak and the tissue (or three quarters, see below), and its
+    /// features; `None` when no compact region grows or the tissue ring
+    /// holds no pixel.
     pub fn stage2(
         &mut self,
         peak: &Peak,
