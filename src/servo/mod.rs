@@ -365,7 +365,18 @@ impl Servo {
 
         // 2. Plan in scaled units, command in motor radians, clamp.
         let dx_d = reference::desired_displacement(&x, &reference);
-        let (dq_s, gp) = law::plan_step(self.law, &self.cfg, &self.j, &dx_d, &self.cond_gradient);
+        let (dq_s, gp) = if self.robust.is_some() {
+            let dq_s = robust::plan_within_limits(
+                &self.j,
+                &dx_d,
+                motor_position,
+                &self.limits,
+                &self.scale,
+            );
+            (dq_s, false)
+        } else {
+            law::plan_step(self.law, &self.cfg, &self.j, &dx_d, &self.cond_gradient)
+        };
         let dq = dq_s.component_mul(&self.scale);
         let clamped = self.limits.clamp(motor_position, &dq);
         out.used_gradient_projection = gp;

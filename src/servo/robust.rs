@@ -27,15 +27,19 @@
 //!    singular. The covariance shrinks only by the fraction used, so
 //!    information that was refused is not counted as learned.
 //!
+//! 4. It plans Eq. 6 within the joint limits: a joint the limits would cut
+//!    is dropped and the step planned from the others
+//!    ([`plan_within_limits`]).
+//!
 //! Everything is in scaled joint units (see `ServoConfig::joint_scale`),
 //! which is what makes an isotropic initial covariance meaningful.
 
 use nalgebra::Matrix3;
 
-use super::jacobian::{Jacobian, Pixel, SkipReason, cond, update_guard};
+use super::jacobian::{Jacobian, Pixel, SkipReason, cond, pseudo_inverse, update_guard};
 use super::law::{GramPencil, JacobianUpdate};
 use crate::config::ServoConfig;
-use crate::units::JointVector;
+use crate::units::{JointVector, StepLimits};
 
 /// Candidate fractions of the update tried by the cond guard.
 const GUARD_CANDIDATES: usize = 50;
@@ -132,6 +136,42 @@ impl RobustEstimator {
     }
 }
 
+/// `jo-robust`'s step (scaled units): Eq. 6, re-planned without any joint
+/// that the limits would cut.
+///
+/// Why: the CTR is redundant (three joints, two image coordinates), and
+/// cutting a joint at its limit after planning leaves only the other
+/// joints' share of the step, so the marker creeps or stops while the free
+/// joints could make the whole motion (under noise the estimate leans on
+/// q1, which then runs into its limit and the run ends there). As in the
+/// saturation in the null space of Flacco et al. (2012), each joint that
+/// would cross its limit is dropped (its column zeroed) and the step is
+/// planned again from the others, while two remain. The limits are the ones
+/// the host enforces anyway; nothing of the plant enters. `at` is the motor
+/// position (motor radians).
+pub fn plan_within_limits(
+    j: &Jacobian,
+    dx_d: &Pixel,
+    at: &JointVector,
+    limits: &StepLimits,
+    scale: &JointVector,
+) -> JointVector {
+    let mut free = JointVector::repeat(1.0);
+    loop {
+        let usable = j * Matrix3::from_diagonal(&free);
+        let dq_s = (pseudo_inverse(&usable) * dx_d).component_mul(&free);
+        let dq = dq_s.component_mul(scale);
+        let largest = (0..3)
+            .map(|i| dq[i].abs() / limits.max_step_rad[i])
+            .fold(1.0_f64, f64::max);
+        let cut = limits.clamp(at, &dq) - dq / largest;
+        match (0..3).find(|&i| free[i] > 0.0 && cut[i].abs() > 1e-9) {
+            Some(i) if free.sum() > 2.0 => free[i] = 0.0,
+            _ => return dq_s,
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -157,6 +197,43 @@ mod tests {
             j = est.update(&cfg(), &j, &dq, &(truth * dq)).jacobian;
         }
         assert!((j - truth).norm() < 0.1 * start, "{j} vs {truth}");
+    }
+
+    /// The default limits; the motors read zero at q = (50 mm, 50 mm, 0),
+    /// so q1 has 30 mm (~23.6 motor rad) to its lower limit.
+    fn limits() -> StepLimits {
+        crate::config::Config::default().motors.step_limits()
+    }
+
+    #[test]
+    fn a_step_within_the_limits_is_the_pseudo_inverse_step() {
+        let j = Jacobian::new(10.0, -3.0, 20.0, 2.0, 12.0, -5.0);
+        let dx = Pixel::new(4.0, -3.0);
+        let ones = JointVector::repeat(1.0);
+        let dq = plan_within_limits(&j, &dx, &JointVector::zeros(), &limits(), &ones);
+        assert!((dq - pseudo_inverse(&j) * dx).norm() < 1e-12);
+    }
+
+    #[test]
+    fn a_joint_at_its_limit_is_dropped_and_the_others_make_the_whole_motion() {
+        // q1 carries most of the planned motion, in the direction of its
+        // lower limit, where it already is.
+        let j = Jacobian::new(20.0, 2.0, 1.0, 1.0, 3.0, 10.0);
+        let dx = Pixel::new(-10.0, 0.0);
+        let lim = limits();
+        let at_lower = lim.map.motor_from_joint(&lim.q_min);
+        let at = JointVector::new(at_lower[0], 0.0, 0.0);
+        let ones = JointVector::repeat(1.0);
+        assert!(
+            (pseudo_inverse(&j) * dx)[0] < -0.4,
+            "the plain step uses q1"
+        );
+        let dq = plan_within_limits(&j, &dx, &at, &lim, &ones);
+        assert_eq!(dq[0], 0.0);
+        assert!((j * dq - dx).norm() < 1e-9, "q2 and q3 make it all: {dq}");
+        // Cutting after planning, as the literal laws do, loses most of it.
+        let cut = lim.clamp(&at, &(pseudo_inverse(&j) * dx));
+        assert!((j * cut - dx).norm() > 5.0);
     }
 
     #[test]
