@@ -690,6 +690,9 @@ impl Default for NoiseStudyConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Singular3StudyConfig {
+    /// How far the inner tube is out of the outer tube at the start, mm
+    /// (0 = hidden: the robot is straight, Sec. VI.B.1).
+    pub inner_extension_mm: f64,
     /// Marker depth along the start camera's optical axis, mm.
     pub depth_mm: f64,
     /// Start offset of the marker from the principal point, px.
@@ -701,6 +704,7 @@ pub struct Singular3StudyConfig {
 impl Default for Singular3StudyConfig {
     fn default() -> Self {
         Self {
+            inner_extension_mm: 0.0,
             depth_mm: 100.0,
             offset_px: 80.0,
             noise_px: 5.0,

@@ -200,6 +200,7 @@ const RANGES: &[Range] = &[
     Range { key: "study.confined.noise_px", lo: 0.0, hi: 100.0, why: "pixels; more noise than that is no detection at all", get: |c| vec![c.study.confined.noise_px] },
     Range { key: "study.confined.max_draws", lo: 1.0, hi: 10_000.0, why: "draws per run; each runs a feasibility search", get: |c| vec![c.study.confined.max_draws as f64] },
     Range { key: "study.noise.levels_px", lo: 0.0, hi: 100.0, why: "pixels; more noise than that is no detection at all", get: |c| c.study.noise.levels_px.clone() },
+    Range { key: "study.singular3.inner_extension_mm", lo: 0.0, hi: REACH_MM, why: "mm of inner tube out of the outer tube", get: |c| vec![c.study.singular3.inner_extension_mm] },
     Range { key: "study.singular3.depth_mm", lo: 1.0, hi: REACH_MM, why: "mm in front of the camera", get: |c| vec![c.study.singular3.depth_mm] },
     Range { key: "study.singular3.offset_px", lo: 0.0, hi: 1000.0, why: "pixels from the principal point", get: |c| vec![c.study.singular3.offset_px] },
     Range { key: "study.singular3.noise_px", lo: 0.0, hi: 100.0, why: "pixels", get: |c| vec![c.study.singular3.noise_px] },

@@ -251,9 +251,8 @@ pub fn run_config(
             scenarios::confined_config(base, plant_seed, &mut rng)
         }
         StudyKind::Singular3 => {
-            let s3 = &base.study.singular3;
-            let mut c = scenarios::singular3_config(base, s3.depth_mm, s3.offset_px);
-            c.plant.noise_px = s3.noise_px;
+            let mut c = scenarios::singular3_config(base);
+            c.plant.noise_px = base.study.singular3.noise_px;
             c.plant.seed = plant_seed;
             (c, fixed)
         }

@@ -115,9 +115,17 @@ pub fn confined_config<R: Rng + ?Sized>(
 /// point and the marker sits almost on the start camera's optical axis, far
 /// away (`depth_mm`) and `offset_px` off the principal point along the
 /// image diagonal, so reaching the target asks for motion along the optical
-/// axis, where the image Jacobian of the camera loses rank.
-pub fn singular3_config(base: &Config, depth_mm: f64, offset_px: f64) -> Config {
+/// axis, where the image Jacobian of the camera loses rank. The start is
+/// the configured one with the inner tube out by `inner_extension_mm`
+/// (default 0, hidden: only then is q1 a translation along the optical
+/// axis, as the paper's "pure backward translational endoscope motion"
+/// needs; a curved tube lets the laws tilt the camera instead).
+pub fn singular3_config(base: &Config) -> Config {
+    let s3 = &base.study.singular3;
+    let (depth_mm, offset_px) = (s3.depth_mm, s3.offset_px);
     let mut c = base.clone();
+    let start = base.plant.start_joint();
+    set_start(&mut c, [start[0], s3.inner_extension_mm, start[2]]);
     c.servo.target_px = [c.camera.cx, c.camera.cy];
     let plant = Plant::new(&c);
     let pose = plant.tip_pose();
