@@ -44,7 +44,6 @@ impl Pose {
 
 /// Constant-curvature arc of length `s` bending towards local +x.
 fn arc(curvature: f64, s: f64) -> Pose {
-    let angle = curvature * s;
     if curvature.abs() < 1e-12 {
         return Pose {
             position: Vector3::new(0.0, 0.0, s),
@@ -52,13 +51,65 @@ fn arc(curvature: f64, s: f64) -> Pose {
         };
     }
     Pose {
-        position: Vector3::new(
-            (1.0 - angle.cos()) / curvature,
-            0.0,
-            angle.sin() / curvature,
-        ),
-        rotation: *Rotation3::from_axis_angle(&Vector3::y_axis(), angle).matrix(),
+        position: arc_end(curvature, s),
+        rotation: *Rotation3::from_axis_angle(&Vector3::y_axis(), curvature * s).matrix(),
     }
+}
+
+/// The points of an arc at arc lengths `i * step` for `i` in
+/// `first..=last`, in the arc's own frame: the angle advances by a fixed
+/// rotation, so a walk costs two `sin_cos` however many points it visits
+/// (the contact checks visit thousands per step).
+struct ArcWalk {
+    curvature: f64,
+    step: f64,
+    i: usize,
+    last: usize,
+    sin_cos: (f64, f64),
+    turn: (f64, f64),
+}
+
+impl ArcWalk {
+    fn new(curvature: f64, step: f64, first: usize, last: usize) -> Self {
+        Self {
+            curvature,
+            step,
+            i: first,
+            last,
+            sin_cos: (curvature * step * first as f64).sin_cos(),
+            turn: (curvature * step).sin_cos(),
+        }
+    }
+}
+
+impl Iterator for ArcWalk {
+    type Item = Vector3<f64>;
+
+    fn next(&mut self) -> Option<Vector3<f64>> {
+        if self.i > self.last {
+            return None;
+        }
+        let point = if self.curvature.abs() < 1e-12 {
+            Vector3::new(0.0, 0.0, self.step * self.i as f64)
+        } else {
+            let (sin, cos) = self.sin_cos;
+            Vector3::new((1.0 - cos) / self.curvature, 0.0, sin / self.curvature)
+        };
+        let ((s, c), (sd, cd)) = (self.sin_cos, self.turn);
+        self.sin_cos = (s * cd + c * sd, c * cd - s * sd);
+        self.i += 1;
+        Some(point)
+    }
+}
+
+/// The end point of [`arc`] alone: one `sin_cos` and no rotation, for the
+/// contact checks that visit thousands of backbone points per step.
+fn arc_end(curvature: f64, s: f64) -> Vector3<f64> {
+    if curvature.abs() < 1e-12 {
+        return Vector3::new(0.0, 0.0, s);
+    }
+    let (sin, cos) = (curvature * s).sin_cos();
+    Vector3::new((1.0 - cos) / curvature, 0.0, sin / curvature)
 }
 
 fn roll(theta: f64) -> Pose {
@@ -106,17 +157,18 @@ impl CtrKinematics {
         let n2 = (s2 / spacing_mm).ceil().max(1.0) as usize;
         let outer = |i: usize| s1 * i as f64 / n1 as f64;
         let inner = |i: usize| s2 * i as f64 / n2 as f64;
-        (1..=n1)
-            .filter(|&i| outer(i) >= from_arc_mm)
-            .any(|i| hit(&arc(self.outer_curvature, outer(i)).position))
-            || {
-                let outer_end = arc(self.outer_curvature, s1).compose(&roll(q[2]));
-                (1..=n2).filter(|&i| s1 + inner(i) >= from_arc_mm).any(|i| {
-                    hit(&outer_end
-                        .compose(&arc(self.inner_curvature, inner(i)))
-                        .position)
-                })
-            }
+        let outer_from = (1..=n1).find(|&i| outer(i) >= from_arc_mm);
+        if let Some(first) = outer_from
+            && ArcWalk::new(self.outer_curvature, s1 / n1 as f64, first, n1).any(|p| hit(&p))
+        {
+            return true;
+        }
+        let outer_end = arc(self.outer_curvature, s1).compose(&roll(q[2]));
+        let Some(first) = (1..=n2).find(|&i| s1 + inner(i) >= from_arc_mm) else {
+            return false;
+        };
+        ArcWalk::new(self.inner_curvature, s2 / n2 as f64, first, n2)
+            .any(|p| hit(&(outer_end.position + outer_end.rotation * p)))
     }
 
     /// Points along the backbone, base to tip, at most `spacing_mm` apart;
@@ -151,6 +203,21 @@ mod tests {
     use super::*;
 
     #[test]
+    fn an_arc_walk_visits_the_points_of_the_arc() {
+        for curvature in [0.0, 0.0125, -0.05] {
+            let walk: Vec<_> = ArcWalk::new(curvature, 0.7, 3, 140).collect();
+            assert_eq!(walk.len(), 138);
+            for (k, p) in walk.iter().enumerate() {
+                let s = 0.7 * (k + 3) as f64;
+                assert!(
+                    (p - arc(curvature, s).position).norm() < 1e-9,
+                    "{curvature} {s}"
+                );
+            }
+        }
+    }
+
+    #[test]
     fn straight_tubes_translate_along_z() {
         let k = CtrKinematics {
             outer_curvature: 0.0,
@@ -175,7 +242,12 @@ mod tests {
             visited.push(*p);
             false
         });
-        assert_eq!(visited, pts);
+        let same = |a: &[Vector3<f64>], b: &[Vector3<f64>]| {
+            a.len() == b.len() && a.iter().zip(b).all(|(p, q)| (p - q).norm() < 1e-9)
+        };
+        // The walk turns by a fixed rotation per point, so it agrees with
+        // the direct formula to rounding.
+        assert!(same(&visited, &pts));
         // From 60 mm of arc: the outer tube's 25 points (50 mm) are skipped,
         // and the inner tube's first 4 (58 mm at most).
         let mut visited = Vec::new();
@@ -183,6 +255,6 @@ mod tests {
             visited.push(*p);
             false
         });
-        assert_eq!(visited, pts[29..]);
+        assert!(same(&visited, &pts[29..]));
     }
 }
