@@ -5,7 +5,8 @@
 #   - confined, noise, singular3 for seeds 1-5 (one JSON line each, plus
 #     the stdout table and wall time);
 #   - seed 1 with --out: plots copied to docs/servo/;
-#   - +-20 % sweeps of each contact parameter of the confined study.
+#   - +-20 % sweeps of each contact parameter of the confined study;
+#   - singular3 against the inner tube's extension at the start.
 # Everything lands in OUT/*.txt and OUT/*.json; docs/servo.md quotes them.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -39,4 +40,7 @@ sweep "study.confined.width_mm=12.8,16,19.2" width
 "$bin" sim --study confined --geometry-only --runs 100 --seed 1 \
   --sweep "study.confined.contact.breakaway[0]=0.8,1,1.2" --out "$out/sweep_plots" > /dev/null
 cp "$out/sweep_plots/sweep_success.png" docs/servo/sweep_breakaway_q1_success.png
+# Singular configuration 3 against the inner tube's extension at the start.
+"$bin" sim --study singular3 --geometry-only --runs 100 --seed 1 \
+  --sweep "study.singular3.inner_extension_mm=0,5,10,20,50" --json > "$out/s3sweep_inner.txt"
 echo "done: $out"

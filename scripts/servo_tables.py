@@ -85,6 +85,17 @@ for p in sorted(out.glob("sweep_*.txt")):
         cells.append(f"{row['value']:g}: {pct(L['mfvs']['success_rate'])} / {pct(L['jo-cn']['success_rate'])} / {pct(L['jo-robust']['success_rate'])}")
     print(f"- `{d['sweep']}`: " + "; ".join(cells))
 print()
+print("### singular3 against the inner tube's extension at the start (seed 1)\n")
+p = out / "s3sweep_inner.txt"
+if p.exists():
+    d = json.loads(p.read_text().strip().splitlines()[-1])
+    print("| inner tube out, mm | MFVS peak | JO-CN peak | ratio | JO-CN max cond (mean) | success MFVS / JO-CN / ours |")
+    print("|---|---|---|---|---|---|")
+    for row in d["rows"]:
+        L = row["laws"]
+        m, j, r = L["mfvs"], L["jo-cn"], L["jo-robust"]
+        print(f"| {row['value']:g} | {num(m['peak_cond'])} | {num(j['peak_cond'])} | {m['peak_cond'] / j['peak_cond']:.3g} | {num(j['max_cond'])} | {pct(m['success_rate'])} / {pct(j['success_rate'])} / {pct(r['success_rate'])} |")
+print()
 t = out / "times.txt"
 if t.exists():
     print("wall times: " + "; ".join(t.read_text().strip().splitlines()))
