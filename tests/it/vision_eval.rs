@@ -261,10 +261,7 @@ fn saliency_methods_run_on_the_synthetic_set() {
 #[test]
 #[ignore = "fits the spot score on CTRVS_FIT_DIR (e.g. /tmp/corpus/tune)"]
 fn fit_spot_score() {
-    let Ok(dir) = std::env::var("CTRVS_FIT_DIR") else {
-        eprintln!("CTRVS_FIT_DIR not set");
-        return;
-    };
+    let dir = std::env::var("CTRVS_FIT_DIR").expect("CTRVS_FIT_DIR: the tune folder to fit on");
     let synthetic = std::env::var("CTRVS_FIT_SYNTHETIC")
         .ok()
         .and_then(|n| n.parse().ok())
