@@ -50,10 +50,17 @@ fn arc(curvature: f64, s: f64) -> Pose {
             rotation: Matrix3::identity(),
         };
     }
+    let angle = curvature * s;
     Pose {
-        position: arc_end(curvature, s),
-        rotation: *Rotation3::from_axis_angle(&Vector3::y_axis(), curvature * s).matrix(),
+        position: chord(curvature, angle.sin_cos()),
+        rotation: *Rotation3::from_axis_angle(&Vector3::y_axis(), angle).matrix(),
     }
+}
+
+/// The end of a curved arc in its own frame, from the sine and cosine of
+/// its angle.
+fn chord(curvature: f64, (sin, cos): (f64, f64)) -> Vector3<f64> {
+    Vector3::new((1.0 - cos) / curvature, 0.0, sin / curvature)
 }
 
 /// The points of an arc at arc lengths `i * step` for `i` in
@@ -92,24 +99,13 @@ impl Iterator for ArcWalk {
         let point = if self.curvature.abs() < 1e-12 {
             Vector3::new(0.0, 0.0, self.step * self.i as f64)
         } else {
-            let (sin, cos) = self.sin_cos;
-            Vector3::new((1.0 - cos) / self.curvature, 0.0, sin / self.curvature)
+            chord(self.curvature, self.sin_cos)
         };
         let ((s, c), (sd, cd)) = (self.sin_cos, self.turn);
         self.sin_cos = (s * cd + c * sd, c * cd - s * sd);
         self.i += 1;
         Some(point)
     }
-}
-
-/// The end point of [`arc`] alone: one `sin_cos` and no rotation, for the
-/// contact checks that visit thousands of backbone points per step.
-fn arc_end(curvature: f64, s: f64) -> Vector3<f64> {
-    if curvature.abs() < 1e-12 {
-        return Vector3::new(0.0, 0.0, s);
-    }
-    let (sin, cos) = (curvature * s).sin_cos();
-    Vector3::new((1.0 - cos) / curvature, 0.0, sin / curvature)
 }
 
 fn roll(theta: f64) -> Pose {
