@@ -26,8 +26,17 @@
 //!    Eq. 24 it never lets a stalled tube (dq without dx) make the estimate
 //!    singular. The covariance shrinks only by the fraction used, so
 //!    information that was refused is not counted as learned.
-//!
-//! 4. It plans Eq. 6 within the joint limits: a joint the limits would cut
+//! 4. One exception to the guard: when over the last five motions the
+//!    marker went against the way the estimate predicted, by more than the
+//!    noise could explain (the predicted sum is over twice the noise of a
+//!    displacement; the observed sum telescopes to the difference of two
+//!    detections, so noise as large as a step does not fake it), the whole
+//!    update is taken. A J0 that is wrong in sign (initialised under
+//!    noise) can only be corrected through a singular estimate, which the
+//!    guard would refuse for ever while the marker leaves the view. A
+//!    stalled tube (no motion) is not a contradiction, so the guard still
+//!    keeps a wall from making the estimate singular.
+//! 5. It plans Eq. 6 within the joint limits: a joint the limits would cut
 //!    is dropped and the step planned from the others
 //!    ([`plan_within_limits`]).
 //!
@@ -40,6 +49,10 @@ use super::jacobian::{Jacobian, Pixel, SkipReason, cond, pseudo_inverse, update_
 use super::law::{GramPencil, JacobianUpdate};
 use crate::config::ServoConfig;
 use crate::units::{JointVector, StepLimits};
+
+/// Motions over which `jo-robust` checks that the marker goes the way its
+/// estimate predicts.
+const WATCH_STEPS: usize = 5;
 
 /// Candidate fractions of the update tried by the cond guard.
 const GUARD_CANDIDATES: usize = 50;
@@ -55,6 +68,8 @@ pub struct RobustEstimator {
     r: f64,
     r_floor: f64,
     alpha: f64,
+    /// The last motions: (predicted by the estimate, observed), pixels.
+    recent: std::collections::VecDeque<(Pixel, Pixel)>,
 }
 
 impl RobustEstimator {
@@ -77,11 +92,24 @@ impl RobustEstimator {
         let r0 = (2.0 * cfg.eta_px * cfg.eta_px).max(r_floor);
         Self {
             p: Matrix3::identity() * sd0 * sd0,
+            recent: Default::default(),
             q: drift * drift,
             r: r0,
             r_floor,
             alpha: cfg.robust_noise_alpha.clamp(1e-3, 1.0),
         }
+    }
+
+    /// Over the last [`WATCH_STEPS`] motions the marker moved against the
+    /// way the estimate predicted, which predicted more than twice the
+    /// noise of one displacement (see item 4 of the module doc).
+    fn diverging(&self) -> bool {
+        if self.recent.len() < WATCH_STEPS {
+            return false;
+        }
+        let predicted: Pixel = self.recent.iter().map(|(p, _)| p).sum();
+        let observed: Pixel = self.recent.iter().map(|(_, o)| o).sum();
+        predicted.norm() > 2.0 * (2.0 * self.r).sqrt() && predicted.dot(&observed) < 0.0
     }
 
     /// The current estimate of the displacement noise variance, px^2.
@@ -103,13 +131,21 @@ impl RobustEstimator {
             return JacobianUpdate::skipped(j, cond_before, reason);
         }
         let innovation = dx - j * dq;
+        self.recent.push_back((j * dq, *dx));
+        if self.recent.len() > WATCH_STEPS {
+            self.recent.pop_front();
+        }
+        let diverging = self.diverging();
+        if diverging {
+            self.recent.clear();
+        }
         let pdq = self.p * dq;
         let spread = dq.dot(&pdq).max(0.0);
         let gain = pdq / (spread + self.r);
         let full = innovation * gain.transpose();
         let cond_full = cond(&(j + full));
         let limit = cond_before * (1.0 + cfg.cond_rise_threshold);
-        let fraction = if !cond_before.is_finite() || cond_full <= limit {
+        let fraction = if diverging || !cond_before.is_finite() || cond_full <= limit {
             1.0
         } else {
             let pencil = GramPencil::new(j, &full);
@@ -234,6 +270,51 @@ mod tests {
         // Cutting after planning, as the literal laws do, loses most of it.
         let cut = lim.clamp(&at, &(pseudo_inverse(&j) * dx));
         assert!((j * cut - dx).norm() > 5.0);
+    }
+
+    /// Feeds `steps` secants along q1 where the marker moves by `moved`
+    /// px while the estimate predicts as much the other way (q2's column is
+    /// twice as long, so shrinking q1's raises cond); returns the updates.
+    fn contradicted(moved: f64, steps: usize) -> Vec<JacobianUpdate> {
+        let mut j = Jacobian::new(-moved, 0.0, 0.0, 0.0, 2.0 * moved, 0.0);
+        let mut est = RobustEstimator::new(&cfg(), &j);
+        let dq = JointVector::new(1.0, 0.0, 0.0);
+        (0..steps)
+            .map(|_| {
+                let u = est.update(&cfg(), &j, &dq, &Pixel::new(moved, 0.0));
+                j = u.jacobian;
+                u
+            })
+            .collect()
+    }
+
+    fn within_guard(u: &JacobianUpdate) -> bool {
+        u.cond_after <= u.cond_before * (1.0 + cfg().cond_rise_threshold) + 1e-9
+    }
+
+    #[test]
+    fn a_marker_that_keeps_going_the_other_way_overrides_the_cond_guard() {
+        // Flipping q1's column passes through a singular estimate, which
+        // the guard refuses step by step; five clear contradictions in a
+        // row are a measurement, and the whole update is taken.
+        let updates = contradicted(20.0, 5);
+        assert!(updates[..4].iter().all(within_guard));
+        let last = &updates[4];
+        assert!(!within_guard(last) && last.kappa == 1.0, "{last:?}");
+        let before = updates[3].jacobian[(0, 0)] - updates[2].jacobian[(0, 0)];
+        assert!(
+            last.jacobian[(0, 0)] - updates[3].jacobian[(0, 0)] > 2.0 * before,
+            "the override moves q1's column further towards +20: {:?}",
+            updates
+                .iter()
+                .map(|u| u.jacobian[(0, 0)])
+                .collect::<Vec<_>>()
+        );
+    }
+
+    #[test]
+    fn contradictions_within_the_noise_leave_the_guard_in_charge() {
+        assert!(contradicted(1.0, 20).iter().all(within_guard));
     }
 
     #[test]
