@@ -93,10 +93,7 @@ impl StepLimits {
         if dq.iter().any(|v| !v.is_finite()) {
             return JointVector::zeros();
         }
-        let scale = (0..3)
-            .map(|i| dq[i].abs() / self.max_step_rad[i])
-            .fold(1.0_f64, f64::max);
-        let scaled = dq / scale;
+        let scaled = self.within_max_step(dq);
         let lo = self.map.motor_from_joint(&self.q_min);
         let hi = self.map.motor_from_joint(&self.q_max);
         JointVector::from_fn(|i, _| {
@@ -106,6 +103,15 @@ impl StepLimits {
             let upper = lo[i].max(hi[i]).max(at[i]);
             (at[i] + scaled[i]).clamp(lower, upper) - at[i]
         })
+    }
+
+    /// `dq` (motor radians) scaled down as a whole so that no motor
+    /// exceeds its maximum step: the first half of [`Self::clamp`].
+    pub fn within_max_step(&self, dq: &JointVector) -> JointVector {
+        let scale = (0..3)
+            .map(|i| dq[i].abs() / self.max_step_rad[i])
+            .fold(1.0_f64, f64::max);
+        dq / scale
     }
 
     /// The first joint that a step `dq` (motor radians) from motor position

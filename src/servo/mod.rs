@@ -383,10 +383,7 @@ impl Servo {
         out.clamped = (clamped - dq).norm() > 1e-12;
         // Scaling to the maximum step keeps direction; only the joint limits
         // can leave nothing to move.
-        let scale = (0..3)
-            .map(|i| dq[i].abs() / self.limits.max_step_rad[i])
-            .fold(1.0_f64, f64::max);
-        let wanted = dq / scale;
+        let wanted = self.limits.within_max_step(&dq);
         if clamped.norm() < self.min_dq_rad && wanted.norm() >= self.min_dq_rad {
             out.status = StepStatus::Failed(FailReason::JointLimit);
             return out;

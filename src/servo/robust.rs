@@ -197,10 +197,7 @@ pub fn plan_within_limits(
         let usable = j * Matrix3::from_diagonal(&free);
         let dq_s = (pseudo_inverse(&usable) * dx_d).component_mul(&free);
         let dq = dq_s.component_mul(scale);
-        let largest = (0..3)
-            .map(|i| dq[i].abs() / limits.max_step_rad[i])
-            .fold(1.0_f64, f64::max);
-        let cut = limits.clamp(at, &dq) - dq / largest;
+        let cut = limits.clamp(at, &dq) - limits.within_max_step(&dq);
         match (0..3).find(|&i| free[i] > 0.0 && cut[i].abs() > 1e-9) {
             Some(i) if free.sum() > 2.0 => free[i] = 0.0,
             _ => return dq_s,

@@ -252,7 +252,6 @@ pub fn run_config(
         }
         StudyKind::Singular3 => {
             let mut c = scenarios::singular3_config(base);
-            c.plant.noise_px = base.study.singular3.noise_px;
             c.plant.seed = plant_seed;
             (c, fixed)
         }

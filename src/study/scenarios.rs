@@ -119,11 +119,13 @@ pub fn confined_config<R: Rng + ?Sized>(
 /// the configured one with the inner tube out by `inner_extension_mm`
 /// (default 0, hidden: only then is q1 a translation along the optical
 /// axis, as the paper's "pure backward translational endoscope motion"
-/// needs; a curved tube lets the laws tilt the camera instead).
+/// needs; a curved tube lets the laws tilt the camera instead), and the
+/// detection noise is U(+-`noise_px`).
 pub fn singular3_config(base: &Config) -> Config {
     let s3 = &base.study.singular3;
     let (depth_mm, offset_px) = (s3.depth_mm, s3.offset_px);
     let mut c = base.clone();
+    c.plant.noise_px = s3.noise_px;
     let start = base.plant.start_joint();
     set_start(&mut c, [start[0], s3.inner_extension_mm, start[2]]);
     c.servo.target_px = [c.camera.cx, c.camera.cy];
