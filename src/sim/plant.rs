@@ -133,6 +133,20 @@ impl Plant {
         self.move_joints(&joint_delta);
     }
 
+    /// Takes up the backlash of every joint that `dq` moves, in the
+    /// direction it moves, without moving the tube: the next `actuate(dq)`
+    /// then moves the tube by all of `dq` (unless a wall or the deadband
+    /// stops it). For judging the plant (its true Jacobian is that of the
+    /// tube, not of the play in the transmission), never for a law.
+    pub fn take_up_backlash(&mut self, dq: &JointVector) {
+        for i in 0..3 {
+            if dq[i] != 0.0 {
+                let half = self.backlash_rad[i] / 2.0;
+                self.motor_rad[i] = self.transmitted_rad[i] + half.copysign(dq[i]);
+            }
+        }
+    }
+
     /// Moves the physical configuration in small sub-steps.
     ///
     /// A sub-step that would push the backbone into an obstacle is contact:

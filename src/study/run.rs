@@ -160,10 +160,14 @@ pub fn run_on_rig(
 
 /// The plant's true image Jacobian now, pixels per scaled joint unit:
 /// central differences of the noise-free view over copies of the plant
-/// moved by +-0.1 scaled unit per motor, so contact, backlash and deadband
-/// act on them as on the real move (a tube pressed into a wall has a zero
-/// column on that side). `None` when a view is missing. For judging only:
-/// no law sees it.
+/// moved by +-0.1 scaled unit per motor, so contact and deadband act on
+/// them as on the real move (a tube pressed into a wall has a zero column
+/// on that side). Each copy first takes up its backlash in the probe's
+/// direction: the probe is smaller than the play of the confined study
+/// (q3: 0.005 rad against 0.009 rad), and through the play one side of
+/// the difference would not move at all, halving the column of a joint
+/// that moves the tube freely. `None` when a view is missing. For judging
+/// only: no law sees it.
 pub fn true_jacobian(plant: &Plant, scale: &JointVector) -> Option<Jacobian> {
     let mut j = Jacobian::zeros();
     for i in 0..3 {
@@ -172,6 +176,7 @@ pub fn true_jacobian(plant: &Plant, scale: &JointVector) -> Option<Jacobian> {
         dq[i] = h * scale[i];
         let view = |d: &JointVector| {
             let mut p = plant.clone();
+            p.take_up_backlash(d);
             p.actuate(d);
             let v = p.view();
             v.pixel.filter(|_| v.visible).map(|(u, w)| Pixel::new(u, w))

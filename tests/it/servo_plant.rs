@@ -210,3 +210,33 @@ fn the_recorded_jacobian_error_starts_small_in_free_space() {
     assert!(first < 0.10, "first-step Jacobian error {first}");
     assert_eq!(r.jacobian_error.len(), r.rows.len());
 }
+
+/// The true Jacobian a study judges against is the tube's, not the play's:
+/// in free space, backlash larger than the probe (as in the confined
+/// study, q3: 0.009 rad against a 0.005 rad probe) leaves it as it is
+/// without backlash, after a move in either direction. Probed through the
+/// play, one side of the central difference would not move and the column
+/// would come out halved.
+#[test]
+fn the_true_jacobian_does_not_see_the_backlash() {
+    use ctrvs::study::run::true_jacobian;
+    let config = Config::default();
+    let scale = config.servo.joint_scale();
+    let mut played = config.clone();
+    played.plant.backlash_rad = [0.4, 0.4, 0.02];
+    for sign in [1.0, -1.0] {
+        let step = JointVector::new(0.3, -0.3, 0.01) * sign;
+        let mut free = Plant::new(&config);
+        let mut loose = Plant::new(&played);
+        // The same tube motion: the loose transmission first takes up its play.
+        free.actuate(&step);
+        loose.actuate(&(step + JointVector::new(0.2, -0.2, 0.01) * sign));
+        assert!((free.joints() - loose.joints()).norm() < 1e-9, "same start");
+        let (Some(a), Some(b)) = (true_jacobian(&free, &scale), true_jacobian(&loose, &scale))
+        else {
+            panic!("marker out of view");
+        };
+        let rel = (a - b).norm() / a.norm();
+        assert!(rel < 1e-9, "backlash changed the true Jacobian by {rel}");
+    }
+}
