@@ -228,9 +228,13 @@ fn the_true_jacobian_does_not_see_the_backlash() {
         let step = JointVector::new(0.3, -0.3, 0.01) * sign;
         let mut free = Plant::new(&config);
         let mut loose = Plant::new(&played);
-        // The same tube motion: the loose transmission first takes up its play.
+        // The same tube motion: the loose transmission first takes up half
+        // its play (it starts centred), in the direction of each joint's move.
+        let take_up = JointVector::from(played.plant.backlash_rad)
+            .component_mul(&step.map(f64::signum))
+            / 2.0;
         free.actuate(&step);
-        loose.actuate(&(step + JointVector::new(0.2, -0.2, 0.01) * sign));
+        loose.actuate(&(step + take_up));
         assert!((free.joints() - loose.joints()).norm() < 1e-9, "same start");
         let (Some(a), Some(b)) = (true_jacobian(&free, &scale), true_jacobian(&loose, &scale))
         else {
