@@ -67,6 +67,16 @@ impl Weights {
         (self.p(px) >> 10).min(255) as u8
     }
 
+    /// P of every pixel of three channel planes into `out` (the same values
+    /// as [`Self::level`]); a plain loop over planes, which the compiler
+    /// vectorises, where interleaved BGR bytes would keep it scalar.
+    pub fn level_planes(&self, b: &[u8], g: &[u8], r: &[u8], out: &mut [u8]) {
+        for (((o, &b), &g), &r) in out.iter_mut().zip(b).zip(g).zip(r) {
+            let p = self.b * u32::from(b) + self.g * u32::from(g) + self.r * u32::from(r);
+            *o = (p >> 10).min(255) as u8;
+        }
+    }
+
     /// The same weights with the threshold of P set to `threshold` (0..255).
     pub fn with_threshold(&self, threshold: f64) -> Self {
         let sum = (self.b + self.g + self.r).max(1);

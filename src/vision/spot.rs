@@ -182,10 +182,9 @@ impl Flood {
 /// The half-resolution image of a window and the candidates found in it.
 #[derive(Default)]
 pub struct SpotSearch {
-    /// The window halved (2 x 2 means), BGR, continuous.
-    half: Vec<u8>,
-    /// Vertical sums of a pair of rows.
-    rows: Vec<u16>,
+    /// The window halved (2 x 2 means), BGR, continuous, and its planes.
+    half: Mat,
+    planes: opencv::core::Vector<Mat>,
     /// P of `half`, and its 5 x 5 maximum.
     p: Mat,
     pmax: Mat,
@@ -254,32 +253,26 @@ impl SpotSearch {
                 opencv::core::Scalar::all(0.0),
             )?;
         }
-        let data = bgr.data_bytes()?;
-        let stride = bgr.cols() as usize * 3;
-        let (uw, uh) = (hw as usize, hh as usize);
-        self.half.resize(uw * uh * 3, 0);
-        self.rows.resize(uw * 6, 0);
-        {
-            let p = self.p.data_bytes_mut()?;
-            for y in 0..uh {
-                let start = (crop.y as usize + 2 * y) * stride + crop.x as usize * 3;
-                let r0 = &data[start..start + uw * 6];
-                let r1 = &data[start + stride..start + stride + uw * 6];
-                // Vertical sums first (vectorised), then horizontal pairs.
-                for ((s, &a), &b) in self.rows.iter_mut().zip(r0).zip(r1) {
-                    *s = u16::from(a) + u16::from(b);
-                }
-                let out = &mut self.half[y * uw * 3..(y + 1) * uw * 3];
-                for (o, s) in out.chunks_exact_mut(3).zip(self.rows.chunks_exact(6)) {
-                    o[0] = ((s[0] + s[3] + 2) >> 2) as u8;
-                    o[1] = ((s[1] + s[4] + 2) >> 2) as u8;
-                    o[2] = ((s[2] + s[5] + 2) >> 2) as u8;
-                }
-                for (pv, o) in p[y * uw..(y + 1) * uw].iter_mut().zip(out.chunks_exact(3)) {
-                    *pv = w.level(o);
-                }
-            }
-        }
+        // The 2 x 2 means by OpenCV's area resize (its integer-factor path
+        // rounds (sum + 2) / 4, vectorised), split into planes for P.
+        let window = Mat::roi(bgr, Rect::new(crop.x, crop.y, 2 * hw, 2 * hh))?;
+        imgproc::resize(
+            &window,
+            &mut self.half,
+            opencv::core::Size::new(hw, hh),
+            0.0,
+            0.0,
+            imgproc::INTER_AREA,
+        )?;
+        opencv::core::split(&self.half, &mut self.planes)?;
+        let plane = |k: usize| self.planes.get(k);
+        let (b, g, r) = (plane(0)?, plane(1)?, plane(2)?);
+        w.level_planes(
+            b.data_bytes()?,
+            g.data_bytes()?,
+            r.data_bytes()?,
+            self.p.data_bytes_mut()?,
+        );
         let kernel = match &self.kernel5 {
             Some(k) => k,
             None => self.kernel5.insert(super::candidates::kernel(5)?),
@@ -297,6 +290,7 @@ impl SpotSearch {
         // pixels, averaged over the (2 BG_BLOCKS + 1)^2 blocks around.
         let p = self.p.data_bytes()?;
         let b = BG_BLOCK as usize;
+        let (uw, uh) = (hw as usize, hh as usize);
         let (gw, gh) = (uw.div_ceil(b), uh.div_ceil(b));
         let mut sums = vec![0u32; gw * gh];
         for y in 0..uh {
@@ -373,7 +367,11 @@ impl SpotSearch {
         let y0 = ((roi.y - oy) / 2).clamp(0, hh);
         let x1 = ((roi.x + roi.width - ox + 1) / 2).clamp(0, hw);
         let y1 = ((roi.y + roi.height - oy + 1) / 2).clamp(0, hh);
-        let (Ok(p), Ok(pmax)) = (self.p.data_bytes(), self.pmax.data_bytes()) else {
+        let (Ok(p), Ok(pmax), Ok(half)) = (
+            self.p.data_bytes(),
+            self.pmax.data_bytes(),
+            self.half.data_bytes(),
+        ) else {
             return Vec::new();
         };
         // Per block, the level a maximum must reach (a bound: C compares
@@ -397,7 +395,28 @@ impl SpotSearch {
             }
             let prow = &p[row + x0 as usize..row + x1 as usize];
             let mrow = &pmax[row + x0 as usize..row + x1 as usize];
-            for (k, ((&v, &m), &n)) in prow.iter().zip(mrow).zip(&need_row).enumerate() {
+            // Most of a row holds no maximum: test 32 pixels at a time with
+            // a branch-free (vectorised) pass, and look closer only where
+            // one may be.
+            let chunks = prow
+                .chunks(32)
+                .zip(mrow.chunks(32))
+                .zip(need_row.chunks(32));
+            let hits = chunks.enumerate().filter(|(_, ((pc, mc), nc))| {
+                pc.iter()
+                    .zip(*mc)
+                    .zip(*nc)
+                    .fold(false, |any, ((&v, &m), &n)| any | ((v >= n) & (v == m)))
+            });
+            let candidates = hits.flat_map(|(c, ((pc, mc), nc))| {
+                let at = c * 32;
+                pc.iter()
+                    .zip(mc)
+                    .zip(nc)
+                    .enumerate()
+                    .map(move |(k, t)| (at + k, t))
+            });
+            for (k, ((&v, &m), &n)) in candidates {
                 if v < n || v != m {
                     continue;
                 }
@@ -436,7 +455,7 @@ impl SpotSearch {
         maxima
             .into_iter()
             .filter_map(|(cv, x, y)| {
-                let (features, tissue) = self.stage1(p, &self.half, x, y, cv)?;
+                let (features, tissue) = self.stage1(p, half, x, y, cv)?;
                 Some(Peak {
                     x,
                     y,
@@ -559,7 +578,7 @@ impl SpotSearch {
         const REACH: i32 = 40;
         let (hw, hh) = self.size();
         let p = self.p.data_bytes().ok()?;
-        let bgr = &self.half[..];
+        let bgr = self.half.data_bytes().ok()?;
         let (wx0, wy0) = ((sx - REACH).max(0), (sy - REACH).max(0));
         let (wx1, wy1) = ((sx + REACH + 1).min(hw), (sy + REACH + 1).min(hh));
         self.mark.resize((hw * hh) as usize, 0);
@@ -705,7 +724,7 @@ impl SpotSearch {
         let stamp = self.stamp;
         let mark = &self.mark;
         let p = self.p.data_bytes().ok()?;
-        let bgr = &self.half[..];
+        let bgr = self.half.data_bytes().ok()?;
         let lin = &*LINEAR;
         let (bw, bh) = (bx1 - bx0 + 1, by1 - by0 + 1);
         let fill = n / f64::from(bw * bh);
@@ -1029,6 +1048,50 @@ pub const STAGE1_FLOOR: f64 = -6.6915;
 mod tests {
     use super::*;
     use opencv::core::{CV_8UC3, Scalar};
+
+    /// The half image is the rounded 2 x 2 mean of the crop, (sum + 2) / 4
+    /// per channel, and P its per-pixel level: what OpenCV's area resize
+    /// and the planar P loop must give, on an odd-sized crop at an offset.
+    #[test]
+    fn the_half_image_is_the_rounded_2x2_mean_and_p_its_level() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand::rngs::StdRng::seed_from_u64(11);
+        let (w, h) = (97, 61);
+        let mut img =
+            Mat::new_rows_cols_with_default(h, w, CV_8UC3, Scalar::all(0.0)).expect("frame");
+        for v in img.data_bytes_mut().expect("bytes") {
+            *v = rng.random_range(0..=255);
+        }
+        let weights = Weights::new(0.6, 0.4, 220.0);
+        let crop = Rect::new(3, 4, 91, 55);
+        let mut s = SpotSearch::default();
+        assert!(s.prepare(&img, crop, &weights).expect("prepare"));
+        let (hw, hh) = s.size();
+        assert_eq!((hw, hh), (45, 27));
+        let (frame, half, p) = (
+            img.data_bytes().expect("frame"),
+            s.half.data_bytes().expect("half"),
+            s.p.data_bytes().expect("P"),
+        );
+        let at = |x: i32, y: i32, c: i32| u32::from(frame[((y * w + x) * 3 + c) as usize]);
+        for y in 0..hh {
+            for x in 0..hw {
+                let (fx, fy) = (crop.x + 2 * x, crop.y + 2 * y);
+                let i = (y * hw + x) as usize;
+                let mean: Vec<u8> = (0..3)
+                    .map(|c| {
+                        let sum = at(fx, fy, c)
+                            + at(fx + 1, fy, c)
+                            + at(fx, fy + 1, c)
+                            + at(fx + 1, fy + 1, c);
+                        ((sum + 2) >> 2) as u8
+                    })
+                    .collect();
+                assert_eq!(&half[i * 3..i * 3 + 3], &mean[..], "half pixel ({x}, {y})");
+                assert_eq!(p[i], weights.level(&mean), "P at ({x}, {y})");
+            }
+        }
+    }
 
     /// The scanline flood grows exactly the 8-connected region within its
     /// window that a plain pixel-by-pixel fill grows, and a seed inside a
