@@ -132,12 +132,15 @@ impl IntensityGradient {
             &spot::STAGE2_FOREST,
             spot::STAGE1_FLOOR,
         ));
-        let mut peaks = self.search.peaks(roi, p.spot_contrast, m1);
-        peaks.sort_by(|a, b| b.logit.total_cmp(&a.logit));
+        let peaks = self.search.peaks(roi, p.spot_contrast, m1);
+        // Best stage-1 score first; ties keep the order of C (a stable
+        // sort of indices: cheaper than moving the peaks).
+        let mut order: Vec<usize> = (0..peaks.len()).collect();
+        order.sort_by(|&a, &b| peaks[b].logit.total_cmp(&peaks[a].logit));
         let mut out: Vec<Scored> = Vec::new();
         // Stage 2 for the best STAGE2_KEEP peaks of stage 1 (attempts, not
         // successes: a frame of bright tissue must not cost more).
-        for peak in peaks.iter().take(spot::STAGE2_KEEP) {
+        for peak in order.iter().take(spot::STAGE2_KEEP).map(|&i| &peaks[i]) {
             if peak.logit < floor {
                 break;
             }

@@ -345,6 +345,13 @@ impl SpotSearch {
     /// Mean P over the 3 x 3 pixels around (x, y), clipped.
     fn mean3(&self, p: &[u8], x: i32, y: i32) -> f64 {
         let (hw, hh) = self.size;
+        if x > 0 && y > 0 && x + 1 < hw && y + 1 < hh {
+            let row = |dy: i32| {
+                let i = ((y + dy) * hw + x) as usize;
+                u32::from(p[i - 1]) + u32::from(p[i]) + u32::from(p[i + 1])
+            };
+            return f64::from(row(-1) + row(0) + row(1)) / 9.0;
+        }
         let (mut s, mut n) = (0u32, 0u32);
         for ny in (y - 1).max(0)..=(y + 1).min(hh - 1) {
             for nx in (x - 1).max(0)..=(x + 1).min(hw - 1) {
@@ -474,8 +481,15 @@ impl SpotSearch {
         // The profile of P on every ring (integer sums), then the colour
         // of the four rings the features use.
         let mut prof = [0.0f64; 10];
-        let mut sd = [0.0f64; 10];
+        let mut sq = [0.0f64; 10];
+        // Clamped to the image only near its border (the rings reach
+        // RADII's last radius).
+        let reach = RADII[RADII.len() - 1];
+        let inside = x >= reach && y >= reach && x + reach < hw && y + reach < hh;
         let at = |dx: i32, dy: i32| -> usize {
+            if inside {
+                return ((y + dy) * hw + x + dx) as usize;
+            }
             let (px, py) = ((x + dx).clamp(0, hw - 1), (y + dy).clamp(0, hh - 1));
             (py * hw + px) as usize
         };
@@ -488,8 +502,10 @@ impl SpotSearch {
             }
             let m = ring.len() as f64;
             prof[k] = f64::from(s) / m;
-            sd[k] = (f64::from(s2) / m - prof[k] * prof[k]).max(0.0).sqrt();
+            sq[k] = f64::from(s2) / m;
         }
+        // The spread of P on ring k (only three rings need it).
+        let sd = |k: usize| (sq[k] - prof[k] * prof[k]).max(0.0).sqrt();
         let colour = |k: usize| -> Option<[f64; 3]> {
             let (mut cs, mut cn) = ([0.0f64; 3], 0u32);
             for &(dx, dy) in &RINGS[k] {
@@ -510,15 +526,11 @@ impl SpotSearch {
         if dp <= 1.0 {
             return None;
         }
-        let outer: Vec<[f64; 3]> = [colour(n - 2), colour(n - 1)]
-            .into_iter()
-            .flatten()
-            .collect();
-        if outer.is_empty() {
-            return None;
-        }
-        let tcol: [f64; 3] =
-            std::array::from_fn(|ch| outer.iter().map(|c| c[ch]).sum::<f64>() / outer.len() as f64);
+        let tcol: [f64; 3] = match (colour(n - 2), colour(n - 1)) {
+            (Some(a), Some(b)) => std::array::from_fn(|ch| 0.5 * (a[ch] + b[ch])),
+            (Some(a), None) | (None, Some(a)) => a,
+            (None, None) => return None,
+        };
         let half = tissue_p + 0.5 * dp;
         let mut k = 1;
         while k < n - 2 && prof[k] >= half {
@@ -530,7 +542,7 @@ impl SpotSearch {
         let (j1, j2) = (nearest(2 * rh), nearest(3 * rh));
         let glow1 = (prof[j1] - tissue_p) / dp;
         let glow2 = (prof[j2] - tissue_p) / dp;
-        let aniso = sd[k] / dp.max(1.0);
+        let aniso = sd(k) / dp.max(1.0);
         let red = |j: usize| -> f64 {
             match colour(j) {
                 Some(c) => {
@@ -564,7 +576,7 @@ impl SpotSearch {
                 tissue_p,
                 dprel,
                 mono,
-                dp / (0.5 * (sd[n - 1] + sd[n - 2]) + 2.0),
+                dp / (0.5 * (sd(n - 1) + sd(n - 2)) + 2.0),
             ],
             tissue_p,
         ))
