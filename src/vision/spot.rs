@@ -405,26 +405,19 @@ impl SpotSearch {
             // Most of a row holds no maximum: test 32 pixels at a time with
             // a branch-free (vectorised) pass, and look closer only where
             // one may be.
-            let chunks = prow
-                .chunks(32)
-                .zip(mrow.chunks(32))
-                .zip(need_row.chunks(32));
-            let hits = chunks.enumerate().filter(|(_, ((pc, mc), nc))| {
-                pc.iter()
-                    .zip(*mc)
-                    .zip(*nc)
+            let width = prow.len();
+            let maybe = |at: usize| {
+                let end = (at + 32).min(width);
+                prow[at..end]
+                    .iter()
+                    .zip(&mrow[at..end])
+                    .zip(&need_row[at..end])
                     .fold(false, |any, ((&v, &m), &n)| any | ((v >= n) & (v == m)))
-            });
-            let candidates = hits.flat_map(|(c, ((pc, mc), nc))| {
-                let at = c * 32;
-                pc.iter()
-                    .zip(mc)
-                    .zip(nc)
-                    .enumerate()
-                    .map(move |(k, t)| (at + k, t))
-            });
-            for (k, ((&v, &m), &n)) in candidates {
-                if v < n || v != m {
+            };
+            let near = (0..width).step_by(32).filter(|&at| maybe(at));
+            for k in near.flat_map(|at| at..(at + 32).min(width)) {
+                let (v, m) = (prow[k], mrow[k]);
+                if v < need_row[k] || v != m {
                     continue;
                 }
                 let x = x0 + k as i32;
