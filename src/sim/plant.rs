@@ -147,6 +147,16 @@ impl Plant {
         }
     }
 
+    /// Whether turning the motors by `dq` keeps the tube inside its
+    /// physical limits (the inner tube not behind the outer tube's tip, the
+    /// outer tube not into the base), whatever walls and play would do. For
+    /// judging the plant: a probe that a limit would cut measures the
+    /// limit, not the tube.
+    pub fn within_physical_limits(&self, dq: &JointVector) -> bool {
+        let q = self.q + self.joint_map.joint_delta(dq);
+        self.physical_limits(q) == q
+    }
+
     /// Moves the physical configuration in small sub-steps.
     ///
     /// A sub-step that would push the backbone into an obstacle is contact:

@@ -166,8 +166,10 @@ pub fn run_on_rig(
 /// direction: the probe is smaller than the play of the confined study
 /// (q3: 0.005 rad against 0.009 rad), and through the play one side of
 /// the difference would not move at all, halving the column of a joint
-/// that moves the tube freely. `None` when a view is missing. For judging
-/// only: no law sees it.
+/// that moves the tube freely. Where a physical limit would cut one probe
+/// (singular3 starts with the inner tube hidden, at its limit) the
+/// difference is one-sided on the free side, for the same reason. `None`
+/// when a view is missing. For judging only: no law sees it.
 pub fn true_jacobian(plant: &Plant, scale: &JointVector) -> Option<Jacobian> {
     let mut j = Jacobian::zeros();
     for i in 0..3 {
@@ -181,7 +183,19 @@ pub fn true_jacobian(plant: &Plant, scale: &JointVector) -> Option<Jacobian> {
             let v = p.view();
             v.pixel.filter(|_| v.visible).map(|(u, w)| Pixel::new(u, w))
         };
-        j.set_column(i, &((view(&dq)? - view(&-dq)?) / (2.0 * h)));
+        // Central where both sides are free; one-sided where a physical
+        // limit (e.g. the inner tube hidden) would cut one probe, else the
+        // column would come out halved.
+        let column = match (
+            plant.within_physical_limits(&dq),
+            plant.within_physical_limits(&-dq),
+        ) {
+            (true, true) => (view(&dq)? - view(&-dq)?) / (2.0 * h),
+            (true, false) => (view(&dq)? - view(&JointVector::zeros())?) / h,
+            (false, true) => (view(&JointVector::zeros())? - view(&-dq)?) / h,
+            (false, false) => Pixel::zeros(),
+        };
+        j.set_column(i, &column);
     }
     Some(j)
 }

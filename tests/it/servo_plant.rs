@@ -244,3 +244,35 @@ fn the_true_jacobian_does_not_see_the_backlash() {
         assert!(rel < 1e-9, "backlash changed the true Jacobian by {rel}");
     }
 }
+
+/// At a physical limit (singular3's start: the inner tube hidden, q2 = 0)
+/// the true Jacobian is the tube's derivative on the side it can move,
+/// not half of it: it agrees with the central difference taken just off
+/// the limit. Without the one-sided difference the q2 column comes out
+/// about halved.
+#[test]
+fn the_true_jacobian_at_a_physical_limit_is_the_free_sides() {
+    use ctrvs::study::run::true_jacobian;
+    use ctrvs::study::scenarios::singular3_config;
+    let config = singular3_config(&Config::default());
+    let scale = config.servo.joint_scale();
+    let at_limit = Plant::new(&config);
+    assert!(at_limit.joints()[1].abs() < 1e-12, "starts at the limit");
+    let mut off_limit = Plant::new(&config);
+    // Just off the limit: out by twice the probe (0.1 scaled unit).
+    off_limit.actuate(&JointVector::new(0.0, 0.2 * scale[1], 0.0));
+    assert!(off_limit.joints()[1] > 0.0);
+    let (Some(a), Some(b)) = (
+        true_jacobian(&at_limit, &scale),
+        true_jacobian(&off_limit, &scale),
+    ) else {
+        panic!("marker out of view");
+    };
+    let (ca, cb) = (a.column(1).norm(), b.column(1).norm());
+    assert!(cb > 0.0);
+    let rel = (ca - cb).abs() / cb;
+    assert!(
+        rel < 0.1,
+        "q2 column {ca} at the limit against {cb} just off it ({rel})"
+    );
+}
