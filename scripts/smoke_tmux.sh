@@ -5,6 +5,8 @@
 # session is hung up (SIGHUP, as when SSH drops): the motors stop, the STOP
 # and its reason are in the run log, and the exit code is 129. A third
 # panics (injected with CTRVS_FAULT) while armed: STOP recorded, exit 70.
+# A fourth loses its terminal (the pty closes, as when SSH drops): STOP
+# recorded, no panic, exit 74 or 129.
 #
 # Usage: scripts/smoke_tmux.sh            (builds the debug binary if needed)
 #        CTRVS_BIN=path/to/ctrvs scripts/smoke_tmux.sh
@@ -75,4 +77,30 @@ log=$(ls "$WORK"/runs/run-*.csv | head -1)
 grep -q "STOP: worker ui panicked" "$log" || { echo "smoke: panic STOP not recorded in $log" >&2; cat "$log" >&2; exit 1; }
 cooked "$P"
 echo "smoke: panic while armed ok (motors stopped, recorded, terminal restored, exit 70)"
+
+# 4. The terminal itself goes away while armed, as when SSH drops: the pty
+# closes (and SIGHUP follows), so stderr is a dead pty too. Motors stop, the
+# run log says why, nothing panics (ratatui's drop and eprintln! did, exit
+# 101), exit 74 (terminal lost) or 129 (SIGHUP), whichever came first. The
+# wrapper ignores SIGHUP only to outlive the pane and record the exit code.
+G="$S-gone"
+rm -rf "$WORK/runs"
+tmux new-session -d -s "$G" -x 100 -y 30 \
+  "bash -c 'trap \"\" HUP; $BIN --config $WORK/config.toml; echo CTRVS_EXIT=\$? > $WORK/$G.exit'"
+wait_for "$G" "STOPPED" 60
+tmux send-keys -t "$G" R
+wait_for "$G" "Clear the STOP latch?"
+answer_yes "$G"
+tmux send-keys -t "$G" a
+wait_for "$G" " IDLE "
+tmux kill-session -t "$G"
+code=$(wait_exit "$G")
+log=$(ls "$WORK"/runs/run-*.csv | head -1)
+case "$code" in
+  74 | 129) ;;
+  *) echo "smoke: terminal gone exited with $code, expected 74 or 129" >&2; cat "$log" >&2; exit 1 ;;
+esac
+grep -Eq "STOP: (terminal lost|signal: SIGHUP)" "$log" || { echo "smoke: lost terminal's STOP not recorded in $log" >&2; cat "$log" >&2; exit 1; }
+if grep -q "panicked" "$log"; then echo "smoke: the console panicked after the terminal went away" >&2; cat "$log" >&2; exit 1; fi
+echo "smoke: terminal gone while armed ok (motors stopped, recorded, no panic, exit $code)"
 echo "smoke: PASS"

@@ -58,6 +58,15 @@ pub fn exit_code(exit: &Exit) -> u8 {
     }
 }
 
+/// One line to stderr, whatever became of it. After a hang-up (SSH
+/// dropped, terminal closed) stderr is a dead pty, where `eprintln!` panics:
+/// the motors are stopped by then, but the run log and the exit code would
+/// say "panic" instead of how the session really ended.
+fn say(line: &str) {
+    use std::io::Write;
+    let _ = writeln!(io::stderr(), "{line}");
+}
+
 fn restore_terminal() {
     let _ = terminal::disable_raw_mode();
     let _ = crossterm::execute!(
@@ -69,7 +78,7 @@ fn restore_terminal() {
     );
     TERMINAL_IN_USE.store(false, Ordering::SeqCst);
     if let Some(report) = crate::runtime::safety::lock(&PANIC_REPORT).take() {
-        eprintln!("ctrvs: {report}");
+        say(&format!("ctrvs: {report}"));
     }
 }
 
@@ -163,18 +172,18 @@ pub fn run(config: &Config) -> ExitCode {
     match result {
         Ok(Ok((exit, summary))) => {
             if !summary.is_empty() {
-                eprintln!("{summary}");
+                say(&summary);
             }
             ExitCode::from(exit_code(&exit))
         }
         Ok(Err(e)) => {
             restore_terminal();
-            eprintln!("ctrvs: {e:#}");
+            say(&format!("ctrvs: {e:#}"));
             ExitCode::from(EXIT_START_FAILED)
         }
         Err(_) => {
             restore_terminal();
-            eprintln!("ctrvs: the console panicked: motors were stopped; see the run log");
+            say("ctrvs: the console panicked: motors were stopped; see the run log");
             ExitCode::from(EXIT_PANIC)
         }
     }
@@ -219,7 +228,10 @@ async fn session(
     let record = console.runtime.snapshot().record_path;
     let reason = console.runtime.latch.reason();
     console.runtime.shutdown(Duration::from_millis(500));
-    drop(terminal);
+    // Forgotten, not dropped: ratatui's drop shows the cursor and, when
+    // that fails (a dead pty after a hang-up), `eprintln!`s, which panics
+    // there. `restore_terminal` shows the cursor itself and ignores errors.
+    std::mem::forget(terminal);
     restore_terminal();
     let mut summary = format!(
         "ctrvs: {}",
@@ -236,6 +248,8 @@ async fn session(
     if let Some(p) = record {
         summary.push_str(&format!("; run log {p}"));
     }
+    // Also in the console log: after a hang-up nobody sees stderr.
+    tracing::info!("{summary}");
     Ok((exit, summary))
 }
 
