@@ -235,8 +235,8 @@ static RINGS: std::sync::LazyLock<Vec<Vec<(i32, i32)>>> = std::sync::LazyLock::n
 impl SpotSearch {
     /// Halves the `crop` of the continuous BGR frame `bgr` (means of 2 x 2
     /// pixels: the smallest spots stay a peak) and computes P, its 5 x 5
-    /// maximum and its summed-area table. Returns false when the crop is
-    /// too small.
+    /// maximum and the background grid of C. Returns false when the crop
+    /// is too small.
     pub fn prepare(&mut self, bgr: &Mat, crop: Rect, w: &Weights) -> opencv::Result<bool> {
         let (hw, hh) = (crop.width / 2, crop.height / 2);
         if hw < 4 || hh < 4 {
