@@ -24,14 +24,6 @@ config_with() { # config_with NAME RUNS_DIR [KEYMAP] -> path of a config file
   echo "$path"
 }
 
-reset_and_arm() { # reset_and_arm SESSION
-  tmux send-keys -t "$1" R
-  wait_for "$1" "Clear the STOP latch?"
-  answer_yes "$1"
-  tmux send-keys -t "$1" a
-  wait_for "$1" " IDLE "
-}
-
 # 1. STOP on shift+x, space unbound.
 cat > "$WORK/shiftx.toml" <<'EOF'
 global = [

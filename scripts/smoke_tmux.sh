@@ -46,11 +46,7 @@ H="$S-hup"
 rm -rf "$WORK/runs"
 start "$H" "$WORK/config.toml"
 wait_for "$H" "STOPPED" 60
-tmux send-keys -t "$H" R
-wait_for "$H" "Clear the STOP latch?"
-answer_yes "$H"
-tmux send-keys -t "$H" a
-wait_for "$H" " IDLE "
+reset_and_arm "$H"
 pane=$(tmux display-message -p -t "$H" '#{pane_pid}')
 pid=$(pgrep -P "$pane" -x ctrvs || true)
 [ -n "$pid" ] || fail "$H" "no ctrvs process under pane $pane"
@@ -66,11 +62,7 @@ P="$S-panic"
 rm -rf "$WORK/runs"
 start "$P" "$WORK/config.toml" CTRVS_FAULT=panic-after-ms:3000
 wait_for "$P" "STOPPED" 60
-tmux send-keys -t "$P" R
-wait_for "$P" "Clear the STOP latch?"
-answer_yes "$P"
-tmux send-keys -t "$P" a
-wait_for "$P" " IDLE "
+reset_and_arm "$P"
 code=$(wait_exit "$P")
 [ "$code" = 70 ] || { echo "smoke: panic exited with $code, expected 70" >&2; cat "$WORK/$P.err" >&2; exit 1; }
 log=$(ls "$WORK"/runs/run-*.csv | head -1)
@@ -88,11 +80,7 @@ rm -rf "$WORK/runs"
 tmux new-session -d -s "$G" -x 100 -y 30 \
   "bash -c 'trap \"\" HUP; $BIN --config $WORK/config.toml; echo CTRVS_EXIT=\$? > $WORK/$G.exit'"
 wait_for "$G" "STOPPED" 60
-tmux send-keys -t "$G" R
-wait_for "$G" "Clear the STOP latch?"
-answer_yes "$G"
-tmux send-keys -t "$G" a
-wait_for "$G" " IDLE "
+reset_and_arm "$G"
 tmux kill-session -t "$G"
 code=$(wait_exit "$G")
 log=$(ls "$WORK"/runs/run-*.csv | head -1)

@@ -10,6 +10,7 @@
 #   answer_yes SESSION                   y to the "Clear the STOP latch?" question, as
 #                                        a person would (not within the 50 ms in
 #                                        which the console takes a y for pasted text)
+#   reset_and_arm SESSION                R, y, a: from STOPPED to IDLE (armed)
 #   cooked SESSION                       the terminal was handed back in cooked mode
 #   fail SESSION MESSAGE                 screen, stderr, exit code; exit 1
 
@@ -68,6 +69,14 @@ answer_yes() {
   tmux send-keys -t "$1" y
   # The question's own text says DISARMED; the event log line does not.
   wait_for "$1" "STOP cleared"
+}
+
+reset_and_arm() {
+  tmux send-keys -t "$1" R
+  wait_for "$1" "Clear the STOP latch?"
+  answer_yes "$1"
+  tmux send-keys -t "$1" a
+  wait_for "$1" " IDLE "
 }
 
 cooked() {
