@@ -25,7 +25,7 @@ pub fn draw(f: &mut Frame, area: Rect, v: &View) {
     let bindings = v.keymap.bindings_for(scope);
     let mut lines = vec![Line::styled(
         format!(
-            "keys in {} (the mode's own first, then global)",
+            "keys in {} (this mode's first, then global)",
             v.app.mode.word()
         ),
         v.theme.dim(),
