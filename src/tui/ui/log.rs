@@ -6,7 +6,7 @@ use ratatui::Frame;
 use ratatui::layout::Rect;
 use ratatui::text::Line;
 use ratatui::widgets::Paragraph;
-use unicode_width::UnicodeWidthStr;
+use unicode_width::{UnicodeWidthChar, UnicodeWidthStr};
 
 use super::{View, panel};
 
@@ -60,7 +60,7 @@ fn wrap(text: &str, width: usize) -> Vec<String> {
             out.push(std::mem::take(&mut line));
         }
         for c in word.chars() {
-            if line.width() + c.to_string().width() > width {
+            if line.width() + c.width().unwrap_or(0) > width {
                 out.push(std::mem::take(&mut line));
             }
             line.push(c);
