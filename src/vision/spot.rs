@@ -1054,19 +1054,25 @@ mod tests {
     use super::*;
     use opencv::core::{CV_8UC3, Scalar};
 
-    /// The half image is the rounded 2 x 2 mean of the crop, (sum + 2) / 4
-    /// per channel, and P its per-pixel level: what OpenCV's area resize
-    /// and the planar P loop must give, on an odd-sized crop at an offset.
-    #[test]
-    fn the_half_image_is_the_rounded_2x2_mean_and_p_its_level() {
+    /// A BGR frame of uniformly random bytes, seeded.
+    fn random_frame(w: i32, h: i32, seed: u64) -> Mat {
         use rand::{Rng, SeedableRng};
-        let mut rng = rand::rngs::StdRng::seed_from_u64(11);
-        let (w, h) = (97, 61);
+        let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
         let mut img =
             Mat::new_rows_cols_with_default(h, w, CV_8UC3, Scalar::all(0.0)).expect("frame");
         for v in img.data_bytes_mut().expect("bytes") {
             *v = rng.random_range(0..=255);
         }
+        img
+    }
+
+    /// The half image is the rounded 2 x 2 mean of the crop, (sum + 2) / 4
+    /// per channel, and P its per-pixel level: what OpenCV's area resize
+    /// and the planar P loop must give, on an odd-sized crop at an offset.
+    #[test]
+    fn the_half_image_is_the_rounded_2x2_mean_and_p_its_level() {
+        let (w, h) = (97, 61);
+        let img = random_frame(w, h, 11);
         let weights = Weights::new(0.6, 0.4, 220.0);
         let crop = Rect::new(3, 4, 91, 55);
         let mut s = SpotSearch::default();
@@ -1103,14 +1109,8 @@ mod tests {
     /// region that already overflowed at the same level is not grown again.
     #[test]
     fn the_scanline_flood_is_the_8_connected_region() {
-        use rand::{Rng, SeedableRng};
-        let mut rng = rand::rngs::StdRng::seed_from_u64(5);
         let (w, h) = (160, 120);
-        let mut img =
-            Mat::new_rows_cols_with_default(h, w, CV_8UC3, Scalar::all(0.0)).expect("frame");
-        for v in img.data_bytes_mut().expect("bytes") {
-            *v = rng.random_range(0..=255);
-        }
+        let img = random_frame(w, h, 5);
         let mut s = SpotSearch::default();
         assert!(
             s.prepare(&img, Rect::new(0, 0, w, h), &Weights::new(0.6, 0.4, 220.0))
