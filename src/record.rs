@@ -93,14 +93,21 @@ impl RunLog {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
         let path = dir.join(format!("run-{stamp}.csv"));
         let file = File::create(&path).with_context(|| format!("creating {}", path.display()))?;
-        let mut log = RunLog {
-            out: BufWriter::new(file),
-            path,
-            enabled: true,
-        };
+        let mut log = RunLog::on_file(file, path);
         let header = format!("kind,mode,law,event,{}", STEP_COLUMNS.join(","));
         log.line(&header)?;
         Ok(log)
+    }
+
+    /// A run log writing to an open `file` (named `path`), without a
+    /// header: for [`Self::create`], and for tests that need a file whose
+    /// writes fail (`/dev/full`, as a full disk).
+    pub fn on_file(file: File, path: PathBuf) -> RunLog {
+        RunLog {
+            out: BufWriter::new(file),
+            path,
+            enabled: true,
+        }
     }
 
     pub fn path(&self) -> &Path {
@@ -260,20 +267,29 @@ pub fn read_run(path: &Path) -> Result<RunFile> {
 #[derive(Clone)]
 pub struct SharedLog {
     log: Arc<Mutex<Option<RunLog>>>,
+    /// The first write error and the rows lost since: a full disk must not
+    /// lose the record silently while the console still shows REC.
+    failure: Arc<Mutex<Option<WriteFailure>>>,
     started: Instant,
+}
+
+/// Rows the run log could not write.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WriteFailure {
+    /// The first error, one line.
+    pub error: String,
+    pub lost_rows: u64,
 }
 
 impl SharedLog {
     pub fn none() -> Self {
-        Self {
-            log: Arc::new(Mutex::new(None)),
-            started: Instant::now(),
-        }
+        Self::new(None)
     }
 
     pub fn new(log: Option<RunLog>) -> Self {
         Self {
             log: Arc::new(Mutex::new(log)),
+            failure: Arc::new(Mutex::new(None)),
             started: Instant::now(),
         }
     }
@@ -288,7 +304,7 @@ impl SharedLog {
         if let Some(l) = lock(&self.log).as_mut()
             && let Err(e) = l.event(t, mode, text)
         {
-            tracing::error!("run log: {e:#}");
+            self.lost(&e);
         }
     }
 
@@ -296,8 +312,27 @@ impl SharedLog {
         if let Some(l) = lock(&self.log).as_mut()
             && let Err(e) = l.step(mode, law, r)
         {
-            tracing::error!("run log: {e:#}");
+            self.lost(&e);
         }
+    }
+
+    fn lost(&self, e: &anyhow::Error) {
+        let mut failure = lock(&self.failure);
+        match failure.as_mut() {
+            Some(f) => f.lost_rows += 1,
+            None => {
+                tracing::error!("run log: {e:#}");
+                *failure = Some(WriteFailure {
+                    error: format!("{e:#}").replace('\n', " "),
+                    lost_rows: 1,
+                });
+            }
+        }
+    }
+
+    /// The write failure, if rows were lost.
+    pub fn failure(&self) -> Option<WriteFailure> {
+        lock(&self.failure).clone()
     }
 
     pub fn set_enabled(&self, on: bool) {
@@ -367,6 +402,24 @@ mod tests {
         assert_eq!(format!("{e:#}"), "/dev/zero: not a regular file");
         let e = read_run(Path::new("/no/such/run.csv")).expect_err("missing");
         assert!(format!("{e:#}").starts_with("/no/such/run.csv: cannot read: "));
+    }
+
+    #[test]
+    fn a_full_disk_is_reported_with_the_rows_it_lost() {
+        // /dev/full answers every write with ENOSPC, as a full disk does.
+        let Ok(file) = File::options().write(true).open("/dev/full") else {
+            panic!("/dev/full is needed for this test");
+        };
+        let log = SharedLog::new(Some(RunLog::on_file(file, "/dev/full".into())));
+        assert_eq!(log.failure(), None);
+        log.event("IDLE", "armed");
+        log.step("SERVO", "mfvs", &record(0));
+        log.step("SERVO", "mfvs", &record(1));
+        let Some(f) = log.failure() else {
+            panic!("no failure reported");
+        };
+        assert_eq!(f.lost_rows, 3);
+        assert!(f.error.contains("No space left"), "{}", f.error);
     }
 
     #[test]

@@ -226,6 +226,7 @@ async fn session(
 
     // Motors first (the loop already tripped the latch on every way out).
     let record = console.runtime.snapshot().record_path;
+    let run_log = console.runtime.run_log();
     let reason = console.runtime.latch.reason();
     console.runtime.shutdown(Duration::from_millis(500));
     // Forgotten, not dropped: ratatui's drop shows the cursor and, when
@@ -247,6 +248,12 @@ async fn session(
     }
     if let Some(p) = record {
         summary.push_str(&format!("; run log {p}"));
+    }
+    if let Some(f) = run_log.failure() {
+        summary.push_str(&format!(
+            " INCOMPLETE: {} rows not written ({})",
+            f.lost_rows, f.error
+        ));
     }
     // Also in the console log: after a hang-up nobody sees stderr.
     tracing::info!("{summary}");

@@ -265,6 +265,17 @@ impl Runtime {
         self.log.event(mode, text);
     }
 
+    /// Rows the run log could not write (a full disk), if any.
+    pub fn record_failure(&self) -> Option<crate::record::WriteFailure> {
+        self.log.failure()
+    }
+
+    /// The run log itself, to ask it after [`Self::shutdown`] (whose own
+    /// STOP row may be the one a full disk loses).
+    pub fn run_log(&self) -> SharedLog {
+        self.log.clone()
+    }
+
     /// Something changed since the last call (for redraw-on-change).
     pub fn changed(&mut self) -> bool {
         let a = self.observations.has_changed().unwrap_or(false);
@@ -293,6 +304,7 @@ impl Runtime {
             dropped_frames: self.capture_stats.dropped(),
             loop_hz: self.frame_rate.rate(Instant::now(), frames),
             record_path: self.log.path(),
+            record_failure: self.log.failure(),
             refused_commands: self.refused.load(Ordering::Relaxed),
         }
     }

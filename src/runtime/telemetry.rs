@@ -158,6 +158,8 @@ pub struct Snapshot {
     pub loop_hz: f64,
     /// The run log, when recording.
     pub record_path: Option<String>,
+    /// Rows the run log could not write (a full disk): shown, never silent.
+    pub record_failure: Option<crate::record::WriteFailure>,
     /// Commands refused because a queue was full.
     pub refused_commands: u64,
 }

@@ -100,6 +100,8 @@ pub struct Console {
     pub inject_panic_after: Option<Duration>,
     /// When the open question (if any) appeared.
     question_since: Option<Instant>,
+    /// Whether the events panel was told that the run log fails.
+    record_failure_told: bool,
 }
 
 impl Console {
@@ -126,6 +128,7 @@ impl Console {
             mode_tx: tokio::sync::watch::Sender::new(Mode::Stopped),
             inject_panic_after: None,
             question_since: None,
+            record_failure_told: false,
         }
     }
 
@@ -219,6 +222,21 @@ impl Console {
             let reason = self.runtime.latch.reason();
             self.apply(Input::Runtime(RuntimeEvent::Stopped(reason)));
         }
+    }
+
+    /// Says once, in the events panel, that the run log stopped writing
+    /// (the status bar then shows REC FAILED). Returns whether it did.
+    fn sync_recorder(&mut self) -> bool {
+        if self.record_failure_told {
+            return false;
+        }
+        let Some(f) = self.runtime.record_failure() else {
+            return false;
+        };
+        self.record_failure_told = true;
+        let line = format!("run log: write failed ({}): rows are being lost", f.error);
+        self.apply(Input::Runtime(RuntimeEvent::Log(line)));
+        true
     }
 
     /// Draws one frame.
@@ -315,6 +333,9 @@ impl Console {
                     }
                     self.runtime.heartbeat.beat();
                     self.sync_latch();
+                    if self.sync_recorder() {
+                        dirty = true;
+                    }
                     let changed = self.runtime.changed();
                     if dirty || (changed && !self.app.frozen) {
                         if let Err(e) = self.draw(terminal) {

@@ -12,9 +12,10 @@ use ctrvs::config::{Config, LawName};
 use ctrvs::hw::MockRig;
 use ctrvs::hw::mock::MotorEventKind;
 use ctrvs::keymap::{Key, Keymap};
+use ctrvs::record::RunLog;
 use ctrvs::record::read_run;
 use ctrvs::runtime::workers::WorkerFault;
-use ctrvs::runtime::{RigParts, Runtime, SimFrames, open_run_log};
+use ctrvs::runtime::{RigParts, Runtime, SharedLog, SimFrames, open_run_log};
 use ctrvs::tui::app::{Command, Mode};
 use ctrvs::tui::event::{CONFIRM_MIN_DELAY, Console, Exit, Signal};
 use ctrvs::tui::ui::Theme;
@@ -49,9 +50,20 @@ fn start(config: &Config) -> Session {
 /// A session whose runtime has `fault` injected into one worker.
 fn start_with(config: &Config, fault: Option<WorkerFault>) -> Session {
     let dir = tempfile::tempdir().expect("tmp");
-    let rig = MockRig::new(config);
     let log = open_run_log(config, Some(dir.path())).expect("run log");
     let path = PathBuf::from(log.path().expect("recording"));
+    start_on(config, fault, log, path, dir)
+}
+
+/// A session recording to `log` (its file at `path`).
+fn start_on(
+    config: &Config,
+    fault: Option<WorkerFault>,
+    log: SharedLog,
+    path: PathBuf,
+    dir: tempfile::TempDir,
+) -> Session {
+    let rig = MockRig::new(config);
     let parts = RigParts {
         fault,
         ..RigParts::build(config, &rig, SimFrames::GeometryOnly).expect("rig")
@@ -388,6 +400,36 @@ async fn invariant_2_lost_terminal_stops_the_motors() {
         tokio::time::sleep(Duration::from_millis(10)).await;
     }
     assert!(moves_after_stop(&s.rig, sent).0.is_some());
+}
+
+/// Invariant 4 when the disk is full: the run log cannot write (here
+/// `/dev/full`, which answers every write with ENOSPC) and the console
+/// says so, once in the events panel and with the rows lost in every
+/// snapshot (the status bar's REC FAILED), instead of showing REC as if
+/// the session were recorded.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn invariant_4_a_full_disk_is_told_not_silent() {
+    let file = std::fs::File::options()
+        .write(true)
+        .open("/dev/full")
+        .expect("/dev/full");
+    let log = SharedLog::new(Some(RunLog::on_file(file, "/dev/full".into())));
+    let dir = tempfile::tempdir().expect("tmp");
+    let mut s = start_on(&fast_config(), None, log, "/dev/full".into(), dir);
+    s.arm();
+    assert!(s.wait_mode(Mode::Idle).await);
+    let (_, mut console, ..) = s.quit().await;
+    let told: Vec<&String> = console
+        .app
+        .log
+        .iter()
+        .filter(|l| l.starts_with("run log: write failed"))
+        .collect();
+    assert_eq!(told.len(), 1, "{:?}", console.app.log);
+    assert!(told[0].contains("No space left"), "{}", told[0]);
+    let failure = console.runtime.record_failure().expect("failure kept");
+    assert!(failure.lost_rows >= 3, "{failure:?}");
+    assert_eq!(console.runtime.snapshot().record_failure, Some(failure));
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

@@ -126,6 +126,27 @@ fn servo_120x40() {
     insta::assert_snapshot!("servo_120x40", text);
 }
 
+/// A run log that cannot write (a full disk) is never silent: the status
+/// bar says REC FAILED with the rows lost, at 120 and at 80 columns.
+#[test]
+fn a_failing_run_log_shows_rec_failed_in_the_status_bar() {
+    let mut snap = servo_snapshot();
+    snap.record_failure = Some(ctrvs::record::WriteFailure {
+        error: "No space left on device (os error 28)".into(),
+        lost_rows: 42,
+    });
+    for (w, h) in [(120, 40), (80, 24)] {
+        let text = render(&servo_app(), &snap, w, h);
+        let status = text.lines().last().unwrap_or_default();
+        assert!(
+            status.contains("REC FAILED (42 rows lost)"),
+            "{w}x{h}: {status}"
+        );
+    }
+    let ok = render(&servo_app(), &servo_snapshot(), 120, 40);
+    assert!(!ok.contains("REC FAILED"));
+}
+
 #[test]
 fn camera_off_80x24() {
     let mut app = servo_app();

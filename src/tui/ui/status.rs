@@ -40,6 +40,17 @@ fn hint_actions(mode: Mode) -> &'static [Action] {
     }
 }
 
+/// The recorder's word: REC while writing; REC FAILED with the rows lost
+/// once a write failed (a full disk), whether recording is on or not,
+/// because events (STOPs) are lost too.
+fn record_word(recording: bool, s: &crate::runtime::telemetry::Snapshot) -> String {
+    match (&s.record_failure, &s.record_path) {
+        (Some(f), _) => format!("REC FAILED ({} rows lost)", f.lost_rows),
+        (None, Some(_)) if recording => "REC".to_string(),
+        _ => String::new(),
+    }
+}
+
 pub fn draw(f: &mut Frame, area: Rect, v: &View) {
     let app = v.app;
     let t = v.theme;
@@ -53,8 +64,10 @@ pub fn draw(f: &mut Frame, area: Rect, v: &View) {
         num(Some(s.loop_hz), 3, 0).trim_start(),
         s.dropped_frames
     );
-    if app.recording && s.record_path.is_some() {
-        info.push_str(" │ REC");
+    let rec = record_word(app.recording, s);
+    if !rec.is_empty() {
+        info.push_str(" │ ");
+        info.push_str(&rec);
     }
     if app.frozen {
         info.push_str(" │ FROZEN");
@@ -83,15 +96,10 @@ pub fn draw(f: &mut Frame, area: Rect, v: &View) {
         format!(" │{hints}")
     };
     let mut room = width.saturating_sub(mode.len() + hints.chars().count());
-    let short = format!(
-        " │ {}{}",
-        s.rig.label(),
-        if app.recording && s.record_path.is_some() {
-            " REC"
-        } else {
-            ""
-        }
-    );
+    let short = match rec.as_str() {
+        "" => format!(" │ {}", s.rig.label()),
+        rec => format!(" │ {} {rec}", s.rig.label()),
+    };
     let info: String = if info.chars().count() <= room {
         info
     } else if short.chars().count() <= room {
