@@ -58,7 +58,14 @@ fn check_video_file(path: &std::path::Path) -> Result<(), CameraError> {
     let shown = path.display();
     match std::fs::metadata(path) {
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
-            Err(CameraError::Device(format!("{shown}: no such file")))
+            // `source = "0"` is a file name; the device is `source = 0`.
+            let digits = path.to_str().is_some_and(|p| p.parse::<u32>().is_ok());
+            let hint = if digits {
+                format!(" (for capture device {shown} write source = {shown}, without quotes)")
+            } else {
+                String::new()
+            };
+            Err(CameraError::Device(format!("{shown}: no such file{hint}")))
         }
         Err(e) => Err(CameraError::Device(format!(
             "{shown}: cannot read: {}",

@@ -365,6 +365,11 @@ fn console_with_a_missing_or_text_camera_file_prints_only_the_clear_line() {
             "gone.avi: no such file",
         ),
         ("text", text_file.clone(), "notes.txt: not a readable video"),
+        (
+            "quoted-index",
+            std::path::PathBuf::from("0"),
+            "0: no such file (for capture device 0 write source = 0, without quotes)",
+        ),
         ("folder", work.path().to_path_buf(), ": not a regular file"),
     ] {
         let config = work.path().join(format!("{name}.toml"));
