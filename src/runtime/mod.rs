@@ -265,13 +265,8 @@ impl Runtime {
         self.log.event(mode, text);
     }
 
-    /// Rows the run log could not write (a full disk), if any.
-    pub fn record_failure(&self) -> Option<crate::record::WriteFailure> {
-        self.log.failure()
-    }
-
-    /// The run log itself, to ask it after [`Self::shutdown`] (whose own
-    /// STOP row may be the one a full disk loses).
+    /// The run log itself: whether it fails to write (a full disk), also
+    /// after [`Self::shutdown`], whose own STOP row may be the one lost.
     pub fn run_log(&self) -> SharedLog {
         self.log.clone()
     }

@@ -230,7 +230,7 @@ impl Console {
         if self.record_failure_told {
             return false;
         }
-        let Some(f) = self.runtime.record_failure() else {
+        let Some(f) = self.runtime.run_log().failure() else {
             return false;
         };
         self.record_failure_told = true;

@@ -427,7 +427,7 @@ async fn invariant_4_a_full_disk_is_told_not_silent() {
         .collect();
     assert_eq!(told.len(), 1, "{:?}", console.app.log);
     assert!(told[0].contains("No space left"), "{}", told[0]);
-    let failure = console.runtime.record_failure().expect("failure kept");
+    let failure = console.runtime.run_log().failure().expect("failure kept");
     assert!(failure.lost_rows >= 3, "{failure:?}");
     assert_eq!(console.runtime.snapshot().record_failure, Some(failure));
 }
