@@ -45,7 +45,6 @@ use anyhow::Result;
 use opencv::core::{Mat, Point, Rect};
 use opencv::prelude::*;
 
-use super::boost::Forest;
 use super::candidates::{self, Region, Weights, grey, grow};
 use super::frame::to_bgr8;
 use super::spot::{self, Candidate, SpotSearch};
@@ -110,12 +109,12 @@ impl IntensityGradient {
 
     /// Every stage-2 candidate whose peak lies inside `roi` of a continuous
     /// 8-bit BGR frame, best first (for the detector and for fitting the
-    /// models: `models` overrides the built-in ones and the stage-1 floor).
+    /// models: `models` overrides the built-in ones).
     pub fn candidates(
         &mut self,
         bgr: &Mat,
         roi: Rect,
-        models: Option<(&spot::Model<{ spot::STAGE1 }>, &Forest, f64)>,
+        models: Option<&spot::Models>,
     ) -> Result<Vec<Scored>> {
         let (width, height) = (bgr.cols(), bgr.rows());
         let roi = roi & Rect::new(0, 0, width, height);
@@ -127,24 +126,18 @@ impl IntensityGradient {
         if !self.search.prepare(bgr, crop, &p.weights)? {
             return Ok(Vec::new());
         }
-        let (m1, m2, floor) = models.unwrap_or((
-            &spot::STAGE1_MODEL,
-            &spot::STAGE2_FOREST,
-            spot::STAGE1_FLOOR,
-        ));
-        let peaks = self.search.peaks(roi, p.spot_contrast, m1);
-        // Best stage-1 score first; ties keep the order of C (a stable
-        // sort of indices: cheaper than moving the peaks).
-        let mut order: Vec<usize> = (0..peaks.len()).collect();
-        order.sort_by(|&a, &b| peaks[b].logit.total_cmp(&peaks[a].logit));
+        let builtin = spot::Models::builtin();
+        let models = models.unwrap_or(&builtin);
+        let mut peaks = self.search.peaks(roi, p.spot_contrast, models.stage1);
+        let order = spot::stage2_order(&mut peaks, models);
         let mut out: Vec<Scored> = Vec::new();
         // Stage 2 for the best STAGE2_KEEP peaks of stage 1 (attempts, not
         // successes: a frame of bright tissue must not cost more).
         for peak in order.iter().take(spot::STAGE2_KEEP).map(|&i| &peaks[i]) {
-            if peak.logit < floor {
-                break;
-            }
-            let Some(c) = self.search.stage2(peak, p.gradient_threshold, m2) else {
+            let Some(c) = self
+                .search
+                .stage2(peak, p.gradient_threshold, models.stage2)
+            else {
                 continue;
             };
             // Two maxima of one region are one candidate.

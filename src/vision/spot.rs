@@ -19,9 +19,10 @@
 //!    linear light (rings of 0-20 half pixels) gives [`STAGE1`] cheap
 //!    features (contrast, half-maximum radius, glow, anisotropy, the share
 //!    of red in the light added in the halo relative to the tissue ring,
-//!    red saturation at the peak, ...); a logistic model scores them;
-//! 4. *stage 2*: for the best [`STAGE2_KEEP`] of stage 1 (above
-//!    [`STAGE1_FLOOR`]), the region of P above half-way between peak and
+//!    red saturation at the peak, ...); a logistic model scores them, and
+//!    a boosted forest on the same features ranks its [`STAGE1_RERANK`]
+//!    best (above [`STAGE1_FLOOR`]) again ([`stage2_order`]);
+//! 4. *stage 2*: for the best [`STAGE2_KEEP`] of stage 1, the region of P above half-way between peak and
 //!    tissue (the paper's binary image of P, with a relative level; grown
 //!    again at three quarters of the way when it floods bright tissue or
 //!    runs into a neighbour) gives [`STAGE2`] features: area, elongation,
@@ -35,10 +36,11 @@
 //! (`scripts/build_real_corpus.py`), never its test half, plus 3000
 //! synthetic frames of seed 99 (not the evaluation's seed 1). The fit is
 //! reproducible ([`super::spot_fit`] says how): it prints the stage-1
-//! constants below and writes `spot_stage2.forest`. Stage-1 features are
-//! clamped to the range seen in the fit and standardised, so a frame unlike
-//! the corpus cannot drive a score to an extreme through one feature; the
-//! forest's leaves are bounded by construction.
+//! constants below and writes `spot_stage1.forest` and
+//! `spot_stage2.forest`. Stage-1 features are clamped to the range seen in
+//! the fit and standardised, so a frame unlike the corpus cannot drive a
+//! score to an extreme through one feature; the forests' leaves are
+//! bounded by construction.
 
 use opencv::core::{Mat, Rect};
 use opencv::imgproc;
@@ -51,6 +53,9 @@ use super::candidates::Weights;
 pub const MAX_MAXIMA: usize = 250;
 /// Candidates of stage 1 passed on to stage 2.
 pub const STAGE2_KEEP: usize = 6;
+/// The best peaks of the logistic stage 1 that the stage-1 forest ranks
+/// again (the forest is too dear for all [`MAX_MAXIMA`]).
+pub const STAGE1_RERANK: usize = 40;
 /// Number of stage-1 features.
 pub const STAGE1: usize = 14;
 /// Number of stage-2 features.
@@ -130,7 +135,11 @@ pub struct Peak {
     /// Tissue P around the peak (ring median proxy: mean of the two outer
     /// rings).
     pub tissue: f64,
+    /// The logistic stage 1's log-odds (the cheap first ranking).
     pub logit: f64,
+    /// The stage-1 forest's log-odds for a peak it ranked again
+    /// ([`stage2_order`]); the logistic log-odds until then.
+    pub rank: f64,
 }
 
 /// A stage-2 candidate: region of P on the half image.
@@ -456,12 +465,14 @@ impl SpotSearch {
             .into_iter()
             .filter_map(|(cv, x, y)| {
                 let (features, tissue) = self.stage1(p, half, x, y, cv)?;
+                let logit = model.logit(&features);
                 Some(Peak {
                     x,
                     y,
                     features,
                     tissue,
-                    logit: model.logit(&features),
+                    logit,
+                    rank: logit,
                 })
             })
             .collect()
@@ -837,7 +848,7 @@ impl SpotSearch {
                 / 255.0;
         let tred = tcol[2] / (tcol[0] + tcol[1] + tcol[2] + 1e-4);
         let features = [
-            peak.logit,
+            peak.rank,
             pkf - tp,
             r,
             elong,
@@ -954,100 +965,157 @@ pub fn model_source<const N: usize>(name: &str, m: &Model<N>) -> String {
     )
 }
 
-// stage 1: 1255430 samples, 8623 positive; stage 2: 42339 samples, 6640 positive
-/// Stage-1 model, fitted on the tune corpus ([`super::spot_fit`]).
+// stage 1: 1255429 samples, 8621 positive; its forest: 239168 samples, 8306 positive; stage 2: 42918 samples, 6895 positive
 pub const STAGE1_MODEL: Model<14> = Model {
     lo: [
-        2.010648e1,
+        2.010656e1,
         6.187500e0,
         1.000000e0,
-        -7.677725e-1,
-        -7.752809e-1,
-        9.962228e-2,
-        -6.110581e-1,
-        -8.643648e-1,
+        -7.675941e-1,
+        -7.755102e-1,
+        9.964222e-2,
+        -6.106866e-1,
+        -8.644067e-1,
         0.000000e0,
-        1.278164e-1,
+        1.278034e-1,
         1.790625e1,
-        6.055046e-2,
+        6.053109e-2,
         0.000000e0,
-        4.035286e-1,
+        4.031237e-1,
     ],
     hi: [
-        1.898262e2,
+        1.898090e2,
         2.127500e2,
         1.500000e1,
-        5.871511e-1,
-        5.668712e-1,
-        1.616771e0,
-        9.356378e-1,
-        9.333014e-1,
+        5.873016e-1,
+        5.666667e-1,
+        1.616538e0,
+        9.356752e-1,
+        9.333799e-1,
         1.000000e0,
-        9.369509e-1,
+        9.370801e-1,
         2.363438e2,
         1.000000e0,
         1.000000e0,
-        1.897081e1,
+        1.897245e1,
     ],
     mean: [
-        5.531885e1,
-        5.838845e1,
-        6.948998e0,
-        1.982948e-2,
-        -3.295235e-2,
-        5.499967e-1,
-        4.317925e-1,
-        3.095055e-1,
-        3.497033e-1,
-        5.020521e-1,
-        1.343367e2,
-        5.341623e-1,
-        9.407311e-1,
-        1.979940e0,
+        5.531707e1,
+        5.838691e1,
+        6.948790e0,
+        1.984470e-2,
+        -3.294123e-2,
+        5.499810e-1,
+        4.318163e-1,
+        3.094992e-1,
+        3.497060e-1,
+        5.020593e-1,
+        1.343375e2,
+        5.341555e-1,
+        9.407199e-1,
+        1.979860e0,
     ],
     sd: [
-        3.489726e1,
-        4.170346e1,
-        4.309482e0,
-        2.137988e-1,
-        1.901524e-1,
-        2.702198e-1,
-        2.714289e-1,
-        4.024691e-1,
-        4.768762e-1,
-        2.072994e-1,
-        5.312963e1,
-        3.097311e-1,
-        2.361274e-1,
-        2.181559e0,
+        3.489544e1,
+        4.170107e1,
+        4.309324e0,
+        2.137781e-1,
+        1.901316e-1,
+        2.702100e-1,
+        2.714006e-1,
+        4.024879e-1,
+        4.768770e-1,
+        2.073037e-1,
+        5.312949e1,
+        3.097347e-1,
+        2.361483e-1,
+        2.181448e0,
     ],
     w: [
-        4.058660e-1,
-        -1.956093e-1,
-        2.001235e-1,
-        -8.354206e-2,
-        4.286414e-4,
-        -1.352634e0,
-        1.436119e0,
-        1.727898e-1,
-        3.648564e-1,
-        -1.893449e-1,
-        5.233882e-1,
-        8.327522e-1,
-        1.453962e-1,
-        3.534804e-1,
+        4.060447e-1,
+        -1.955897e-1,
+        1.999279e-1,
+        -8.324919e-2,
+        9.745972e-5,
+        -1.352363e0,
+        1.435957e0,
+        1.733404e-1,
+        3.653415e-1,
+        -1.901375e-1,
+        5.237191e-1,
+        8.324078e-1,
+        1.454208e-1,
+        3.534575e-1,
     ],
-    b: -6.980106e0,
+    b: -6.980477e0,
 };
+/// Stage-1 forest: ranks the [`STAGE1_RERANK`] best peaks of the logistic
+/// model again, on the same features, fitted on the tune corpus
+/// ([`super::spot_fit`]), stored in `spot_stage1.forest`. Why a second
+/// ranking: stage 2 sees only [`STAGE2_KEEP`] peaks, and a weighted sum of
+/// the stage-1 features placed the spot lower than that in 13 % of the
+/// validation frames whose spot has a peak (red tissue, where the halo's
+/// red share means little, and strong texture); the forest, in 6 %.
+pub static STAGE1_FOREST: std::sync::LazyLock<Forest> = std::sync::LazyLock::new(|| {
+    Forest::parse(include_str!("spot_stage1.forest"))
+        .expect("spot_stage1.forest is checked by the unit test `the_stored_forests_parse`")
+});
+
+/// The models of the spot score: the built-in ones, or those of a fit.
+#[derive(Debug, Clone, Copy)]
+pub struct Models<'a> {
+    pub stage1: &'a Model<STAGE1>,
+    pub rerank: &'a Forest,
+    pub stage2: &'a Forest,
+    /// Peaks whose logistic log-odds are below this never reach stage 2.
+    pub floor: f64,
+}
+
+impl Models<'static> {
+    /// The models fitted into the source (this module's constants).
+    pub fn builtin() -> Self {
+        Self {
+            stage1: &STAGE1_MODEL,
+            rerank: &STAGE1_FOREST,
+            stage2: &STAGE2_FOREST,
+            floor: STAGE1_FLOOR,
+        }
+    }
+}
+
+/// The peaks the stage-1 forest ranks again (indices, best first): the
+/// [`STAGE1_RERANK`] best by the logistic log-odds at or above `floor`.
+/// Ties keep the order of C (a stable sort of indices).
+pub fn rerank_shortlist(peaks: &[Peak], floor: f64) -> Vec<usize> {
+    let mut order: Vec<usize> = (0..peaks.len())
+        .filter(|&i| peaks[i].logit >= floor)
+        .collect();
+    order.sort_by(|&a, &b| peaks[b].logit.total_cmp(&peaks[a].logit));
+    order.truncate(STAGE1_RERANK);
+    order
+}
+
+/// The order in which stage 2 tries `peaks` (indices, best first): the
+/// [`rerank_shortlist`] ranked again by the stage-1 forest, whose log-odds
+/// each of them keeps in [`Peak::rank`].
+pub fn stage2_order(peaks: &mut [Peak], models: &Models) -> Vec<usize> {
+    let mut order = rerank_shortlist(peaks, models.floor);
+    for &i in &order {
+        peaks[i].rank = models.rerank.logit(&peaks[i].features);
+    }
+    order.sort_by(|&a, &b| peaks[b].rank.total_cmp(&peaks[a].rank));
+    order
+}
+
 /// Stage-2 model: a boosted forest fitted on the tune corpus
 /// ([`super::spot_fit`]), stored in `spot_stage2.forest`.
 pub static STAGE2_FOREST: std::sync::LazyLock<Forest> = std::sync::LazyLock::new(|| {
     Forest::parse(include_str!("spot_stage2.forest"))
-        .expect("spot_stage2.forest is checked by the unit test `the_stored_forest_parses`")
+        .expect("spot_stage2.forest is checked by the unit test `the_stored_forests_parse`")
 });
 /// Stage 2 skips peaks scoring below this in stage 1 (the 1st percentile
 /// of the spots' stage-1 scores in the fit).
-pub const STAGE1_FLOOR: f64 = -6.6915;
+pub const STAGE1_FLOOR: f64 = -6.6927;
 
 #[cfg(test)]
 mod tests {
@@ -1177,10 +1245,59 @@ mod tests {
         );
     }
 
+    /// Peaks whose logistic log-odds fall with their index; feature 0 is
+    /// 1 for the `marked` ones, 0 for the rest.
+    fn ranked_peaks(n: usize, marked: &[usize]) -> Vec<Peak> {
+        (0..n)
+            .map(|i| {
+                let mut features = [0.0; STAGE1];
+                features[0] = f64::from(u8::from(marked.contains(&i)));
+                Peak {
+                    x: i as i32,
+                    y: 0,
+                    features,
+                    tissue: 0.0,
+                    logit: -(i as f64),
+                    rank: -(i as f64),
+                }
+            })
+            .collect()
+    }
+
     #[test]
-    fn the_stored_forest_parses() {
-        let forest = Forest::parse(include_str!("spot_stage2.forest")).expect("parses");
-        assert_eq!(forest.features(), STAGE2);
+    fn the_stage1_forest_reorders_only_the_logistic_shortlist() {
+        // One tree that says +1 where feature 0 > 0.5 and -1 elsewhere.
+        let inner = vec!["0:5e-1"; 15].join(" ");
+        let mut leaves = vec!["0"; 16];
+        (leaves[0], leaves[15]) = ("-1", "1");
+        let text = format!("forest {STAGE1} 0 1\n{inner} | {}\n", leaves.join(" "));
+        let rerank = Forest::parse(&text).expect("parses");
+        let models = Models {
+            rerank: &rerank,
+            floor: -48.0,
+            ..Models::builtin()
+        };
+        // Marked: one inside the shortlist (logistic rank 30), one beyond it
+        // (rank 45), one below the floor (rank 49).
+        let mut peaks = ranked_peaks(50, &[30, 45, 49]);
+        let order = stage2_order(&mut peaks, &models);
+        assert_eq!(order.len(), STAGE1_RERANK);
+        assert_eq!(order[0], 30, "the forest's favourite comes first");
+        assert_eq!(peaks[30].rank, 1.0);
+        assert!(!order.contains(&45) && !order.contains(&49));
+        // The others keep the logistic order among themselves.
+        let rest: Vec<usize> = (0..STAGE1_RERANK).filter(|&i| i != 30).collect();
+        assert_eq!(order[1..], rest[..]);
+        // Beyond the shortlist no forest ran: the logistic log-odds stay.
+        assert_eq!(peaks[45].rank, -45.0);
+    }
+
+    #[test]
+    fn the_stored_forests_parse() {
+        let stage1 = Forest::parse(include_str!("spot_stage1.forest")).expect("parses");
+        assert_eq!(stage1.features(), STAGE1);
+        let stage2 = Forest::parse(include_str!("spot_stage2.forest")).expect("parses");
+        assert_eq!(stage2.features(), STAGE2);
     }
 
     /// A pinkish tissue frame with a white highlight (disc of radius 6 at

@@ -270,10 +270,17 @@ fn fit_spot_score() {
         vision::spot_fit::fit_dir(std::path::Path::new(&dir), synthetic, &Config::default())
             .unwrap_or_else(|e| panic!("{e:#}"));
     println!("{}", fitted.stage1_source);
-    let out =
-        std::env::var("CTRVS_FIT_FOREST").expect("CTRVS_FIT_FOREST: where to write the forest");
-    std::fs::write(&out, fitted.forest.to_text()).unwrap_or_else(|e| panic!("{out}: {e}"));
-    println!("// stage-2 forest written to {out}");
+    let out = std::env::var("CTRVS_FIT_OUT")
+        .expect("CTRVS_FIT_OUT: the folder to write spot_stage1.forest and spot_stage2.forest to");
+    for (name, forest) in [
+        ("spot_stage1.forest", &fitted.rerank),
+        ("spot_stage2.forest", &fitted.forest),
+    ] {
+        let path = std::path::Path::new(&out).join(name);
+        std::fs::write(&path, forest.to_text())
+            .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        println!("// {} written", path.display());
+    }
 }
 
 /// Where the intensity+gradient detector loses the spot, frame by frame
@@ -285,7 +292,7 @@ fn fit_spot_score() {
 fn diagnose_where_spots_are_lost() {
     use ctrvs::vision::candidates::Weights;
     use ctrvs::vision::dataset::Verdict;
-    use ctrvs::vision::spot::{STAGE1_MODEL, STAGE2_KEEP, SpotSearch};
+    use ctrvs::vision::spot::{Models, Peak, STAGE1_MODEL, STAGE2_KEEP, SpotSearch, stage2_order};
     use opencv::core::Rect;
     use opencv::prelude::*;
     let dir = std::env::var("CTRVS_DIAG_DIR").expect("CTRVS_DIAG_DIR: a folder with labels.csv");
@@ -306,10 +313,17 @@ fn diagnose_where_spots_are_lost() {
         let full = Rect::new(0, 0, bgr.cols(), bgr.rows());
         search.prepare(&bgr, full, &weights).expect("prepare");
         let mut peaks = search.peaks(full, c.spot_contrast.round() as i16, &STAGE1_MODEL);
-        peaks.sort_by(|a, b| b.logit.total_cmp(&a.logit));
         // As in the fit: a peak within 8 px of the label is the spot's.
-        let rank1 = peaks.iter().position(|p| {
-            (f64::from(2 * p.x) + 0.5 - u).hypot(f64::from(2 * p.y) + 0.5 - v) <= 8.0
+        let near =
+            |p: &Peak| (f64::from(2 * p.x) + 0.5 - u).hypot(f64::from(2 * p.y) + 0.5 - v) <= 8.0;
+        let any_near = peaks.iter().any(near);
+        let order = stage2_order(&mut peaks, &Models::builtin());
+        // Not in stage 1's order at all: ranked below its shortlist.
+        let rank1 = any_near.then(|| {
+            order
+                .iter()
+                .position(|&i| near(&peaks[i]))
+                .unwrap_or(usize::MAX)
         });
         let candidates = det.candidates(&bgr, full, None).expect("candidates");
         let rank2 = candidates.iter().position(|o| {
@@ -329,7 +343,11 @@ fn diagnose_where_spots_are_lost() {
         println!(
             "{}: {stage} (stage-1 rank {}, stage-2 rank {})",
             sample.name,
-            rank1.map_or("-".into(), |r| r.to_string()),
+            rank1.map_or("-".into(), |r| if r == usize::MAX {
+                "out".into()
+            } else {
+                r.to_string()
+            }),
             rank2.map_or("-".into(), |r| r.to_string())
         );
     }
