@@ -10,6 +10,8 @@ Sources (Debian packages, downloaded with `apt-get download` and unpacked with
   * opencv-doc:       /usr/share/doc/opencv-doc/examples/data/*.jpg|png
                       (the OpenCV sample photographs: fruits, baboon, ...)
   * mate-backgrounds: /usr/share/backgrounds/mate/nature/*.jpg (photographs)
+  * lomiri-wallpapers-16.04, -20.04: /usr/share/backgrounds/*.jpg (Ubuntu's
+                      wallpaper contest photographs), for the tune split only
 scikit-image's sample photographs are deliberately NOT used: they are
 reserved for an independent check.
 
@@ -25,19 +27,28 @@ down per family:
   textured    the photograph's own colours with its local contrast doubled
 
 Laser spot model (linear light, sRGB-ish gamma 2.2):
-  irradiance E(d) = A * (exp(-d^2 / (2 s^2)) + h * exp(-d / l))
+  irradiance E(d) = A * (exp(-d^2 / (2 s^2)) + h * halo(d))
   with core width s = radius / 2, halo strength h in 0.15-0.6 and halo
-  length l = radius * (0.6-1.4) (red light scatters under the surface).
+  length l = radius * (0.6-1.4) (red light scatters under the surface);
+  halo(d) = exp(-d / l) in half the spots, exp(-d^2 / (2 l^2)) in the
+  other half (how far the light spreads depends on the tissue and the
+  optics; the detector must not learn one profile).
   The laser is red: it adds E * (1, c_g, c_b) to (R, G, B) of the photo's
   linear light, with sensor crosstalk c_g, c_b in 0-0.25, times the
-  tissue's own red albedo (0.5 + 0.5 * R_lin).  A (peak) in 2-12, or
+  tissue's own red albedo (0.5 + 0.5 * R_lin).  In half the spots the
+  camera's colour processing saturates that light by k in 0.2-1.0,
+  c -> c + k (c - mean(c)): a colour-correction matrix with negative
+  off-diagonal terms, or an endoscope processor's colour enhancement,
+  pushes green and blue below the tissue's where strong red light falls,
+  so the halo reads deep red even on red tissue.  A (peak) in 2-12, or
   0.6-1.6 for "no-core" spots (only red clips: a red core).
   Blooming: light far above full scale does not stay red.  Where the red
   light exceeds `bloom` (1.5-3x full scale) the excess spills into green
   and blue (charge blooming into the neighbouring Bayer sites, and the
   ISP's desaturation of clipped highlights), so a bright spot has a
   saturated white core inside its red halo, as laser spots on endoscope
-  frames do; no-core spots mostly stay below it.  Halos run from faint pink (pale tissue, small h) to deep red.
+  frames do; no-core spots mostly stay below it.  Halos run from faint
+  pink (pale tissue, small h) to deep red.
   Radius 2-30 px; 15 % of spots sit within one radius of the frame edge
   (cut by it).  The label is the centroid of the visible pixels whose
   irradiance exceeds half its peak (equal to the centre unless cut).
@@ -49,7 +60,7 @@ sensor noise (sigma 0-8), JPEG quality 35-95.  10 % of frames have no spot.
 Labels: DIR/<split>/labels.csv, `file,u,v` with paths relative to the split
 folder, empty u,v for no spot.  DIR/<split>/params.csv says what was drawn
 per frame (radius, bright_core = the large-amplitude draw, white_core = some
-core pixel clipped in every channel, visible_px = pixels the spot changes
+core pixel clipped in every channel, gaussian_halo, saturation = k above, visible_px = pixels the spot changes
 by >= 16 levels before blur, noise and JPEG (0: invisible, e.g. on clipped
 tissue), amplitude, halo strength, highlights,
 blur length, noise sigma, JPEG quality), to break failures down by variant.  Deterministic: same --seed, same corpus.
@@ -77,6 +88,13 @@ PACKAGES = {
     "opencv-doc": "usr/share/doc/opencv-doc/examples/data",
     "mate-backgrounds": "usr/share/backgrounds/mate/nature",
 }
+# More photographs for the tune split only (Ubuntu's wallpaper contest
+# photographs, as packaged for Lomiri): more variety to fit on, while the
+# test split stays the 11 photographs every earlier figure was measured on.
+TUNE_ONLY_PACKAGES = {
+    "lomiri-wallpapers-16.04": "usr/share/backgrounds",
+    "lomiri-wallpapers-20.04": "usr/share/backgrounds",
+}
 # Drawings, logos, charts, renders and near-duplicates: not photographs.
 NOT_PHOTOS = {
     "Blender_Suzanne1", "Blender_Suzanne2", "HappyFish", "LinuxLogo",
@@ -87,14 +105,17 @@ NOT_PHOTOS = {
     "text_defocus", "text_motion", "pca_test1", "ela_modified", "aloeR",
     "starry_night", "graf3", "leuvenB", "basketball2", "rubberwhale2",
     "smarties", "licenseplate_motion",
+    # lomiri-wallpapers: renders and a composite, not photographs.
+    "umang_by_Abhishek_Mudgal", "Fossa_by_Jasper_Roks",
+    "Painting-Colors_by__herobrine7gamer", "Infinite-Sea_by_Aury88",
 }
 
 
-def fetch_sources(cache):
-    """Unpacks the source packages into `cache` (once) and lists photos."""
+def fetch_sources(cache, packages):
+    """Unpacks `packages` into `cache` (once) and lists their photos."""
     os.makedirs(cache, exist_ok=True)
     paths = []
-    for pkg, sub in PACKAGES.items():
+    for pkg, sub in packages.items():
         root = os.path.join(cache, pkg)
         if not os.path.isdir(os.path.join(root, sub)):
             debs = glob.glob(os.path.join(cache, pkg + "_*.deb"))
@@ -189,24 +210,39 @@ def add_highlights(lin, n, max_r, near, rng):
 VISIBLE_LEVELS = 16
 
 
-def add_spot(lin, cx, cy, radius, core, rng, params):
-    """The laser spot (model in the module doc); returns the label."""
+def add_spot(lin, cx, cy, radius, core, rng, look_rng, params):
+    """The laser spot (model in the module doc); returns the label.
+
+    `look_rng` draws the camera's look of the spot (halo profile, ISP
+    colour saturation) from its own stream, so the rest of a seed's corpus
+    (photographs, positions, radii, highlights) is the same with or without
+    these variants."""
     s = radius / 2.0
     h = rng.uniform(0.15, 0.6)
     ell = radius * rng.uniform(0.6, 1.4)
     amp = rng.uniform(2.0, 12.0) if core else rng.uniform(0.6, 1.6)
-    params.update(halo=h, amplitude=amp)
+    gaussian_halo = bool(look_rng.random() < 0.5)
+    saturation = look_rng.uniform(0.2, 1.0) if look_rng.random() < 0.5 else 0.0
+    params.update(halo=h, amplitude=amp, gaussian_halo=gaussian_halo, saturation=saturation)
     reach = int(radius * 6 + 10)
     x0, x1 = int(max(cx - reach, 0)), int(min(cx + reach + 1, WIDTH))
     y0, y1 = int(max(cy - reach, 0)), int(min(cy + reach + 1, HEIGHT))
     yy, xx = np.mgrid[y0:y1, x0:x1].astype(np.float32)
     d = np.hypot(xx - cx, yy - cy)
-    e = amp * (np.exp(-d * d / (2 * s * s)) + h * np.exp(-d / ell))
+    halo = np.exp(-d * d / (2 * ell * ell)) if gaussian_halo else np.exp(-d / ell)
+    e = amp * (np.exp(-d * d / (2 * s * s)) + h * halo)
     albedo = 0.5 + 0.5 * lin[y0:y1, x0:x1, 2]
     cross = np.array([rng.uniform(0, 0.25), rng.uniform(0, 0.25), 1.0], np.float32)
+    # ISP colour saturation (colour-correction matrix with negative
+    # off-diagonal terms, an endoscope processor's colour enhancement):
+    # strongly red light comes out redder than it fell, with green and
+    # blue pushed below the tissue's, so the halo reads deep red even on
+    # red tissue whose red channel is already near full scale.
+    cross = cross + saturation * (cross - cross.mean())
     patch = lin[y0:y1, x0:x1]
     before = to_8(patch)
     patch += (e * albedo)[..., None] * cross
+    np.maximum(patch, 0.0, out=patch)
     bloom = rng.uniform(1.5, 3.0)
     excess = np.maximum(patch[..., 2] - bloom, 0.0)
     patch[..., 0] += excess
@@ -239,7 +275,7 @@ PROFILES = {
 }
 
 
-def frame(photo, family, rng, profile):
+def frame(photo, family, rng, look_rng, profile):
     """One frame: image (8-bit BGR), label (u, v) or None, and the drawn
     parameters (for `params.csv`: which variants a detector misses)."""
     params = {}
@@ -266,7 +302,7 @@ def frame(photo, family, rng, profile):
     if has_spot:
         core = rng.random() < profile["core_share"]
         params.update(radius=radius, bright_core=core)
-        label = add_spot(lin, cx, cy, radius, core, rng, params)
+        label = add_spot(lin, cx, cy, radius, core, rng, look_rng, params)
     img = to_8(lin)
     params["blur"] = 0
     if rng.random() < 0.5:
@@ -284,6 +320,7 @@ def frame(photo, family, rng, profile):
 
 # params.csv: what was drawn for each frame (empty when not applicable).
 PARAM_COLUMNS = ["radius", "bright_core", "white_core", "visible_px", "amplitude", "halo",
+                 "gaussian_halo", "saturation",
                  "highlights", "highlight_near", "blur", "noise_sigma", "jpeg_quality"]
 
 
@@ -306,20 +343,23 @@ def main():
     ap.add_argument("--profile", choices=sorted(PROFILES), default="broad")
     ap.add_argument("--cache", default=os.path.expanduser("~/.cache/ctrvs-corpus"))
     args = ap.parse_args()
-    photos = fetch_sources(args.cache)
-    photos = sorted(photos, key=os.path.basename)
+    photos = sorted(fetch_sources(args.cache, PACKAGES), key=os.path.basename)
+    tune_only = sorted(fetch_sources(args.cache, TUNE_ONLY_PACKAGES), key=os.path.basename)
     splits = ["tune", "test"] if args.split == "both" else [args.split]
     for split in splits:
         mine = [p for i, p in enumerate(photos) if split_of(i) == split]
+        if split == "tune":
+            mine += tune_only
         images = [cv2.imread(p, cv2.IMREAD_COLOR) for p in mine]
         rng = np.random.default_rng([args.seed, ["tune", "test"].index(split)])
+        look_rng = np.random.default_rng([args.seed, ["tune", "test"].index(split), 1])
         root = os.path.join(args.out, split)
         rows = ["file,u,v"]
         param_rows = ["file," + ",".join(PARAM_COLUMNS)]
         for i in range(args.n):
             family = FAMILIES[i % len(FAMILIES)]
             k = int(rng.integers(len(mine)))
-            buf, label, params = frame(images[k], family, rng, PROFILES[args.profile])
+            buf, label, params = frame(images[k], family, rng, look_rng, PROFILES[args.profile])
             name = f"{family}/{i:05d}_{os.path.splitext(os.path.basename(mine[k]))[0]}.jpg"
             os.makedirs(os.path.join(root, family), exist_ok=True)
             buf.tofile(os.path.join(root, name))
