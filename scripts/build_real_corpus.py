@@ -60,10 +60,11 @@ sensor noise (sigma 0-8), JPEG quality 35-95.  10 % of frames have no spot.
 Labels: DIR/<split>/labels.csv, `file,u,v` with paths relative to the split
 folder, empty u,v for no spot.  DIR/<split>/params.csv says what was drawn
 per frame (radius, bright_core = the large-amplitude draw, white_core = some
-core pixel clipped in every channel, gaussian_halo, saturation = k above, visible_px = pixels the spot changes
-by >= 16 levels before blur, noise and JPEG (0: invisible, e.g. on clipped
-tissue), amplitude, halo strength, highlights,
-blur length, noise sigma, JPEG quality), to break failures down by variant.  Deterministic: same --seed, same corpus.
+core pixel clipped in every channel, gaussian_halo, saturation = k above,
+visible_px = pixels the spot changes by >= 16 levels before blur, noise and
+JPEG (0: invisible, e.g. on clipped tissue), amplitude, halo strength,
+highlights, blur length, noise sigma, JPEG quality), to break failures down
+by variant.  Deterministic: same --seed, same corpus.
 
 Usage:
   python3 scripts/build_real_corpus.py --out /tmp/corpus [--n 600] [--seed 1]
