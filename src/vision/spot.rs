@@ -22,15 +22,16 @@
 //!    red saturation at the peak, ...); a logistic model scores them, and
 //!    a boosted forest on the same features ranks its [`STAGE1_RERANK`]
 //!    best (above [`STAGE1_FLOOR`]) again ([`stage2_order`]);
-//! 4. *stage 2*: for the best [`STAGE2_KEEP`] of stage 1, the region of P above half-way between peak and
-//!    tissue (the paper's binary image of P, with a relative level; grown
-//!    again at three quarters of the way when it floods bright tissue or
-//!    runs into a neighbour) gives [`STAGE2`] features: area, elongation,
-//!    fill of its bounding box, red saturation, the halo's added light in
-//!    two rings, glow, the peak's contrast against the tissue's own
-//!    texture, and **the paper's mean thresholded gradient** over the
-//!    region's bounding rectangle; a boosted forest of depth-4 trees
-//!    ([`super::boost`]) gives the log-odds that the candidate is the spot.
+//! 4. *stage 2*: for the best [`STAGE2_KEEP`] of stage 1, the region of P
+//!    above half-way between peak and tissue (the paper's binary image of
+//!    P, with a relative level; grown again at three quarters of the way
+//!    when it floods bright tissue or runs into a neighbour) gives
+//!    [`STAGE2`] features: area, elongation, fill of its bounding box, red
+//!    saturation, the halo's added light in two rings, glow, the peak's
+//!    contrast against the tissue's own texture, and **the paper's mean
+//!    thresholded gradient** over the region's bounding rectangle; a
+//!    boosted forest of depth-4 trees ([`super::boost`]) gives the
+//!    log-odds that the candidate is the spot.
 //!
 //! Both stages were fitted on the tune half of the real-photograph corpus
 //! (`scripts/build_real_corpus.py`), never its test half, plus 3000
@@ -966,6 +967,7 @@ pub fn model_source<const N: usize>(name: &str, m: &Model<N>) -> String {
 }
 
 // stage 1: 1252791 samples, 8563 positive; its forest: 260810 samples, 8169 positive; stage 2: 43080 samples, 6758 positive
+/// Stage-1 model, fitted on the tune corpus ([`super::spot_fit`]).
 pub const STAGE1_MODEL: Model<14> = Model {
     lo: [
         2.010860e1,

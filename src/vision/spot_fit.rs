@@ -159,7 +159,7 @@ pub fn fit_dir(dir: &Path, synthetic: u64, config: &Config) -> Result<Fitted> {
     let forest = Forest::fit(&x2, &y2, &FitParams::default());
     let count = |y: &[bool]| y.iter().filter(|&&t| t).count();
     let stage1_source = format!(
-        "// stage 1: {} samples, {} positive; its forest: {} samples, {} positive; stage 2: {} samples, {} positive\n{}/// Stage 2 skips peaks scoring below this in stage 1 (the 1st percentile\n/// of the spots' stage-1 scores in the fit).\npub const STAGE1_FLOOR: f64 = {floor:.4};\n",
+        "// stage 1: {} samples, {} positive; its forest: {} samples, {} positive; stage 2: {} samples, {} positive\n/// Stage-1 model, fitted on the tune corpus ([`super::spot_fit`]).\n{}/// Stage 2 skips peaks scoring below this in stage 1 (the 1st percentile\n/// of the spots' stage-1 scores in the fit).\npub const STAGE1_FLOOR: f64 = {floor:.4};\n",
         x1.len(),
         count(&y1),
         xr.len(),
