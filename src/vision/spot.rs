@@ -378,6 +378,18 @@ impl SpotSearch {
     /// with their stage-1 features and score (at most [`MAX_MAXIMA`],
     /// strongest C first).
     pub fn peaks(&self, roi: Rect, contrast: i16, model: &Model<STAGE1>) -> Vec<Peak> {
+        self.peaks_up_to(roi, contrast, model, MAX_MAXIMA)
+    }
+
+    /// [`Self::peaks`] with at most `limit` maxima instead of
+    /// [`MAX_MAXIMA`]: the diagnosis of lost spots looks past the cap.
+    pub fn peaks_up_to(
+        &self,
+        roi: Rect,
+        contrast: i16,
+        model: &Model<STAGE1>,
+        limit: usize,
+    ) -> Vec<Peak> {
         let (hw, hh) = self.size();
         let (ox, oy) = self.origin;
         let x0 = ((roi.x - ox) / 2).clamp(0, hw);
@@ -457,9 +469,9 @@ impl SpotSearch {
         let order = |a: &(f64, i32, i32), b: &(f64, i32, i32)| {
             b.0.total_cmp(&a.0).then((a.2, a.1).cmp(&(b.2, b.1)))
         };
-        if maxima.len() > MAX_MAXIMA {
-            maxima.select_nth_unstable_by(MAX_MAXIMA, order);
-            maxima.truncate(MAX_MAXIMA);
+        if maxima.len() > limit {
+            maxima.select_nth_unstable_by(limit, order);
+            maxima.truncate(limit);
         }
         maxima.sort_by(order);
         maxima
@@ -1368,6 +1380,23 @@ mod tests {
             "{:?}",
             (cs.u, cs.v)
         );
+    }
+
+    #[test]
+    fn a_cap_on_the_maxima_keeps_the_strongest_contrast() {
+        let img = random_frame(160, 120, 5);
+        let mut s = SpotSearch::default();
+        let full = Rect::new(0, 0, img.cols(), img.rows());
+        assert!(
+            s.prepare(&img, full, &Weights::new(0.6, 0.4, 220.0))
+                .unwrap_or(false)
+        );
+        let all = s.peaks_up_to(full, 1, &STAGE1_MODEL, usize::MAX);
+        assert!(all.len() > 20, "{} maxima", all.len());
+        let at = |p: &[Peak]| p.iter().map(|q| (q.x, q.y)).collect::<Vec<_>>();
+        let capped = s.peaks_up_to(full, 1, &STAGE1_MODEL, 10);
+        assert_eq!(at(&capped), at(&all[..10]));
+        assert!(all.windows(2).all(|w| w[0].features[0] >= w[1].features[0]));
     }
 
     #[test]

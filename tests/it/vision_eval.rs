@@ -330,9 +330,29 @@ fn diagnose_where_spots_are_lost() {
             (o.candidate.u - u).hypot(o.candidate.v - v) <= sample.truth.tolerance_px()
         });
         let found = vision::Detector::detect(&mut det, &sample.image).expect("detect");
+        // Why no peak is near: past the cap, too little contrast, or no
+        // maximum of P there at all (every maximum, with C >= 1).
+        let uncapped = || search.peaks_up_to(full, 1, &STAGE1_MODEL, usize::MAX);
+        let within_radius = |p: &Peak| {
+            let reach = sample.truth.radius_px.unwrap_or(0.0).max(8.0);
+            (f64::from(2 * p.x) + 0.5 - u).hypot(f64::from(2 * p.y) + 0.5 - v) <= reach
+        };
+        let no_peak = || {
+            let all = uncapped();
+            match all.iter().position(near) {
+                Some(i) if all[i].features[0] >= c.spot_contrast => {
+                    "no peak near the spot: past the cap of the strongest C"
+                }
+                Some(_) => "no peak near the spot: C below spot_contrast",
+                None if all.iter().any(within_radius) => {
+                    "no peak near the spot: maxima only off-centre (the core's rim)"
+                }
+                None => "no peak near the spot: no maximum of P there",
+            }
+        };
         let stage = match (sample.truth.verdict(found.as_ref()), rank1, rank2) {
             (Verdict::Ok, _, _) => "found",
-            (_, None, _) => "no peak near the spot",
+            (_, None, _) => no_peak(),
             (_, Some(r), None) if r >= STAGE2_KEEP => "peak ranked out by stage 1",
             (_, Some(_), None) => "stage-2 region off the spot",
             (_, _, Some(r)) if r > 0 => "outscored by another candidate",
@@ -354,5 +374,22 @@ fn diagnose_where_spots_are_lost() {
     for (stage, n) in &counts {
         println!("{n:5}  {stage}");
     }
+    // What a perfect scorer could reach on these frames: the share of
+    // spots that the candidate search offers at all, with its cap and
+    // without it.
+    let spots: usize = counts.values().sum();
+    let lost = |what: &str| -> usize {
+        counts
+            .iter()
+            .filter(|(stage, _)| stage.contains(what))
+            .map(|(_, n)| n)
+            .sum()
+    };
+    let share = |lost: usize| 100.0 * (spots - lost) as f64 / spots as f64;
+    println!(
+        "spots offered as a candidate: {:.1} % of {spots}; without the cap {:.1} %",
+        share(lost("no peak near")),
+        share(lost("below spot_contrast") + lost("no maximum"))
+    );
     assert!(!counts.is_empty(), "no frame with a spot in {dir}");
 }
