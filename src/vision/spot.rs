@@ -98,6 +98,47 @@ pub const MARGIN_PX: i32 = 64;
 /// underestimated.
 const CLIPPED: u8 = 250;
 
+/// Histograms of P and of the three colour bytes over a set of pixels.
+struct Levels {
+    p: [u32; 256],
+    colour: [[u32; 256]; 3],
+    n: usize,
+}
+
+impl Default for Levels {
+    fn default() -> Self {
+        Self {
+            p: [0; 256],
+            colour: [[0; 256]; 3],
+            n: 0,
+        }
+    }
+}
+
+impl Levels {
+    fn add(&mut self, p: u8, bgr: &[u8]) {
+        self.p[usize::from(p)] += 1;
+        for (h, &v) in self.colour.iter_mut().zip(bgr) {
+            h[usize::from(v)] += 1;
+        }
+        self.n += 1;
+    }
+
+    /// The value of rank n / 2 in `hist` (the upper median, as
+    /// `select_nth_unstable(n / 2)` picks).
+    fn median(&self, hist: &[u32; 256]) -> u8 {
+        let mid = self.n / 2;
+        let mut below = 0usize;
+        for (v, &c) in hist.iter().enumerate() {
+            below += c as usize;
+            if below > mid {
+                return v as u8;
+            }
+        }
+        u8::MAX
+    }
+}
+
 /// A logistic model on clamped, standardised features.
 #[derive(Debug, Clone, Copy)]
 pub struct Model<const N: usize> {
@@ -777,8 +818,10 @@ impl SpotSearch {
             ((2.0 * r0 + 1.0).powi(2), (3.0 * r0 + 2.0).powi(2)),
             ((3.0 * r0 + 2.0).min(outer - 1.0).powi(2), outer * outer),
         ];
-        let mut tis: [Vec<f32>; 3] = Default::default();
-        let mut tis_p: Vec<u8> = Vec::new();
+        // The tissue band's P and colour bytes as histograms: their
+        // medians without sorting (the linear colour's median is the
+        // linear value of the byte's median, LINEAR being monotonic).
+        let mut tis = Levels::default();
         // Per halo band: sum of P, count, sum of linear colour, count.
         let mut acc = [(0.0f64, 0u32, [0.0f64; 3], 0u32); 2];
         for y in (ry0..ry1).step_by(step) {
@@ -794,10 +837,7 @@ impl SpotSearch {
                 }
                 let q = &bgr[i * 3..i * 3 + 3];
                 if d2 >= bands[2].0 {
-                    tis_p.push(p[i]);
-                    for ch in 0..3 {
-                        tis[ch].push(lin[usize::from(q[ch])]);
-                    }
+                    tis.add(p[i], q);
                     continue;
                 }
                 let Some(k) = (0..2).find(|&k| d2 < bands[k].1) else {
@@ -814,29 +854,20 @@ impl SpotSearch {
                 }
             }
         }
-        if tis_p.len() < 8 {
+        if tis.n < 8 {
             return None;
         }
-        let median_f = |v: &mut Vec<f32>| -> f64 {
-            let mid = v.len() / 2;
-            f64::from(*v.select_nth_unstable_by(mid, f32::total_cmp).1)
-        };
-        let tcol = [
-            median_f(&mut tis[0]),
-            median_f(&mut tis[1]),
-            median_f(&mut tis[2]),
-        ];
-        let tp = {
-            let mid = tis_p.len() / 2;
-            f64::from(*tis_p.select_nth_unstable(mid).1)
-        };
+        let tcol = [0, 1, 2].map(|ch| f64::from(lin[usize::from(tis.median(&tis.colour[ch]))]));
+        let tp = f64::from(tis.median(&tis.p));
         // The tissue's own texture: a spot stands out of it, a texture peak
         // does not (mean absolute deviation of the tissue band's P).
-        let texture = tis_p
+        let texture = tis
+            .p
             .iter()
-            .map(|&v| (f64::from(v) - tp).abs())
+            .enumerate()
+            .map(|(v, &c)| f64::from(c) * (v as f64 - tp).abs())
             .sum::<f64>()
-            / tis_p.len() as f64;
+            / tis.n as f64;
         let ring = |k: usize| -> (f64, f64, f64) {
             let (ps, pn, cs, cn) = acc[k];
             if pn == 0 {
@@ -1380,6 +1411,27 @@ mod tests {
             "{:?}",
             (cs.u, cs.v)
         );
+    }
+
+    #[test]
+    fn the_histogram_median_is_the_sorted_median() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand::rngs::StdRng::seed_from_u64(3);
+        for n in [1usize, 2, 7, 8, 255, 1000] {
+            let pixels: Vec<[u8; 4]> = (0..n).map(|_| rng.random()).collect();
+            let mut levels = Levels::default();
+            for px in &pixels {
+                levels.add(px[0], &px[1..]);
+            }
+            let sorted = |k: usize| {
+                let mut v: Vec<u8> = pixels.iter().map(|px| px[k]).collect();
+                *v.select_nth_unstable(n / 2).1
+            };
+            assert_eq!(levels.median(&levels.p), sorted(0), "n = {n}");
+            for ch in 0..3 {
+                assert_eq!(levels.median(&levels.colour[ch]), sorted(ch + 1), "n = {n}");
+            }
+        }
     }
 
     #[test]
