@@ -332,13 +332,12 @@ fn diagnose_where_spots_are_lost() {
         let found = vision::Detector::detect(&mut det, &sample.image).expect("detect");
         // Why no peak is near: past the cap, too little contrast, or no
         // maximum of P there at all (every maximum, with C >= 1).
-        let uncapped = || search.peaks_up_to(full, 1, &STAGE1_MODEL, usize::MAX);
         let within_radius = |p: &Peak| {
             let reach = sample.truth.radius_px.unwrap_or(0.0).max(8.0);
             (f64::from(2 * p.x) + 0.5 - u).hypot(f64::from(2 * p.y) + 0.5 - v) <= reach
         };
         let no_peak = || {
-            let all = uncapped();
+            let all = search.peaks_up_to(full, 1, &STAGE1_MODEL, usize::MAX);
             match all.iter().position(near) {
                 Some(i) if all[i].features[0] >= c.spot_contrast => {
                     "no peak near the spot: past the cap of the strongest C"
