@@ -33,12 +33,15 @@ pub struct Tree {
 }
 
 impl Tree {
+    /// The leaf `x` falls in. Branch-free: the next node is computed from
+    /// the comparison, so descents of several samples overlap instead of
+    /// each level waiting on a mispredicted branch.
     fn value(&self, x: &[f64]) -> f64 {
         let mut i = 0;
-        while i < INNER {
+        for _ in 0..DEPTH {
             let f = usize::from(self.feature[i]);
-            let go_left = x.get(f).is_some_and(|&v| v <= f64::from(self.threshold[i]));
-            i = 2 * i + if go_left { 1 } else { 2 };
+            let v = x.get(f).copied().unwrap_or(f64::NAN);
+            i = 2 * i + 2 - usize::from(v <= f64::from(self.threshold[i]));
         }
         f64::from(self.leaf[i - INNER])
     }
@@ -87,6 +90,18 @@ impl Forest {
     /// the right branch; nothing panics.
     pub fn logit(&self, x: &[f64]) -> f64 {
         self.base + self.trees.iter().map(|t| t.value(x)).sum::<f64>()
+    }
+
+    /// [`Self::logit`] of each of `xs`, tree by tree over all samples (the
+    /// same sums, in the same order, as one call per sample).
+    pub fn logits(&self, xs: &[&[f64]]) -> Vec<f64> {
+        let mut sums = vec![-0.0; xs.len()];
+        for t in &self.trees {
+            for (s, x) in sums.iter_mut().zip(xs) {
+                *s += t.value(x);
+            }
+        }
+        sums.iter().map(|s| self.base + s).collect()
     }
 
     /// The text form: a header line `forest FEATURES BASE TREES`, then one
@@ -392,6 +407,20 @@ mod tests {
         lines[1] = format!("9:{rest}");
         let err = Forest::parse(&lines.join("\n")).expect_err("refused");
         assert!(err.contains("feature out of range"), "{err}");
+    }
+
+    #[test]
+    fn scoring_many_samples_at_once_gives_each_one_its_own_score() {
+        let (x, y) = xor_samples();
+        let forest = fit_rounds(&x, &y, 30);
+        let mut samples: Vec<&[f64]> = x.iter().map(Vec::as_slice).collect();
+        let odd = [f64::NAN, 0.2, 0.5];
+        samples.extend([&[][..], &odd[..]]);
+        let many = forest.logits(&samples);
+        assert_eq!(many.len(), samples.len());
+        for (m, x) in many.iter().zip(&samples) {
+            assert_eq!(m.to_bits(), forest.logit(x).to_bits());
+        }
     }
 
     #[test]

@@ -1145,8 +1145,9 @@ pub fn rerank_shortlist(peaks: &[Peak], floor: f64) -> Vec<usize> {
 /// each of them keeps in [`Peak::rank`].
 pub fn stage2_order(peaks: &mut [Peak], models: &Models) -> Vec<usize> {
     let mut order = rerank_shortlist(peaks, models.floor);
-    for &i in &order {
-        peaks[i].rank = models.rerank.logit(&peaks[i].features);
+    let features: Vec<&[f64]> = order.iter().map(|&i| &peaks[i].features[..]).collect();
+    for (&i, rank) in order.iter().zip(models.rerank.logits(&features)) {
+        peaks[i].rank = rank;
     }
     order.sort_by(|&a, &b| peaks[b].rank.total_cmp(&peaks[a].rank));
     order
