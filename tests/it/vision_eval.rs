@@ -314,8 +314,9 @@ fn diagnose_where_spots_are_lost() {
         search.prepare(&bgr, full, &weights).expect("prepare");
         let mut peaks = search.peaks(full, c.spot_contrast.round() as i16, &STAGE1_MODEL);
         // As in the fit: a peak within 8 px of the label is the spot's.
-        let near =
-            |p: &Peak| (f64::from(2 * p.x) + 0.5 - u).hypot(f64::from(2 * p.y) + 0.5 - v) <= 8.0;
+        let distance =
+            |p: &Peak| (f64::from(2 * p.x) + 0.5 - u).hypot(f64::from(2 * p.y) + 0.5 - v);
+        let near = |p: &Peak| distance(p) <= 8.0;
         let any_near = peaks.iter().any(near);
         let order = stage2_order(&mut peaks, &Models::builtin());
         // Not in stage 1's order at all: ranked below its shortlist.
@@ -332,10 +333,8 @@ fn diagnose_where_spots_are_lost() {
         let found = vision::Detector::detect(&mut det, &sample.image).expect("detect");
         // Why no peak is near: past the cap, too little contrast, or no
         // maximum of P there at all (every maximum, with C >= 1).
-        let within_radius = |p: &Peak| {
-            let reach = sample.truth.radius_px.unwrap_or(0.0).max(8.0);
-            (f64::from(2 * p.x) + 0.5 - u).hypot(f64::from(2 * p.y) + 0.5 - v) <= reach
-        };
+        let within_radius =
+            |p: &Peak| distance(p) <= sample.truth.radius_px.unwrap_or(0.0).max(8.0);
         let no_peak = || {
             let all = search.peaks_up_to(full, 1, &STAGE1_MODEL, usize::MAX);
             match all.iter().position(near) {
