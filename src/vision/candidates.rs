@@ -20,11 +20,16 @@ pub const BLOCK: i32 = 4;
 pub const MAX_BLOBS: usize = 48;
 
 /// P = lambda*I + mu*R in fixed point (x1024), I = BT.601 grey.
+///
+/// The channel weights are at most 1024 (lambda + mu <= 1, checked by the
+/// config) and kept as `u16`: a product of two 16-bit values is one the
+/// compiler vectorises with SSE2's 16-bit multiplies, where a full 32-bit
+/// multiply has no SSE2 instruction.
 #[derive(Debug, Clone, Copy)]
 pub struct Weights {
-    b: u32,
-    g: u32,
-    r: u32,
+    b: u16,
+    g: u16,
+    r: u16,
     threshold: u32,
     /// The smallest channel value a pixel with P >= threshold can have as its
     /// maximum channel (P is a weighted mean, so P <= max channel): bytes
@@ -36,11 +41,16 @@ pub struct Weights {
 impl Weights {
     pub fn new(lambda: f64, mu: f64, threshold: f64) -> Self {
         let q = |w: f64| (w * 1024.0).round().max(0.0) as u32;
-        let (b, g, r) = (q(lambda * 0.114), q(lambda * 0.587), q(lambda * 0.299 + mu));
+        let weight = |w: f64| q(w).min(u32::from(u16::MAX)) as u16;
+        let (b, g, r) = (
+            weight(lambda * 0.114),
+            weight(lambda * 0.587),
+            weight(lambda * 0.299 + mu),
+        );
         let threshold = q(threshold);
         // P <= (b + g + r) * max channel, so P >= threshold needs
         // max channel >= ceil(threshold / (b + g + r)).
-        let sum = (b + g + r).max(1);
+        let sum = (u32::from(b) + u32::from(g) + u32::from(r)).max(1);
         let floor = threshold.div_ceil(sum).min(255) as u8;
         Self {
             b,
@@ -53,7 +63,9 @@ impl Weights {
 
     #[inline]
     fn p(&self, px: &[u8]) -> u32 {
-        self.b * u32::from(px[0]) + self.g * u32::from(px[1]) + self.r * u32::from(px[2])
+        u32::from(self.b) * u32::from(px[0])
+            + u32::from(self.g) * u32::from(px[1])
+            + u32::from(self.r) * u32::from(px[2])
     }
 
     #[inline]
@@ -70,16 +82,34 @@ impl Weights {
     /// P of every pixel of three channel planes into `out` (the same values
     /// as [`Self::level`]); a plain loop over planes, which the compiler
     /// vectorises, where interleaved BGR bytes would keep it scalar.
+    ///
+    /// In 16 bits (8 lanes per SSE2 multiply, 2x faster than 32 bits): with
+    /// each weight w = 4 a + e (e < 4), P = floor((4 A + E) / 1024) for
+    /// A = sum a x and E = sum e x equals floor((A + floor(E / 4)) / 256),
+    /// and A + E / 4 <= 255 (sum of w) / 4 fits 16 bits while the weights
+    /// sum to at most 1028 (the config keeps lambda + mu <= 1: 1024 after
+    /// rounding, at most 1026); heavier weights take 32 bits.
     pub fn level_planes(&self, b: &[u8], g: &[u8], r: &[u8], out: &mut [u8]) {
-        for (((o, &b), &g), &r) in out.iter_mut().zip(b).zip(g).zip(r) {
-            let p = self.b * u32::from(b) + self.g * u32::from(g) + self.r * u32::from(r);
-            *o = (p >> 10).min(255) as u8;
+        let pixels = out.iter_mut().zip(b).zip(g).zip(r);
+        if u32::from(self.b) + u32::from(self.g) + u32::from(self.r) > 1028 {
+            for (((o, &b), &g), &r) in pixels {
+                *o = self.level(&[b, g, r]);
+            }
+            return;
+        }
+        let (ab, ag, ar) = (self.b >> 2, self.g >> 2, self.r >> 2);
+        let (eb, eg, er) = (self.b & 3, self.g & 3, self.r & 3);
+        for (((o, &b), &g), &r) in pixels {
+            let (b, g, r) = (u16::from(b), u16::from(g), u16::from(r));
+            let a = ab * b + ag * g + ar * r;
+            let e = eb * b + eg * g + er * r;
+            *o = ((a + (e >> 2)) >> 8).min(255) as u8;
         }
     }
 
     /// The same weights with the threshold of P set to `threshold` (0..255).
     pub fn with_threshold(&self, threshold: f64) -> Self {
-        let sum = (self.b + self.g + self.r).max(1);
+        let sum = (u32::from(self.b) + u32::from(self.g) + u32::from(self.r)).max(1);
         let threshold = (threshold * 1024.0).round().max(0.0) as u32;
         Self {
             threshold,
@@ -298,4 +328,61 @@ pub fn window_regions(
 pub fn kernel(k: u32) -> opencv::Result<Mat> {
     let k = k.max(1) as i32;
     imgproc::get_structuring_element(imgproc::MORPH_RECT, Size::new(k, k), Point::new(-1, -1))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every byte value in every channel, the corners of the cube and
+    /// 20,000 seeded random pixels.
+    fn planes() -> [Vec<u8>; 3] {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(10);
+        let mut planes: [Vec<u8>; 3] = Default::default();
+        for _ in 0..20_000 {
+            for plane in planes.iter_mut() {
+                plane.push(rng.random());
+            }
+        }
+        for v in 0..=255u8 {
+            for (k, plane) in planes.iter_mut().enumerate() {
+                plane.push(v);
+                plane.push(v.wrapping_mul(37).wrapping_add(k as u8 * 91));
+                plane.push(255 - v / (k as u8 + 1));
+            }
+        }
+        for corner in 0..8u8 {
+            for (k, plane) in planes.iter_mut().enumerate() {
+                plane.push(if corner >> k & 1 == 1 { 255 } else { 0 });
+            }
+        }
+        planes
+    }
+
+    #[test]
+    fn p_of_planes_is_p_of_each_pixel_for_any_weights() {
+        let [b, g, r] = planes();
+        // lambda + mu up to 1 (the config's range) take the 16-bit path;
+        // 1.5 (outside it) the 32-bit one.
+        for (lambda, mu) in [
+            (0.6, 0.4),
+            (1.0, 0.0),
+            (0.0, 1.0),
+            (0.5, 0.5),
+            (0.33, 0.67),
+            (0.9, 0.6),
+        ] {
+            let w = Weights::new(lambda, mu, 200.0);
+            let mut out = vec![0u8; b.len()];
+            w.level_planes(&b, &g, &r, &mut out);
+            for (i, &p) in out.iter().enumerate() {
+                assert_eq!(
+                    p,
+                    w.level(&[b[i], g[i], r[i]]),
+                    "lambda {lambda} mu {mu} pixel {i}"
+                );
+            }
+        }
+    }
 }

@@ -343,12 +343,19 @@ impl SpotSearch {
         let b = BG_BLOCK as usize;
         let (uw, uh) = (hw as usize, hh as usize);
         let (gw, gh) = (uw.div_ceil(b), uh.div_ceil(b));
+        // Column sums over each band of BG_BLOCK rows first (a vectorised
+        // add; 8 x 255 fits a u16), then the blocks of each band.
         let mut sums = vec![0u32; gw * gh];
-        for y in 0..uh {
-            let row = &p[y * uw..(y + 1) * uw];
-            let base = (y / b) * gw;
-            for (k, chunk) in row.chunks(b).enumerate() {
-                sums[base + k] += chunk.iter().map(|&v| u32::from(v)).sum::<u32>();
+        let mut columns = vec![0u16; uw];
+        for (gy, band) in p[..uw * uh].chunks(b * uw).enumerate() {
+            columns.fill(0);
+            for row in band.chunks_exact(uw) {
+                for (c, &v) in columns.iter_mut().zip(row) {
+                    *c += u16::from(v);
+                }
+            }
+            for (k, chunk) in columns.chunks(b).enumerate() {
+                sums[gy * gw + k] = chunk.iter().map(|&v| u32::from(v)).sum::<u32>();
             }
         }
         let mut sat = vec![0u64; (gw + 1) * (gh + 1)];
