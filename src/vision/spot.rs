@@ -491,21 +491,21 @@ impl SpotSearch {
                     continue;
                 }
                 let x = x0 + k as i32;
-                // A plateau: only its first pixel in scan order.
-                let mut first = true;
-                'n: for ny in (y - 2).max(0)..=y {
-                    for nx in (x - 2).max(0)..=(x + 2).min(hw - 1) {
-                        if (ny, nx) >= (y, x) {
-                            break 'n;
-                        }
-                        let j = (ny * hw + nx) as usize;
-                        if p[j] == v && pmax[j] == v {
-                            first = false;
-                            break 'n;
-                        }
-                    }
-                }
-                if !first {
+                // A plateau: only its first pixel in scan order, so none of
+                // the 5 x 5 neighbours before it (two rows above, two
+                // pixels left) may be a maximum of the same level.
+                let same_before = |ny: i32, xa: i32, xb: i32| {
+                    let span = (ny * hw + xa) as usize..(ny * hw + xb) as usize;
+                    p[span.clone()]
+                        .iter()
+                        .zip(&pmax[span])
+                        .fold(false, |any, (&a, &m)| any | ((a == v) & (m == v)))
+                };
+                let (xa, xb) = ((x - 2).max(0), (x + 3).min(hw));
+                if (y >= 2 && same_before(y - 2, xa, xb))
+                    || (y >= 1 && same_before(y - 1, xa, xb))
+                    || same_before(y, xa, x)
+                {
                     continue;
                 }
                 let c = self.mean3(p, x, y) - self.background(x, y);
