@@ -484,12 +484,27 @@ impl SpotSearch {
                     .zip(&need_row[at..end])
                     .fold(false, |any, ((&v, &m), &n)| any | ((v >= n) & (v == m)))
             };
+            // In a chunk that may hold one, the pixels that are maxima as a
+            // bit mask built without branches, then its set bits in order
+            // (a branch per pixel mispredicted on every other maximum).
+            let hits = |at: usize| {
+                let end = (at + 32).min(width);
+                (at..end).fold(0u32, |mask, k| {
+                    let hit = (prow[k] >= need_row[k]) & (prow[k] == mrow[k]);
+                    mask | (u32::from(hit) << (k - at))
+                })
+            };
             let near = (0..width).step_by(32).filter(|&at| maybe(at));
-            for k in near.flat_map(|at| at..(at + 32).min(width)) {
-                let (v, m) = (prow[k], mrow[k]);
-                if v < need_row[k] || v != m {
-                    continue;
-                }
+            let set_bits = |at: usize| {
+                let mut mask = hits(at);
+                std::iter::from_fn(move || {
+                    let bit = mask.trailing_zeros() as usize;
+                    mask &= mask.wrapping_sub(1);
+                    (bit < 32).then_some(at + bit)
+                })
+            };
+            for k in near.flat_map(set_bits) {
+                let v = prow[k];
                 let x = x0 + k as i32;
                 // A plateau: only its first pixel in scan order, so none of
                 // the 5 x 5 neighbours before it (two rows above, two
