@@ -244,13 +244,16 @@ pub struct SpotSearch {
     bg: Vec<f32>,
     grid: (usize, usize),
     kernel5: Option<Mat>,
-    mark: Vec<u32>,
+    /// Per half pixel, the stamp of the last flood that took it (16 bits:
+    /// half the memory of 32 to keep in cache; cleared when the stamp
+    /// wraps, every 65,535 floods).
+    mark: Vec<u16>,
     stack: Vec<(i32, i32)>,
-    stamp: u32,
+    stamp: u16,
     /// Floods of this frame that exceeded [`MAX_REGION_PX`]: stamp and
     /// level. A seed inside one of them, at the same or a lower level,
     /// would flood it again (textured frames offer many such seeds).
-    overflowed: Vec<(u32, u8)>,
+    overflowed: Vec<(u16, u8)>,
     /// Offset of the half image in the frame (full pixels) and its size.
     origin: (i32, i32),
     size: (i32, i32),
@@ -694,7 +697,7 @@ impl SpotSearch {
         // its row, then one seed per run of fillable pixels is pushed for
         // the rows above and below (from one pixel left of the run to one
         // right: 8-connected). The first seed is taken whatever its level.
-        let fillable = |mark: &[u32], i: usize| mark[i] != stamp && p[i] >= level;
+        let fillable = |mark: &[u16], i: usize| mark[i] != stamp && p[i] >= level;
         self.stack.clear();
         self.stack.push((sx, sy));
         let (mut n, mut mx, mut my, mut mxx, mut myy, mut mxy) =
@@ -848,13 +851,16 @@ impl SpotSearch {
         let mut acc = [(0.0f64, 0u32, [0.0f64; 3], 0u32); 2];
         for y in (ry0..ry1).step_by(step) {
             let dy2 = (f64::from(y) - cy).powi(2);
+            // The region's own pixels lie in its bounding box: outside it
+            // the (cache-cold) marks need not be read.
+            let row_in_box = (by0..=by1).contains(&y);
             for x in (rx0..rx1).step_by(step) {
                 let d2 = (f64::from(x) - cx).powi(2) + dy2;
                 if d2 < bands[0].0 || d2 >= outer * outer {
                     continue;
                 }
                 let i = (y * hw + x) as usize;
-                if mark[i] == stamp {
+                if row_in_box && (bx0..=bx1).contains(&x) && mark[i] == stamp {
                     continue;
                 }
                 let q = &bgr[i * 3..i * 3 + 3];
