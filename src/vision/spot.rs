@@ -1319,6 +1319,32 @@ mod tests {
         );
     }
 
+    #[test]
+    fn floods_across_the_stamp_wrap_find_the_same_regions() {
+        let (w, h) = (160, 120);
+        let img = random_frame(w, h, 5);
+        let mut s = SpotSearch::default();
+        assert!(
+            s.prepare(&img, Rect::new(0, 0, w, h), &Weights::new(0.6, 0.4, 220.0))
+                .expect("prepare")
+        );
+        let seeds = [(10, 50, 140u8), (40, 30, 120), (35, 35, 160), (70, 5, 100)];
+        let flood = |s: &mut SpotSearch, k: usize| {
+            let (x, y, level) = seeds[k];
+            s.flood(x, y, level).map(|f| (f.n, f.bbox))
+        };
+        // The first floods leave the marks 1..=4. Past the wrap the stamps
+        // start again at 1, which the second flood takes, the first
+        // seed's: its stale marks would hide its whole region.
+        let fresh: Vec<_> = (0..seeds.len()).map(|k| flood(&mut s, k)).collect();
+        assert!(fresh[0].is_some());
+        s.stamp = u16::MAX - 1;
+        for k in [1, 0, 2, 3] {
+            assert_eq!(flood(&mut s, k), fresh[k], "seed {k}");
+        }
+        assert!(s.stamp < 8, "the stamp wrapped");
+    }
+
     /// Peaks whose logistic log-odds fall with their index; feature 0 is
     /// 1 for the `marked` ones, 0 for the rest.
     fn ranked_peaks(n: usize, marked: &[usize]) -> Vec<Peak> {
