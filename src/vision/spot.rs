@@ -479,13 +479,14 @@ impl SpotSearch {
             // a branch-free (vectorised) pass, and look closer only where
             // one may be.
             let width = prow.len();
+            let is_max = |v: u8, m: u8, n: u8| (v >= n) & (v == m);
             let maybe = |at: usize| {
                 let end = (at + 32).min(width);
                 prow[at..end]
                     .iter()
                     .zip(&mrow[at..end])
                     .zip(&need_row[at..end])
-                    .fold(false, |any, ((&v, &m), &n)| any | ((v >= n) & (v == m)))
+                    .fold(false, |any, ((&v, &m), &n)| any | is_max(v, m, n))
             };
             // In a chunk that may hold one, the pixels that are maxima as a
             // bit mask built without branches, then its set bits in order
@@ -493,7 +494,7 @@ impl SpotSearch {
             let hits = |at: usize| {
                 let end = (at + 32).min(width);
                 (at..end).fold(0u32, |mask, k| {
-                    let hit = (prow[k] >= need_row[k]) & (prow[k] == mrow[k]);
+                    let hit = is_max(prow[k], mrow[k], need_row[k]);
                     mask | (u32::from(hit) << (k - at))
                 })
             };
@@ -1249,8 +1250,8 @@ mod tests {
     /// The scanline flood grows exactly the 8-connected region within its
     /// window that a plain pixel-by-pixel fill grows, and a seed inside a
     /// region that already overflowed at the same level is not grown again.
-    #[test]
-    fn the_scanline_flood_is_the_8_connected_region() {
+    /// A search prepared on a seeded random 160 x 120 frame.
+    fn prepared_random_search() -> SpotSearch {
         let (w, h) = (160, 120);
         let img = random_frame(w, h, 5);
         let mut s = SpotSearch::default();
@@ -1258,6 +1259,12 @@ mod tests {
             s.prepare(&img, Rect::new(0, 0, w, h), &Weights::new(0.6, 0.4, 220.0))
                 .expect("prepare")
         );
+        s
+    }
+
+    #[test]
+    fn the_scanline_flood_is_the_8_connected_region() {
+        let mut s = prepared_random_search();
         let (hw, hh) = s.size();
         let p = s.p.data_bytes().expect("P").to_vec();
         let (mut grown, mut overflowed) = (0, 0);
@@ -1321,13 +1328,7 @@ mod tests {
 
     #[test]
     fn floods_across_the_stamp_wrap_find_the_same_regions() {
-        let (w, h) = (160, 120);
-        let img = random_frame(w, h, 5);
-        let mut s = SpotSearch::default();
-        assert!(
-            s.prepare(&img, Rect::new(0, 0, w, h), &Weights::new(0.6, 0.4, 220.0))
-                .expect("prepare")
-        );
+        let mut s = prepared_random_search();
         let seeds = [(10, 50, 140u8), (40, 30, 120), (35, 35, 160), (70, 5, 100)];
         let flood = |s: &mut SpotSearch, k: usize| {
             let (x, y, level) = seeds[k];
