@@ -91,7 +91,7 @@ impl Weights {
     /// rounding, at most 1026); heavier weights take 32 bits.
     pub fn level_planes(&self, b: &[u8], g: &[u8], r: &[u8], out: &mut [u8]) {
         let pixels = out.iter_mut().zip(b).zip(g).zip(r);
-        if u32::from(self.b) + u32::from(self.g) + u32::from(self.r) > 1028 {
+        if self.weight_sum() > 1028 {
             for (((o, &b), &g), &r) in pixels {
                 *o = self.level(&[b, g, r]);
             }
@@ -107,9 +107,14 @@ impl Weights {
         }
     }
 
+    /// b + g + r: 1024 when lambda + mu = 1 (up to rounding).
+    fn weight_sum(&self) -> u32 {
+        u32::from(self.b) + u32::from(self.g) + u32::from(self.r)
+    }
+
     /// The same weights with the threshold of P set to `threshold` (0..255).
     pub fn with_threshold(&self, threshold: f64) -> Self {
-        let sum = (u32::from(self.b) + u32::from(self.g) + u32::from(self.r)).max(1);
+        let sum = self.weight_sum().max(1);
         let threshold = (threshold * 1024.0).round().max(0.0) as u32;
         Self {
             threshold,
