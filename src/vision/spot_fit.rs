@@ -3,7 +3,7 @@
 //! `CTRVS_FIT_DIR=/tmp/corpus/tune CTRVS_FIT_SYNTHETIC=3000
 //! CTRVS_FIT_OUT=src/vision cargo test --release --test it
 //! vision_eval::fit_spot_score -- --ignored --nocapture`: it prints the
-//! stage-1 constants that `spot.rs` holds and writes the two forests
+//! stage-1 constants that `spot/model.rs` holds and writes the two forests
 //! (`spot_stage1.forest`, `spot_stage2.forest`).
 //!
 //! Stage 1: every local maximum of C is a sample, positive when it lies
@@ -159,7 +159,7 @@ pub fn fit_dir(dir: &Path, synthetic: u64, config: &Config) -> Result<Fitted> {
     let forest = Forest::fit(&x2, &y2, &FitParams::default());
     let count = |y: &[bool]| y.iter().filter(|&&t| t).count();
     let stage1_source = format!(
-        "// stage 1: {} samples, {} positive; its forest: {} samples, {} positive; stage 2: {} samples, {} positive\n/// Stage-1 model, fitted on the tune corpus ([`super::spot_fit`]).\n{}/// Stage 2 skips peaks scoring below this in stage 1 (the 1st percentile\n/// of the spots' stage-1 scores in the fit).\npub const STAGE1_FLOOR: f64 = {floor:.4};\n",
+        "// stage 1: {} samples, {} positive; its forest: {} samples, {} positive; stage 2: {} samples, {} positive\n/// Stage-1 model, fitted on the tune corpus ([`crate::vision::spot_fit`]).\n{}/// Stage 2 skips peaks scoring below this in stage 1 (the 1st percentile\n/// of the spots' stage-1 scores in the fit).\npub const STAGE1_FLOOR: f64 = {floor:.4};\n",
         x1.len(),
         count(&y1),
         xr.len(),
