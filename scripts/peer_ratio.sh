@@ -32,13 +32,17 @@ python3 -c 'import cv2, numpy' 2>/dev/null \
 # The last core: the first one also serves the machine's interrupts.
 core=$(($(nproc) - 1))
 
+# ctrvs' progress lines go here; its last line is the reason if it fails.
+log=$(mktemp)
+trap 'rm -f "$log"' EXIT
+
 ratios=()
 for k in $(seq "$rounds"); do
-    ours=$(taskset -c "$core" "$ctrvs" detect --eval "$dir" 2>/dev/null \
-        | awk '$1 == "intensity-gradient" && $2 ~ /^[0-9.]+$/ { print $3; exit }')
-    [[ -n $ours ]] || die "ctrvs detect --eval $dir printed no intensity-gradient row"
+    ours=$(taskset -c "$core" "$ctrvs" detect --eval "$dir" 2>"$log" \
+        | awk '$1 == "intensity-gradient" && $2 ~ /^[0-9.]+$/ { print $3; exit }') || true
+    [[ -n $ours ]] || die "ctrvs detect --eval $dir gave no intensity-gradient row: $(tail -n 1 "$log")"
     peer=$(taskset -c "$core" python3 "$root/scripts/paper_peer.py" --eval "$dir" \
-        | sed -n 's/.* median \([0-9.]*\) ms.*/\1/p')
+        | sed -n 's/.* median \([0-9.]*\) ms.*/\1/p') || true
     [[ -n $peer ]] || die "scripts/paper_peer.py printed no median"
     ratio=$(awk -v a="$peer" -v b="$ours" 'BEGIN { printf "%.2f", a / b }')
     ratios+=("$ratio")
