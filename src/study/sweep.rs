@@ -85,7 +85,11 @@ pub fn with_value(base: &Config, spec: &SweepSpec, value: f64) -> Result<Config,
                 Toml::Integer(value as i64)
             }
             Toml::Integer(_) => {
-                return Err(format!("{}: needs a whole number, not {value}", spec.key));
+                return Err(format!(
+                    "{}: needs a whole number, not {}",
+                    spec.key,
+                    value_text(value)
+                ));
             }
             Toml::Float(_) => Toml::Float(value),
             _ => return Err(format!("{}: not a numeric key", spec.key)),
@@ -108,8 +112,21 @@ pub fn with_value(base: &Config, spec: &SweepSpec, value: f64) -> Result<Config,
         (slot, None) => set(slot)?,
     }
     let config: Config = doc.try_into().map_err(|e| format!("{}: {e}", spec.key))?;
-    validate(&config).map_err(|(key, why)| format!("{} = {value}: {key}: {why}", spec.key))?;
+    validate(&config)
+        .map_err(|(key, why)| format!("{} = {}: {key}: {why}", spec.key, value_text(value)))?;
     Ok(config)
+}
+
+/// A swept value as text for messages and the table: as written when that
+/// is short, else in exponent form (Rust writes 1e308 with all its 309
+/// digits, which buried the refusal of `--sweep servo.eta_px=1e308`).
+fn value_text(value: f64) -> String {
+    let plain = value.to_string();
+    if plain.len() <= 12 {
+        plain
+    } else {
+        format!("{value:e}")
+    }
 }
 
 /// One study per value.
@@ -141,7 +158,7 @@ pub fn table(sweep: &SweepReport) -> String {
             let _ = writeln!(
                 out,
                 "{:<14} {:<12} {:>7.0}% {:>12.3} {:>12.3e} {:>12.2} {:>9.0}% {:>9}",
-                value,
+                value_text(*value),
                 s.law.paper_name(),
                 100.0 * s.success_rate,
                 s.max_cond.mean,
@@ -249,5 +266,15 @@ mod tests {
         assert!(with_value(&base, &s, 5.0).is_err());
         let s = parse_sweep("servo.max_steps=1.5").unwrap_or_else(|e| panic!("{e}"));
         assert!(with_value(&base, &s, 1.5).is_err());
+    }
+
+    #[test]
+    fn a_huge_value_is_refused_in_one_short_line() {
+        let s = parse_sweep("servo.eta_px=1e308").unwrap_or_else(|e| panic!("{e}"));
+        let why = with_value(&Config::default(), &s, 1e308).expect_err("out of range");
+        assert!(why.starts_with("servo.eta_px = 1e308: "), "{why}");
+        assert!(why.len() < 120, "{why}");
+        assert_eq!(value_text(0.1), "0.1");
+        assert_eq!(value_text(-2.5e-9), "-2.5e-9");
     }
 }
