@@ -12,12 +12,18 @@ Sources (Debian packages, downloaded with `apt-get download` and unpacked with
   * mate-backgrounds: /usr/share/backgrounds/mate/nature/*.jpg (photographs)
   * lomiri-wallpapers-16.04, -20.04: /usr/share/backgrounds/*.jpg (Ubuntu's
                       wallpaper contest photographs), for the tune split only
+  * plasma-workspace-wallpapers: /usr/share/wallpapers/<name>/contents/
+                      images/*.jpg (KDE Plasma's wallpapers; its 12
+                      photographs only), for the held-out split only
 scikit-image's sample photographs are deliberately NOT used: they are
 reserved for an independent check.
 
 The photographs are split by name into two disjoint sets (`--split tune`
 or `--split test`, default both, in DIR/tune and DIR/test): tune the
-detector on one, report on the other.  Within a split, frames are grouped in
+detector on one, report on the other.  A third set, `--split heldout`
+(DIR/heldout, never built by default), comes from photographs in neither:
+a validation folder of new frames of the tune photographs shares the fit's
+backgrounds, so it cannot show a model that learnt them; this one can.  Within a split, frames are grouped in
 subfolders by background family, so `ctrvs detect --eval` breaks success
 down per family:
   pale        desaturated, lifted towards pink/white (pale mucosa, skin)
@@ -68,7 +74,7 @@ by variant.  Deterministic: same --seed, same corpus.
 
 Usage:
   python3 scripts/build_real_corpus.py --out /tmp/corpus [--n 600] [--seed 1]
-      [--profile broad|issue-reserved]
+      [--split tune|test|both|heldout] [--profile broad|issue-reserved]
   ctrvs detect --eval /tmp/corpus/tune --method all
   ctrvs detect --eval /tmp/corpus/test --method all
 Needs: python3, numpy, opencv-python-headless, apt-get, dpkg-deb.
@@ -96,6 +102,14 @@ TUNE_ONLY_PACKAGES = {
     "lomiri-wallpapers-16.04": "usr/share/backgrounds",
     "lomiri-wallpapers-20.04": "usr/share/backgrounds",
 }
+# The held-out split's photographs (KDE Plasma's wallpapers that are
+# photographs; the rest are drawings and renders), one image each.
+HELDOUT_PACKAGE = ("plasma-workspace-wallpapers", "usr/share/wallpapers")
+HELDOUT_PHOTOS = [
+    "BytheWater", "ColdRipple", "ColorfulCups", "DarkestHour", "EveningGlow",
+    "FallenLeaf", "Grey", "Kite", "OneStandsOut", "Path", "Volna", "summer_1am",
+]
+SPLITS = ["tune", "test", "heldout"]
 # Drawings, logos, charts, renders and near-duplicates: not photographs.
 NOT_PHOTOS = {
     "Blender_Suzanne1", "Blender_Suzanne2", "HappyFish", "LinuxLogo",
@@ -133,6 +147,39 @@ def fetch_sources(cache, packages):
                 continue
             paths.append(p)
     return paths
+
+
+def fetch_heldout(cache):
+    """Unpacks the held-out package into `cache` (once) and picks, per
+    photograph, its landscape image closest to 1920 px wide."""
+    pkg, sub = HELDOUT_PACKAGE
+    root = os.path.join(cache, pkg)
+    if not os.path.isdir(os.path.join(root, sub)):
+        debs = glob.glob(os.path.join(cache, pkg + "_*.deb"))
+        if not debs:
+            subprocess.run(["apt-get", "download", pkg], cwd=cache, check=True)
+            debs = glob.glob(os.path.join(cache, pkg + "_*.deb"))
+        subprocess.run(["dpkg-deb", "-x", debs[0], root], check=True)
+    paths = []
+    for name in HELDOUT_PHOTOS:
+        sizes = []
+        for p in glob.glob(os.path.join(root, sub, name, "contents", "images", "*.jpg")):
+            w, h = (int(v) for v in os.path.splitext(os.path.basename(p))[0].split("x"))
+            if w >= h:
+                sizes.append((abs(w - 1920), p))
+        if not sizes:
+            sys.exit(f"build_real_corpus.py: {pkg} has no landscape image of {name}")
+        paths.append(min(sizes)[1])
+    return paths
+
+
+def photo_name(path):
+    """A photograph's name: its file name, or for a wallpaper package whose
+    files are named by size (contents/images/1920x1080.jpg) its folder's."""
+    parts = path.split(os.sep)
+    if len(parts) > 3 and parts[-2] == "images" and parts[-3] == "contents":
+        return parts[-4]
+    return os.path.splitext(os.path.basename(path))[0]
 
 
 def split_of(index):
@@ -340,20 +387,23 @@ def main():
     ap.add_argument("--out", required=True)
     ap.add_argument("--n", type=int, default=600, help="frames per split")
     ap.add_argument("--seed", type=int, default=1)
-    ap.add_argument("--split", choices=["tune", "test", "both"], default="both")
+    ap.add_argument("--split", choices=SPLITS + ["both"], default="both",
+                    help="tune, test, both (default) or heldout")
     ap.add_argument("--profile", choices=sorted(PROFILES), default="broad")
     ap.add_argument("--cache", default=os.path.expanduser("~/.cache/ctrvs-corpus"))
     args = ap.parse_args()
-    photos = sorted(fetch_sources(args.cache, PACKAGES), key=os.path.basename)
-    tune_only = sorted(fetch_sources(args.cache, TUNE_ONLY_PACKAGES), key=os.path.basename)
     splits = ["tune", "test"] if args.split == "both" else [args.split]
     for split in splits:
-        mine = [p for i, p in enumerate(photos) if split_of(i) == split]
+        if split == "heldout":
+            mine = fetch_heldout(args.cache)
+        else:
+            photos = sorted(fetch_sources(args.cache, PACKAGES), key=os.path.basename)
+            mine = [p for i, p in enumerate(photos) if split_of(i) == split]
         if split == "tune":
-            mine += tune_only
+            mine += sorted(fetch_sources(args.cache, TUNE_ONLY_PACKAGES), key=os.path.basename)
         images = [cv2.imread(p, cv2.IMREAD_COLOR) for p in mine]
-        rng = np.random.default_rng([args.seed, ["tune", "test"].index(split)])
-        look_rng = np.random.default_rng([args.seed, ["tune", "test"].index(split), 1])
+        rng = np.random.default_rng([args.seed, SPLITS.index(split)])
+        look_rng = np.random.default_rng([args.seed, SPLITS.index(split), 1])
         root = os.path.join(args.out, split)
         rows = ["file,u,v"]
         param_rows = ["file," + ",".join(PARAM_COLUMNS)]
@@ -361,7 +411,7 @@ def main():
             family = FAMILIES[i % len(FAMILIES)]
             k = int(rng.integers(len(mine)))
             buf, label, params = frame(images[k], family, rng, look_rng, PROFILES[args.profile])
-            name = f"{family}/{i:05d}_{os.path.splitext(os.path.basename(mine[k]))[0]}.jpg"
+            name = f"{family}/{i:05d}_{photo_name(mine[k])}.jpg"
             os.makedirs(os.path.join(root, family), exist_ok=True)
             buf.tofile(os.path.join(root, name))
             rows.append(f"{name},," if label is None else f"{name},{label[0]:.2f},{label[1]:.2f}")
@@ -371,7 +421,7 @@ def main():
         with open(os.path.join(root, "params.csv"), "w") as f:
             f.write("\n".join(param_rows) + "\n")
         print(f"{root}: {args.n} frames from {len(mine)} photographs: "
-              + ", ".join(os.path.basename(p) for p in mine), file=sys.stderr)
+              + ", ".join(photo_name(p) for p in mine), file=sys.stderr)
 
 
 if __name__ == "__main__":
