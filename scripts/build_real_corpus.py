@@ -23,9 +23,9 @@ or `--split test`, default both, in DIR/tune and DIR/test): tune the
 detector on one, report on the other.  A third set, `--split heldout`
 (DIR/heldout, never built by default), comes from photographs in neither:
 a validation folder of new frames of the tune photographs shares the fit's
-backgrounds, so it cannot show a model that learnt them; this one can.  Within a split, frames are grouped in
-subfolders by background family, so `ctrvs detect --eval` breaks success
-down per family:
+backgrounds, so it cannot show a model that learnt them; this one can.
+Within a split, frames are grouped in subfolders by background family, so
+`ctrvs detect --eval` breaks success down per family:
   pale        desaturated, lifted towards pink/white (pale mucosa, skin)
   red         red-dominant, green/blue suppressed (fundus, inflamed tissue)
   dark        gain 0.2-0.45 (poorly lit cavity)
@@ -126,19 +126,25 @@ NOT_PHOTOS = {
 }
 
 
+def unpack(cache, pkg, sub):
+    """Downloads the Debian package `pkg` into `cache` and unpacks it there
+    (once); returns the path of its folder `sub`."""
+    os.makedirs(cache, exist_ok=True)
+    root = os.path.join(cache, pkg)
+    if not os.path.isdir(os.path.join(root, sub)):
+        debs = glob.glob(os.path.join(cache, pkg + "_*.deb"))
+        if not debs:
+            subprocess.run(["apt-get", "download", pkg], cwd=cache, check=True)
+            debs = glob.glob(os.path.join(cache, pkg + "_*.deb"))
+        subprocess.run(["dpkg-deb", "-x", debs[0], root], check=True)
+    return os.path.join(root, sub)
+
+
 def fetch_sources(cache, packages):
     """Unpacks `packages` into `cache` (once) and lists their photos."""
-    os.makedirs(cache, exist_ok=True)
     paths = []
     for pkg, sub in packages.items():
-        root = os.path.join(cache, pkg)
-        if not os.path.isdir(os.path.join(root, sub)):
-            debs = glob.glob(os.path.join(cache, pkg + "_*.deb"))
-            if not debs:
-                subprocess.run(["apt-get", "download", pkg], cwd=cache, check=True)
-                debs = glob.glob(os.path.join(cache, pkg + "_*.deb"))
-            subprocess.run(["dpkg-deb", "-x", debs[0], root], check=True)
-        for p in sorted(glob.glob(os.path.join(root, sub, "*"))):
+        for p in sorted(glob.glob(os.path.join(unpack(cache, pkg, sub), "*"))):
             name, ext = os.path.splitext(os.path.basename(p))
             # left01..right14 are one chessboard calibration series.
             if ext.lower() not in (".jpg", ".png") or name in NOT_PHOTOS:
@@ -153,17 +159,11 @@ def fetch_heldout(cache):
     """Unpacks the held-out package into `cache` (once) and picks, per
     photograph, its landscape image closest to 1920 px wide."""
     pkg, sub = HELDOUT_PACKAGE
-    root = os.path.join(cache, pkg)
-    if not os.path.isdir(os.path.join(root, sub)):
-        debs = glob.glob(os.path.join(cache, pkg + "_*.deb"))
-        if not debs:
-            subprocess.run(["apt-get", "download", pkg], cwd=cache, check=True)
-            debs = glob.glob(os.path.join(cache, pkg + "_*.deb"))
-        subprocess.run(["dpkg-deb", "-x", debs[0], root], check=True)
+    folder = unpack(cache, pkg, sub)
     paths = []
     for name in HELDOUT_PHOTOS:
         sizes = []
-        for p in glob.glob(os.path.join(root, sub, name, "contents", "images", "*.jpg")):
+        for p in glob.glob(os.path.join(folder, name, "contents", "images", "*.jpg")):
             w, h = (int(v) for v in os.path.splitext(os.path.basename(p))[0].split("x"))
             if w >= h:
                 sizes.append((abs(w - 1920), p))
