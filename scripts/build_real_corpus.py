@@ -393,11 +393,12 @@ def main():
     ap.add_argument("--cache", default=os.path.expanduser("~/.cache/ctrvs-corpus"))
     args = ap.parse_args()
     splits = ["tune", "test"] if args.split == "both" else [args.split]
+    photos = [] if splits == ["heldout"] else sorted(
+        fetch_sources(args.cache, PACKAGES), key=os.path.basename)
     for split in splits:
         if split == "heldout":
             mine = fetch_heldout(args.cache)
         else:
-            photos = sorted(fetch_sources(args.cache, PACKAGES), key=os.path.basename)
             mine = [p for i, p in enumerate(photos) if split_of(i) == split]
         if split == "tune":
             mine += sorted(fetch_sources(args.cache, TUNE_ONLY_PACKAGES), key=os.path.basename)
