@@ -137,11 +137,14 @@ pub struct SweepReport {
 }
 
 /// The stdout table: one row per value and law (pooled over levels).
+/// A statistic with no run to take it from (every initialisation refused,
+/// or no successful run for the distance) shows as "—", and the outcomes
+/// column says why, as in the study's own table.
 pub fn table(sweep: &SweepReport) -> String {
     let mut out = String::new();
     let _ = writeln!(
         out,
-        "sweep {} over {} values\n{:<14} {:<12} {:>8} {:>12} {:>12} {:>12} {:>10} {:>9}",
+        "sweep {} over {} values\n{:<14} {:<12} {:>8} {:>12} {:>12} {:>12} {:>10} {:>9}  outcomes",
         sweep.spec.key,
         sweep.spec.values.len(),
         "value",
@@ -155,21 +158,33 @@ pub fn table(sweep: &SweepReport) -> String {
     );
     for (value, r) in &sweep.reports {
         for s in &r.overall {
+            let outcomes: Vec<String> =
+                s.outcomes.iter().map(|(k, n)| format!("{k}:{n}")).collect();
             let _ = writeln!(
                 out,
-                "{:<14} {:<12} {:>7.0}% {:>12.3} {:>12.3e} {:>12.2} {:>9.0}% {:>9}",
+                "{:<14} {:<12} {:>7.0}% {:>12} {:>12} {:>12} {:>10} {:>9}  {}",
                 value_text(*value),
                 s.law.paper_name(),
                 100.0 * s.success_rate,
-                s.max_cond.mean,
-                s.peak_cond,
-                s.distance_px.mean,
-                100.0 * s.jacobian_error.mean,
-                r.redraws
+                finite_or_dash(s.max_cond.mean, |v| format!("{v:.3}")),
+                finite_or_dash(s.peak_cond, |v| format!("{v:.3e}")),
+                finite_or_dash(s.distance_px.mean, |v| format!("{v:.2}")),
+                finite_or_dash(s.jacobian_error.mean, |v| format!("{:.0}%", 100.0 * v)),
+                r.redraws,
+                outcomes.join(" ")
             );
         }
     }
     out
+}
+
+/// A table cell: the value as `text` writes it, or "—" when there is none.
+fn finite_or_dash(value: f64, text: impl Fn(f64) -> String) -> String {
+    if value.is_finite() {
+        text(value)
+    } else {
+        "—".into()
+    }
 }
 
 fn law_row(s: &LawSummary) -> Value {

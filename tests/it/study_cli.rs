@@ -213,3 +213,38 @@ fn a_sweep_prints_one_row_per_value_and_law_and_writes_its_files() {
     assert_eq!(csv.lines().count(), 1 + 2 * 2, "{csv}");
     assert!(dir.path().join("sweep_success.png").exists());
 }
+
+#[test]
+fn a_sweep_value_where_no_run_starts_says_why_instead_of_nan() {
+    // 0.2 rad of play on q3 swallows the initialisation's 0.05 rad jog, so
+    // the marker does not move and every initialisation is refused.
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let out = ctrvs(&[
+        "sim",
+        "--study",
+        "confined",
+        "--runs",
+        "2",
+        "--geometry-only",
+        "--laws",
+        "mfvs",
+        "--sweep",
+        "study.confined.backlash_rad[2]=0.009,0.2",
+        "--out",
+        dir.path().to_str().unwrap_or_default(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(!stdout.contains("NaN"), "{stdout}");
+    let refused = stdout
+        .lines()
+        .find(|l| l.starts_with("0.2 "))
+        .unwrap_or_default();
+    assert!(refused.contains("init_refused:2"), "{stdout}");
+    assert!(refused.contains('—'), "{stdout}");
+    assert!(dir.path().join("sweep_success.png").exists());
+}
