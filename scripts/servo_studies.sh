@@ -5,7 +5,8 @@
 #   - confined, noise, singular3 for seeds 1-5 (one JSON line each, plus
 #     the stdout table and wall time);
 #   - seed 1 with --out: plots copied to docs/servo/;
-#   - +-20 % sweeps of each contact parameter of the confined study;
+#   - +-20 % sweeps of each contact parameter of the confined study, and
+#     the channel's width up to 28 mm;
 #   - singular3 against the inner tube's extension at the start.
 # Everything lands in OUT/*.txt and OUT/*.json; docs/servo.md quotes them.
 set -euo pipefail
@@ -37,6 +38,8 @@ sweep "study.confined.contact.breakaway[2]=0.0104,0.013,0.0156" breakaway_q3
 sweep "study.confined.backlash_rad[0]=0.032,0.04,0.048" backlash_q1
 sweep "study.confined.backlash_rad[2]=0.0072,0.009,0.0108" backlash_q3
 sweep "study.confined.width_mm=12.8,16,19.2" width
+# Wider channels: where the way opens for the oracle (true-Jacobian servo).
+sweep "study.confined.width_mm=16,20,24,28" width_wide
 "$bin" sim --study confined --geometry-only --runs 100 --seed 1 \
   --sweep "study.confined.contact.breakaway[0]=0.8,1,1.2" --out "$out/sweep_plots" > /dev/null
 cp "$out/sweep_plots/sweep_success.png" docs/servo/sweep_breakaway_q1_success.png

@@ -36,7 +36,7 @@ for law in LAWS:
 for s in range(1, 6):
     d = load(f"confined_seed{s}")
     if d:
-        print(f"\nseed {s}: redraws {d['redraws']}, unreachable {d['unreachable']}", end="")
+        print(f"\nseed {s}: redraws {d['redraws']}, unreachable {d['unreachable']}, oracle {d['oracle_reached']} of {d['runs']}", end="")
 print("\n")
 
 print("### noise, seed 1 (success / distance px / avg cond / J err mean)\n")
@@ -83,7 +83,8 @@ for p in sorted(out.glob("sweep_*.txt")):
     for row in d["rows"]:
         L = row["laws"]
         cells.append(f"{row['value']:g}: {pct(L['mfvs']['success_rate'])} / {pct(L['jo-cn']['success_rate'])} / {pct(L['jo-robust']['success_rate'])}")
-    print(f"- `{d['sweep']}`: " + "; ".join(cells))
+    oracle = ", ".join(f"{row['value']:g}: {row['oracle_reached']}" for row in d["rows"])
+    print(f"- `{d['sweep']}`: " + "; ".join(cells) + f" (oracle reached, of 100: {oracle})")
 print()
 print("### singular3 against the inner tube's extension at the start (seed 1)\n")
 p = out / "s3sweep_inner.txt"

@@ -8,6 +8,7 @@
 //! rayon schedules the runs or on the thread count.
 
 pub mod feasibility;
+pub mod oracle;
 pub mod output;
 pub mod run;
 pub mod scenarios;
@@ -208,6 +209,9 @@ pub struct LevelSummary {
     /// Detection noise U(+-e), pixels.
     pub noise_px: f64,
     pub laws: Vec<LawSummary>,
+    /// Draws at this level that Eq. 6 with the plant's true Jacobian
+    /// finishes ([`oracle`]): where the reference's way is open.
+    pub oracle_reached: usize,
 }
 
 /// Everything a study produced.
@@ -226,6 +230,9 @@ pub struct StudyReport {
     /// Runs for which no acceptable draw was found within `max_draws`
     /// (they still run, and are counted here).
     pub unreachable: usize,
+    /// Draws, over all levels, that Eq. 6 with the plant's true Jacobian
+    /// finishes ([`oracle`]).
+    pub oracle_reached: usize,
 }
 
 /// The config of run `run` at level `level`, and how its draw went
@@ -287,6 +294,11 @@ pub fn run_study(
         .collect();
     let redraws = configs.iter().map(|(_, d)| d.redraws).sum();
     let unreachable = configs.iter().filter(|(_, d)| !d.reachable).count();
+    // The oracle, once per draw (judging only; see `oracle`).
+    let oracle_reached: Vec<bool> = configs
+        .par_iter()
+        .map(|(config, _)| Ok(oracle::run_oracle(config)?.reached()))
+        .collect::<Result<_>>()?;
     let jobs: Vec<(usize, LawName)> = (0..slots.len())
         .flat_map(|i| opts.laws.iter().map(move |&law| (i, law)))
         .collect();
@@ -327,6 +339,9 @@ pub fn run_study(
         .map(|(i, &noise_px)| LevelSummary {
             noise_px,
             laws: summarise(&|r: &StudyRun| r.level == i),
+            oracle_reached: (0..slots.len())
+                .filter(|&k| slots[k].0 == i && oracle_reached[k])
+                .count(),
         })
         .collect();
     let overall = summarise(&|_| true);
@@ -338,5 +353,6 @@ pub fn run_study(
         runs,
         redraws,
         unreachable,
+        oracle_reached: oracle_reached.iter().filter(|&&s| s).count(),
     })
 }

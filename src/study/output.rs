@@ -151,6 +151,11 @@ pub fn table(report: &StudyReport) -> String {
     }
     for level in &report.levels {
         let _ = writeln!(out, "\nnoise U(±{} px)", level.noise_px);
+        let _ = writeln!(
+            out,
+            "oracle (Eq. 6 with the plant's true Jacobian, judging only): reached the target in {} of {} draws",
+            level.oracle_reached, report.options.runs
+        );
         let _ = writeln!(out, "{header}");
         for s in &level.laws {
             let _ = writeln!(out, "{}", row(s, kind));
@@ -210,6 +215,7 @@ pub fn json_summary(report: &StudyReport) -> Value {
         "laws": laws_json(&report.overall),
         "redraws": report.redraws,
         "unreachable": report.unreachable,
+        "oracle_reached": report.oracle_reached,
     });
     if report.kind == StudyKind::Noise
         && let Some(obj) = v.as_object_mut()
@@ -217,7 +223,7 @@ pub fn json_summary(report: &StudyReport) -> Value {
         let levels: Vec<Value> = report
             .levels
             .iter()
-            .map(|l| json!({"noise_px": l.noise_px, "laws": laws_json(&l.laws)}))
+            .map(|l| json!({"noise_px": l.noise_px, "oracle_reached": l.oracle_reached, "laws": laws_json(&l.laws)}))
             .collect();
         obj.insert("levels".into(), Value::Array(levels));
     }
@@ -229,13 +235,13 @@ pub fn write_summary_csv(path: &Path, report: &StudyReport) -> Result<()> {
     let mut w = String::new();
     let _ = writeln!(
         w,
-        "study,noise_px,law,runs,success_rate,distance_px,distance_px_sd,quality,quality_sd,avg_cond,avg_cond_sd,max_cond,max_cond_sd,peak_cond,steps,steps_sd,max_error_jump_px,pso_iterations_per_call,jacobian_error,jacobian_error_max"
+        "study,noise_px,law,runs,success_rate,distance_px,distance_px_sd,quality,quality_sd,avg_cond,avg_cond_sd,max_cond,max_cond_sd,peak_cond,steps,steps_sd,max_error_jump_px,pso_iterations_per_call,jacobian_error,jacobian_error_max,oracle_reached"
     );
     for l in &report.levels {
         for s in &l.laws {
             let _ = writeln!(
                 w,
-                "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+                "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
                 report.kind.key(),
                 l.noise_px,
                 s.law.key(),
@@ -255,7 +261,8 @@ pub fn write_summary_csv(path: &Path, report: &StudyReport) -> Result<()> {
                 s.max_error_jump_px.mean,
                 s.pso_iterations_per_call,
                 s.jacobian_error.mean,
-                s.jacobian_error_max.mean
+                s.jacobian_error_max.mean,
+                l.oracle_reached
             );
         }
     }

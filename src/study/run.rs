@@ -53,7 +53,7 @@ pub struct RunResult {
     pub init: Result<InitResult, InitRefusal>,
 }
 
-fn grab(
+pub(super) fn grab(
     camera: &mut dyn Camera,
     source: &mut dyn MarkerSource,
 ) -> anyhow::Result<(Option<Pixel>, f64, u64)> {
@@ -67,7 +67,7 @@ fn grab(
     Ok((None, 0.0, 0))
 }
 
-fn joints(
+pub(super) fn joints(
     motors: &mut dyn Motors,
     limits: &StepLimits,
 ) -> anyhow::Result<(JointVector, JointVector)> {

@@ -144,7 +144,7 @@ pub fn table(sweep: &SweepReport) -> String {
     let mut out = String::new();
     let _ = writeln!(
         out,
-        "sweep {} over {} values\n{:<14} {:<12} {:>8} {:>12} {:>12} {:>12} {:>10} {:>9}  outcomes",
+        "sweep {} over {} values (oracle: draws that Eq. 6 with the plant's true Jacobian finishes)\n{:<14} {:<12} {:>8} {:>12} {:>12} {:>12} {:>10} {:>9} {:>9}  outcomes",
         sweep.spec.key,
         sweep.spec.values.len(),
         "value",
@@ -154,7 +154,8 @@ pub fn table(sweep: &SweepReport) -> String {
         "peak cond",
         "distance px",
         "J err",
-        "redraws"
+        "redraws",
+        "oracle"
     );
     for (value, r) in &sweep.reports {
         for s in &r.overall {
@@ -162,7 +163,7 @@ pub fn table(sweep: &SweepReport) -> String {
                 s.outcomes.iter().map(|(k, n)| format!("{k}:{n}")).collect();
             let _ = writeln!(
                 out,
-                "{:<14} {:<12} {:>7.0}% {:>12} {:>12} {:>12} {:>10} {:>9}  {}",
+                "{:<14} {:<12} {:>7.0}% {:>12} {:>12} {:>12} {:>10} {:>9} {:>9}  {}",
                 value_text(*value),
                 s.law.paper_name(),
                 100.0 * s.success_rate,
@@ -171,6 +172,7 @@ pub fn table(sweep: &SweepReport) -> String {
                 finite_or_dash(s.distance_px.mean, |v| format!("{v:.2}")),
                 finite_or_dash(s.jacobian_error.mean, |v| format!("{:.0}%", 100.0 * v)),
                 r.redraws,
+                format!("{}/{}", r.oracle_reached, r.options.runs * r.levels.len()),
                 outcomes.join(" ")
             );
         }
@@ -209,7 +211,7 @@ pub fn json_summary(sweep: &SweepReport) -> Value {
             for s in &r.overall {
                 laws.insert(s.law.key().to_string(), law_row(s));
             }
-            json!({"value": value, "redraws": r.redraws, "unreachable": r.unreachable, "laws": laws})
+            json!({"value": value, "redraws": r.redraws, "unreachable": r.unreachable, "oracle_reached": r.oracle_reached, "laws": laws})
         })
         .collect();
     json!({
@@ -222,13 +224,13 @@ pub fn json_summary(sweep: &SweepReport) -> Value {
 /// `sweep.csv`: one row per value and law.
 pub fn csv(sweep: &SweepReport) -> String {
     let mut w = String::from(
-        "key,value,law,runs,success_rate,avg_cond,max_cond,peak_cond,distance_px,jacobian_error,redraws,unreachable\n",
+        "key,value,law,runs,success_rate,avg_cond,max_cond,peak_cond,distance_px,jacobian_error,redraws,unreachable,oracle_reached\n",
     );
     for (value, r) in &sweep.reports {
         for s in &r.overall {
             let _ = writeln!(
                 w,
-                "{},{},{},{},{},{},{},{},{},{},{},{}",
+                "{},{},{},{},{},{},{},{},{},{},{},{},{}",
                 sweep.spec.key,
                 value,
                 s.law.key(),
@@ -240,7 +242,8 @@ pub fn csv(sweep: &SweepReport) -> String {
                 s.distance_px.mean,
                 s.jacobian_error.mean,
                 r.redraws,
-                r.unreachable
+                r.unreachable,
+                r.oracle_reached
             );
         }
     }

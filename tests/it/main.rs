@@ -36,6 +36,7 @@ mod sim_plant;
 mod study_cli;
 mod study_confined;
 mod study_noise;
+mod study_oracle;
 mod study_singular3;
 mod tui_app;
 mod tui_snapshots;

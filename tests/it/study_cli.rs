@@ -22,6 +22,10 @@ fn json_is_the_last_line_with_every_law() {
     let last = stdout.lines().last().unwrap_or_default();
     let v: serde_json::Value = serde_json::from_str(last).unwrap_or_else(|e| panic!("{e}: {last}"));
     assert_eq!(v["study"], "singular3");
+    assert!(
+        v["oracle_reached"].as_u64().is_some_and(|n| n <= 2),
+        "{last}"
+    );
     for law in ["mfvs", "gp", "jo-cn", "jo-cnd", "jo-robust"] {
         let l = &v["laws"][law];
         for key in [

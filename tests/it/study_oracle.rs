@@ -1,0 +1,54 @@
+//! The studies' oracle: Eq. 5 and Eq. 6 with the plant's true Jacobian
+//! (`study::oracle`), which judges whether a draw can be finished by
+//! servoing along the reference's way at all.
+
+use ctrvs::config::{Config, LawName};
+use ctrvs::servo::{FailReason, Outcome};
+use ctrvs::study::oracle::run_oracle;
+use ctrvs::study::{StudyKind, StudyOptions, run_study};
+
+#[test]
+fn the_true_jacobian_servo_reaches_the_target_in_free_space() {
+    let outcome = run_oracle(&Config::default()).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(outcome, Outcome::Reached);
+}
+
+#[test]
+fn a_joint_limit_on_the_way_stops_the_true_jacobian_servo() {
+    // The Table 2 start sees the marker ~265 px from the target; +-1 mm and
+    // +-1 degree around the start cannot move it there.
+    let mut config = Config::default();
+    config.motors.q_min = [49.0, 49.0, -1.0];
+    config.motors.q_max = [51.0, 51.0, 1.0];
+    let outcome = run_oracle(&config).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(outcome, Outcome::Failed(FailReason::JointLimit));
+}
+
+fn confined_oracle_reached(width_mm: f64) -> (usize, usize) {
+    let mut base = Config::default();
+    base.study.confined.width_mm = width_mm;
+    let opts = StudyOptions {
+        kind: StudyKind::Confined,
+        runs: 6,
+        seed: 1,
+        laws: vec![LawName::Mfvs],
+        geometry_only: true,
+    };
+    let r = run_study(&base, &opts, &|| {}).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(r.levels[0].oracle_reached, r.oracle_reached);
+    (r.oracle_reached, opts.runs)
+}
+
+/// The measurement behind docs/servo.md's reading of the confined study:
+/// in the Fig. 11 channel (16 mm wide) the wall holds the tube on the way
+/// even for the true Jacobian, while a channel 28 mm wide lets it through.
+#[test]
+fn the_default_channel_blocks_the_servo_way_and_a_wide_one_does_not() {
+    let (narrow, runs) = confined_oracle_reached(16.0);
+    let (wide, _) = confined_oracle_reached(28.0);
+    assert!(
+        narrow < runs / 2,
+        "16 mm: the oracle reached {narrow} of {runs}"
+    );
+    assert_eq!(wide, runs, "28 mm: the oracle reached {wide} of {runs}");
+}
