@@ -257,14 +257,36 @@ fn expand(paths: &[PathBuf]) -> Result<Vec<Input>> {
     let mut inputs = Vec::new();
     for p in paths {
         if p.is_dir() {
-            let mut files: Vec<PathBuf> = std::fs::read_dir(p)
+            let entries: Vec<PathBuf> = std::fs::read_dir(p)
                 .map_err(|e| BadInput(format!("cannot read folder {}: {e}", p.display())))?
                 .filter_map(|e| e.ok().map(|e| e.path()))
+                .collect();
+            let mut files: Vec<PathBuf> = entries
+                .iter()
                 .filter(|f| f.is_file() && is_image(f))
+                .cloned()
                 .collect();
             files.sort();
             if files.is_empty() {
-                bail!(BadInput(format!("{}: folder holds no images", p.display())));
+                // A labelled corpus keeps its frames in subfolders (`--eval`
+                // reads them through labels.csv); a folder is not searched
+                // recursively, so say how to name them.
+                let folders = entries.iter().filter(|f| f.is_dir()).count();
+                let hint = match folders {
+                    0 => String::new(),
+                    1 => format!(
+                        " (its subfolder is not searched: name it, e.g. {}/*/)",
+                        p.display()
+                    ),
+                    n => format!(
+                        " (its {n} subfolders are not searched: name them, e.g. {}/*/)",
+                        p.display()
+                    ),
+                };
+                bail!(BadInput(format!(
+                    "{}: folder holds no images{hint}",
+                    p.display()
+                )));
             }
             inputs.extend(files.into_iter().map(Input::Image));
         } else if p.is_file() {

@@ -130,6 +130,27 @@ fn bad_input_is_a_one_line_error_with_exit_code_2() {
 }
 
 #[test]
+fn a_folder_of_subfolders_says_they_are_not_searched() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let empty = dir.path().join("empty");
+    std::fs::create_dir_all(dir.path().join("corpus/pale")).expect("mkdir");
+    std::fs::create_dir_all(dir.path().join("corpus/red")).expect("mkdir");
+    std::fs::create_dir_all(&empty).expect("mkdir");
+    let corpus = dir.path().join("corpus");
+    let arg = |p: &std::path::Path| p.to_str().unwrap_or_default().to_string();
+    one_line_error(
+        &["detect", &arg(&corpus)],
+        "folder holds no images (its 2 subfolders are not searched: name them, e.g.",
+    );
+    let out = ctrvs()
+        .args(["detect", &arg(&empty)])
+        .output()
+        .expect("run");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.trim_end().ends_with("folder holds no images"), "{err}");
+}
+
+#[test]
 fn a_file_that_is_neither_image_nor_video_is_an_error() {
     // GStreamer may print its own complaints before ours (outside OpenCV's
     // log control); our error is the last line, and one line.
