@@ -53,6 +53,8 @@ pub fn run_oracle(config: &Config) -> anyhow::Result<Outcome> {
         if (target - x).norm() <= servo.target_radius_px {
             return Ok(Outcome::Reached);
         }
+        // A probe of the true Jacobian that takes the marker out of view
+        // (at the view's edge) leaves the oracle without a plan.
         let Some(truth) = true_jacobian(&rig.plant(), &scale) else {
             return Ok(Outcome::Failed(FailReason::MarkerLost));
         };

@@ -44,29 +44,39 @@ pub fn write_step_csv(path: &Path, rows: &[StepRecord], jacobian_error: &[f64]) 
     write_output(path, text.as_bytes())
 }
 
-fn fmt_stat(mean: f64, sd: f64) -> String {
-    if mean.is_finite() {
-        format!("{mean:.2} ± {sd:.2}")
+/// A table cell: `value` as `text` writes it, or "—" when there is none
+/// (no run to take it from, e.g. every initialisation refused).
+pub fn finite_or_dash(value: f64, text: impl Fn(f64) -> String) -> String {
+    if value.is_finite() {
+        text(value)
     } else {
         "—".into()
     }
+}
+
+fn fmt_stat(mean: f64, sd: f64) -> String {
+    finite_or_dash(mean, |mean| format!("{mean:.2} ± {sd:.2}"))
 }
 
 /// Mean / max relative Jacobian error, percent.
 fn fmt_jerr(s: &LawSummary) -> String {
-    if s.jacobian_error.mean.is_finite() {
+    finite_or_dash(s.jacobian_error.mean, |mean| {
         format!(
             "{:.0}/{:.0}%",
-            100.0 * s.jacobian_error.mean,
+            100.0 * mean,
             100.0 * s.jacobian_error_max.mean
         )
-    } else {
-        "—".into()
-    }
+    })
+}
+
+/// The outcomes column: `reached:N joint_limit:M ...`.
+pub fn outcomes_text(s: &LawSummary) -> String {
+    let outcomes: Vec<String> = s.outcomes.iter().map(|(k, n)| format!("{k}:{n}")).collect();
+    outcomes.join(" ")
 }
 
 fn row(s: &LawSummary, kind: StudyKind) -> String {
-    let outcomes: Vec<String> = s.outcomes.iter().map(|(k, n)| format!("{k}:{n}")).collect();
+    let outcomes = outcomes_text(s);
     match kind {
         StudyKind::Singular3 => format!(
             "{:<12} {:>5} {:>7.0}% {:>12.3e} {:>18} {:>16} {:>14} {:>12}  {}",
@@ -78,7 +88,7 @@ fn row(s: &LawSummary, kind: StudyKind) -> String {
             fmt_stat(s.max_error_jump_px.mean, s.max_error_jump_px.sd),
             fmt_stat(s.steps.mean, s.steps.sd),
             fmt_jerr(s),
-            outcomes.join(" ")
+            outcomes
         ),
         _ => format!(
             "{:<12} {:>5} {:>7.0}% {:>16} {:>14} {:>18} {:>20} {:>16} {:>12}  {}",
@@ -91,7 +101,7 @@ fn row(s: &LawSummary, kind: StudyKind) -> String {
             fmt_stat(s.max_cond.mean, s.max_cond.sd),
             fmt_stat(s.steps.mean, s.steps.sd),
             fmt_jerr(s),
-            outcomes.join(" ")
+            outcomes
         ),
     }
 }

@@ -12,6 +12,7 @@ use std::fmt::Write as _;
 use serde_json::{Value, json};
 use toml::Value as Toml;
 
+use super::output::{finite_or_dash, outcomes_text};
 use super::{LawSummary, StudyReport};
 use crate::config::Config;
 use crate::config::validate::validate;
@@ -159,8 +160,6 @@ pub fn table(sweep: &SweepReport) -> String {
     );
     for (value, r) in &sweep.reports {
         for s in &r.overall {
-            let outcomes: Vec<String> =
-                s.outcomes.iter().map(|(k, n)| format!("{k}:{n}")).collect();
             let _ = writeln!(
                 out,
                 "{:<14} {:<12} {:>7.0}% {:>12} {:>12} {:>12} {:>10} {:>9} {:>9}  {}",
@@ -173,20 +172,11 @@ pub fn table(sweep: &SweepReport) -> String {
                 finite_or_dash(s.jacobian_error.mean, |v| format!("{:.0}%", 100.0 * v)),
                 r.redraws,
                 format!("{}/{}", r.oracle_reached, r.options.runs * r.levels.len()),
-                outcomes.join(" ")
+                outcomes_text(s)
             );
         }
     }
     out
-}
-
-/// A table cell: the value as `text` writes it, or "—" when there is none.
-fn finite_or_dash(value: f64, text: impl Fn(f64) -> String) -> String {
-    if value.is_finite() {
-        text(value)
-    } else {
-        "—".into()
-    }
 }
 
 fn law_row(s: &LawSummary) -> Value {
