@@ -13,6 +13,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 out=${1:-target/servo-studies}
 mkdir -p "$out" docs/servo
+: > "$out/times.txt"  # this run's times only
 cargo build --release --quiet
 bin=target/release/ctrvs
 for study in confined noise singular3; do
