@@ -44,6 +44,9 @@ sweep "study.confined.width_mm=16,20,24,28" width_wide
 "$bin" sim --study confined --geometry-only --runs 100 --seed 1 \
   --sweep "study.confined.contact.breakaway[0]=0.8,1,1.2" --out "$out/sweep_plots" > /dev/null
 cp "$out/sweep_plots/sweep_success.png" docs/servo/sweep_breakaway_q1_success.png
+"$bin" sim --study confined --geometry-only --runs 100 --seed 1 \
+  --sweep "study.confined.width_mm=16,20,24,28" --out "$out/sweep_width_plots" > /dev/null
+cp "$out/sweep_width_plots/sweep_success.png" docs/servo/sweep_width_success.png
 # Singular configuration 3 against the inner tube's extension at the start.
 "$bin" sim --study singular3 --geometry-only --runs 100 --seed 1 \
   --sweep "study.singular3.inner_extension_mm=0,5,10,20,50" --json > "$out/s3sweep_inner.txt"

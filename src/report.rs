@@ -26,12 +26,20 @@ use crate::trace::StepRecord;
 
 const W: u32 = 900;
 const H: u32 = 640;
-const LAW_COLOURS: [RGBColor; 4] = [
+/// One colour per series: the five laws and the studies' oracle each get
+/// their own (with four, jo-robust was drawn in MFVS's red).
+const LAW_COLOURS: [RGBColor; 6] = [
     RGBColor(214, 39, 40),
     RGBColor(255, 127, 14),
     RGBColor(31, 119, 180),
     RGBColor(44, 160, 44),
+    RGBColor(148, 103, 189),
+    RGBColor(127, 127, 127),
 ];
+
+/// The success charts' last series: the share of draws the oracle
+/// (Eq. 6 with the plant's true Jacobian, `study::oracle`) finished.
+const ORACLE_SERIES: &str = "oracle (true J)";
 
 fn err<E: std::fmt::Display>(e: E) -> anyhow::Error {
     anyhow!("plot: {e}")
@@ -388,7 +396,9 @@ where
         .filter(|v| v.is_finite())
         .fold(0.0_f64, f64::max)
         .max(1e-9)
-        * 1.15;
+        // Headroom above the tallest bar for the legend in the upper
+        // right (up to six series), so it hides no bar.
+        * 1.5;
     let mut chart = ChartBuilder::on(root)
         .caption(title, ("sans-serif", 22))
         .margin(12)
@@ -446,6 +456,7 @@ where
     }
     chart
         .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
         .label_font(("sans-serif", 16))
         .background_style(WHITE.mix(0.8))
         .border_style(BLACK)
@@ -537,11 +548,21 @@ pub fn study_plots(dir: &Path, report: &StudyReport) -> Result<usize> {
         &bars_of(report, |s| (s.distance_px.mean, s.distance_px.sd)),
     )?;
     if report.kind != StudyKind::Noise {
+        let mut success = bars_of(report, |s| (s.success_rate, 0.0));
+        let runs = report.options.runs.max(1) as f64;
+        success.series.push((
+            ORACLE_SERIES.to_string(),
+            report
+                .levels
+                .iter()
+                .map(|l| (l.oracle_reached as f64 / runs, 0.0))
+                .collect(),
+        ));
         n += bar_chart(
             &p("bars_success"),
             "Success rate",
             "fraction reached",
-            &bars_of(report, |s| (s.success_rate, 0.0)),
+            &success,
         )?;
     }
     // A sample run per law: the first run of the highest level.
@@ -600,11 +621,23 @@ pub fn sweep_plots(dir: &Path, sweep: &crate::study::sweep::SweepReport) -> Resu
             })
             .collect(),
     };
+    let mut success = data(&|s| (s.success_rate, 0.0));
+    success.series.push((
+        ORACLE_SERIES.to_string(),
+        sweep
+            .reports
+            .iter()
+            .map(|(_, r)| {
+                let draws = (r.options.runs * r.levels.len()).max(1) as f64;
+                (r.oracle_reached as f64 / draws, 0.0)
+            })
+            .collect(),
+    ));
     let mut n = bar_chart(
         &dir.join("sweep_success"),
         &format!("Success rate vs {}", sweep.spec.key),
         "fraction reached",
-        &data(&|s| (s.success_rate, 0.0)),
+        &success,
     )?;
     n += bar_chart(
         &dir.join("sweep_max_cond"),
@@ -613,4 +646,19 @@ pub fn sweep_plots(dir: &Path, sweep: &crate::study::sweep::SweepReport) -> Resu
         &data(&|s| (s.max_cond.mean, s.max_cond.sd)),
     )?;
     Ok(n)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::LawName;
+
+    #[test]
+    fn every_law_and_the_oracle_get_their_own_colour() {
+        let series = LawName::ALL.len() + 1;
+        assert!(LAW_COLOURS.len() >= series);
+        for (i, a) in LAW_COLOURS[..series].iter().enumerate() {
+            assert!(!LAW_COLOURS[..i].contains(a), "colour {i} repeats");
+        }
+    }
 }

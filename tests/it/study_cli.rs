@@ -112,6 +112,12 @@ fn out_dir_gets_run_csvs_summary_and_plots() {
     let mut lines = csv.lines();
     assert_eq!(lines.next(), Some(ctrvs::study::output::STUDY_CSV_HEADER));
     assert!(lines.count() > 0);
+    // The success chart puts the oracle beside the laws.
+    let svg = std::fs::read_to_string(dir.path().join("bars_success.svg")).unwrap_or_default();
+    assert!(
+        svg.contains("MFVS") && svg.contains("oracle (true J)"),
+        "{svg}"
+    );
 }
 
 #[test]
