@@ -18,6 +18,10 @@ use crate::study::{StudyKind, StudyOptions, levels, output, run_study, sweep};
 
 /// Arguments of `ctrvs sim`.
 #[derive(Debug, Clone, Args)]
+#[command(
+    after_help = "Each draw is also run once by an oracle (judging only): Eq. 6 with the plant's true Jacobian. \
+Where it fails, the reference's way to the target is blocked, whatever the law. See docs/servo.md."
+)]
 pub struct SimArgs {
     /// Which study: noise (Figs. 6-7), confined (Figs. 12-13, Table 3), singular3 (Figs. 8-9).
     #[arg(long, value_parser = parse_study)]
