@@ -627,10 +627,7 @@ pub fn sweep_plots(dir: &Path, sweep: &crate::study::sweep::SweepReport) -> Resu
         sweep
             .reports
             .iter()
-            .map(|(_, r)| {
-                let draws = (r.options.runs * r.levels.len()).max(1) as f64;
-                (r.oracle_reached as f64 / draws, 0.0)
-            })
+            .map(|(_, r)| (r.oracle_reached as f64 / r.draws().max(1) as f64, 0.0))
             .collect(),
     ));
     let mut n = bar_chart(

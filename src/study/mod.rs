@@ -235,6 +235,13 @@ pub struct StudyReport {
     pub oracle_reached: usize,
 }
 
+impl StudyReport {
+    /// Draws over all levels: one per (level, run), shared by the laws.
+    pub fn draws(&self) -> usize {
+        self.options.runs * self.levels.len()
+    }
+}
+
 /// The config of run `run` at level `level`, and how its draw went
 /// (confined study; a default `Draw` for the others).
 pub fn run_config(

@@ -171,7 +171,7 @@ pub fn table(sweep: &SweepReport) -> String {
                 finite_or_dash(s.distance_px.mean, |v| format!("{v:.2}")),
                 finite_or_dash(s.jacobian_error.mean, |v| format!("{:.0}%", 100.0 * v)),
                 r.redraws,
-                format!("{}/{}", r.oracle_reached, r.options.runs * r.levels.len()),
+                format!("{}/{}", r.oracle_reached, r.draws()),
                 outcomes_text(s)
             );
         }
