@@ -527,6 +527,10 @@ pub struct ServoConfig {
     /// Jacobian initialisation increment per motor, motor radians (Eq. 7).
     #[serde(deserialize_with = "arrays::exact")]
     pub init_step_rad: [f64; 3],
+    /// Observations averaged at each of the initialisation's seven poses:
+    /// the robot stands still there, so detection noise as large as a
+    /// jog's motion is averaged out at the cost of frames, not motion.
+    pub init_frames_per_pose: usize,
     /// Skip the Broyden update when |dq| is below this, motor radians.
     pub min_dq_rad: f64,
     /// Skip the Broyden update when the marker moved less than this, pixels.
@@ -573,6 +577,7 @@ impl Default for ServoConfig {
             target_px: [320.0, 240.0],
             target_radius_px: 5.0,
             init_step_rad: [1.0, 1.0, 0.05],
+            init_frames_per_pose: 1,
             min_dq_rad: 1e-4,
             noise_floor_px: 0.5,
             max_steps: 300,

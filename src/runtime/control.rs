@@ -45,7 +45,7 @@ pub enum ControlCmd {
 enum Job {
     None,
     Init {
-        init: JacobianInit,
+        init: Box<JacobianInit>,
         applied: Option<JointVector>,
         since: Instant,
     },
@@ -133,7 +133,7 @@ impl ControlTask {
             }
             ControlCmd::Init => {
                 st.job = Job::Init {
-                    init: JacobianInit::new(&self.config.servo),
+                    init: Box::new(JacobianInit::new(&self.config.servo)),
                     applied: None,
                     since: Instant::now(),
                 };
@@ -217,6 +217,14 @@ impl ControlTask {
                     match applied.take() {
                         Some(a) => init.observe_applied(&a, obs.marker),
                         None => init.observe(obs.marker),
+                    }
+                    // Each of a pose's `init_frames_per_pose` observations
+                    // is a frame of its own.
+                    if let Some(t) = obs.grabbed_at {
+                        *since = t;
+                    }
+                    if init.wants_observation() {
+                        return;
                     }
                 }
                 if let Some(dq) = init.next_move() {

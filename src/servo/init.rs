@@ -2,13 +2,17 @@
 //! move at a time: each actuator alone moves out by `servo.init_step_rad`
 //! and back; column i of J0 is the marker displacement per motor radian,
 //! averaged over the out and the back leg (which halves the noise and
-//! cancels a slow drift of the target).
+//! cancels a slow drift of the target). At each of the seven poses the
+//! marker is the mean of `servo.init_frames_per_pose` observations: the
+//! robot stands still there, so averaging costs frames, not motion, and
+//! detection noise comparable to a jog's motion no longer decides J0.
 //!
 //! ```text
-//! init.observe(marker);                       // the base observation first
+//! while init.wants_observation() { init.observe(marker); }   // the base pose
 //! while let Some(dq) = init.next_move() {
 //!     let applied = move(dq);
 //!     init.observe_applied(&applied, marker);  // or observe(marker)
+//!     while init.wants_observation() { init.observe(next_marker); }
 //! }
 //! match init.result() { Some(Ok(r)) => r.j0, Some(Err(why)) => ..., None => unreachable }
 //! ```
@@ -65,10 +69,13 @@ enum Phase {
 #[derive(Debug, Clone)]
 pub struct JacobianInit {
     step_rad: JointVector,
-    /// Motor radians per scaled unit, for the cond of the result (boxed:
-    /// the console's job enum holds this state inline).
-    scale: Box<JointVector>,
+    /// Motor radians per scaled unit, for the cond of the result.
+    scale: JointVector,
     noise_floor_px: f64,
+    frames_per_pose: usize,
+    /// Sum and count of the observations at the current pose.
+    pose_sum: Pixel,
+    pose_frames: usize,
     phase: Phase,
     before: Pixel,
     out: Pixel,
@@ -82,8 +89,11 @@ impl JacobianInit {
     pub fn new(cfg: &ServoConfig) -> Self {
         Self {
             step_rad: JointVector::from(cfg.init_step_rad),
-            scale: Box::new(cfg.joint_scale()),
+            scale: cfg.joint_scale(),
             noise_floor_px: cfg.noise_floor_px,
+            frames_per_pose: cfg.init_frames_per_pose.max(1),
+            pose_sum: Pixel::zeros(),
+            pose_frames: 0,
             phase: Phase::Base,
             before: Pixel::zeros(),
             out: Pixel::zeros(),
@@ -116,7 +126,8 @@ impl JacobianInit {
         }
     }
 
-    /// Whether an observation is expected now.
+    /// Whether an observation is expected now (`init_frames_per_pose` of
+    /// them at each pose).
     pub fn wants_observation(&self) -> bool {
         matches!(
             self.phase,
@@ -151,22 +162,34 @@ impl JacobianInit {
             };
             return self.finish(Err(InitRefusal::MarkerLost { when }));
         };
+        match (self.phase, applied) {
+            (Phase::Out(_) | Phase::Back(_), _) => {
+                return self.finish(Err(InitRefusal::OutOfOrder(
+                    "an observation arrived before the due move was issued".into(),
+                )));
+            }
+            (Phase::SeenOut(i), Some(a)) => self.applied_out = a[i],
+            (Phase::SeenBack(i), Some(a)) => self.applied_back = a[i],
+            _ => {}
+        }
+        self.pose_sum += x;
+        self.pose_frames += 1;
+        if self.pose_frames < self.frames_per_pose {
+            return;
+        }
+        let x = self.pose_sum / self.pose_frames as f64;
+        self.pose_sum = Pixel::zeros();
+        self.pose_frames = 0;
         match self.phase {
             Phase::Base => {
                 self.before = x;
                 self.phase = Phase::Out(0);
             }
             Phase::SeenOut(i) => {
-                if let Some(a) = applied {
-                    self.applied_out = a[i];
-                }
                 self.out = x;
                 self.phase = Phase::Back(i);
             }
             Phase::SeenBack(i) => {
-                if let Some(a) = applied {
-                    self.applied_back = a[i];
-                }
                 let d_out = self.out - self.before;
                 let d_back = self.out - x;
                 let moved = 0.5 * (d_out.norm() + d_back.norm());
@@ -187,16 +210,11 @@ impl JacobianInit {
                     self.phase = Phase::Out(i + 1);
                 } else {
                     let j0 = Jacobian::from_columns(&self.columns);
-                    let c = cond(&(j0 * nalgebra::Matrix3::from_diagonal(&*self.scale)));
+                    let c = cond(&(j0 * nalgebra::Matrix3::from_diagonal(&self.scale)));
                     self.finish(Ok(InitResult { j0, cond: c }));
                 }
             }
-            Phase::Out(_) | Phase::Back(_) => {
-                self.finish(Err(InitRefusal::OutOfOrder(
-                    "an observation arrived before the due move was issued".into(),
-                )));
-            }
-            Phase::Finished => {}
+            Phase::Out(_) | Phase::Back(_) | Phase::Finished => {}
         }
     }
 
@@ -227,21 +245,68 @@ impl JacobianInit {
 mod tests {
     use super::*;
 
-    /// A linear "plant": marker = J * q.
+    /// A linear "plant": marker = J * q, plus `noise(frame index)`; returns
+    /// the result and the number of observations fed.
+    fn drive_with(
+        cfg: &ServoConfig,
+        j: &Jacobian,
+        noise: impl Fn(usize) -> Pixel,
+    ) -> (Option<Result<InitResult, InitRefusal>>, usize) {
+        let mut init = JacobianInit::new(cfg);
+        let mut q = JointVector::zeros();
+        let mut k = 0;
+        loop {
+            while init.wants_observation() {
+                init.observe(Some(j * q + noise(k)));
+                k += 1;
+            }
+            let Some(dq) = init.next_move() else { break };
+            q += dq;
+        }
+        (init.result(), k)
+    }
+
     fn drive(
         j: &Jacobian,
         noise: impl Fn(usize) -> Pixel,
     ) -> Option<Result<InitResult, InitRefusal>> {
-        let mut init = JacobianInit::new(&ServoConfig::default());
-        let mut q = JointVector::zeros();
-        let mut k = 0;
-        init.observe(Some(j * q + noise(k)));
-        while let Some(dq) = init.next_move() {
-            q += dq;
-            k += 1;
-            init.observe(Some(j * q + noise(k)));
+        drive_with(&ServoConfig::default(), j, noise).0
+    }
+
+    fn j0_error(r: Option<Result<InitResult, InitRefusal>>, j: &Jacobian) -> f64 {
+        match r {
+            Some(Ok(r)) => (r.j0 - j).norm(),
+            other => panic!("expected a J0, got {other:?}"),
         }
-        init.result()
+    }
+
+    #[test]
+    fn averages_the_frames_of_each_pose() {
+        let j = Jacobian::new(10.0, -3.0, 40.0, 2.0, 8.0, -60.0);
+        // Detection noise that flips sign every frame: two frames per pose
+        // cancel it, one frame per pose does not.
+        let flip = |k: usize| Pixel::new(3.0, -2.0) * if k.is_multiple_of(2) { 1.0 } else { -1.0 };
+        let one = ServoConfig::default();
+        let two = ServoConfig {
+            init_frames_per_pose: 2,
+            ..ServoConfig::default()
+        };
+        assert!(j0_error(drive_with(&one, &j, flip).0, &j) > 1.0);
+        assert!(j0_error(drive_with(&two, &j, flip).0, &j) < 1e-9);
+    }
+
+    #[test]
+    fn asks_for_frames_per_pose_observations_at_each_of_the_seven_poses() {
+        let j = Jacobian::new(10.0, -3.0, 40.0, 2.0, 8.0, -60.0);
+        for frames in [1, 3, 5] {
+            let cfg = ServoConfig {
+                init_frames_per_pose: frames,
+                ..ServoConfig::default()
+            };
+            let (r, fed) = drive_with(&cfg, &j, |_| Pixel::zeros());
+            assert!(matches!(r, Some(Ok(_))), "{r:?}");
+            assert_eq!(fed, 7 * frames);
+        }
     }
 
     #[test]

@@ -95,12 +95,17 @@ pub fn run_on_rig(
     let dt = 1.0 / config.camera.fps;
 
     let mut init = JacobianInit::new(&config.servo);
-    let (m, _, _) = grab(camera.as_mut(), source)?;
-    init.observe(m);
-    while let Some(dq) = init.next_move() {
-        let applied = motors.start_move(&dq)?;
-        let (m, _, _) = grab(camera.as_mut(), source)?;
-        init.observe_applied(&applied, m);
+    let mut applied = None;
+    loop {
+        while init.wants_observation() {
+            let (m, _, _) = grab(camera.as_mut(), source)?;
+            match applied.take() {
+                Some(a) => init.observe_applied(&a, m),
+                None => init.observe(m),
+            }
+        }
+        let Some(dq) = init.next_move() else { break };
+        applied = Some(motors.start_move(&dq)?);
     }
     let init = init.result().unwrap_or_else(|| {
         Err(InitRefusal::OutOfOrder(

@@ -243,6 +243,25 @@ async fn arm_init_servo_reaches_the_target_with_every_law() {
     println!("mock rig: {rate:.1} servo steps/s while servoing (debug build)");
 }
 
+/// Each of a pose's frames is a fresh one: the console waits for it and
+/// does not feed one observation four times, nor wait for ever.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn init_with_several_frames_per_pose_finishes_in_the_console() {
+    let mut config = fast_config();
+    config.servo.init_frames_per_pose = 4;
+    let mut s = start(&config);
+    s.arm();
+    s.press("i");
+    assert!(
+        s.wait_log(|t| t.contains("init ok")).await,
+        "{}",
+        s.log_text()
+    );
+    assert!(s.wait_mode(Mode::Idle).await);
+    let (_, console, ..) = s.quit().await;
+    assert_eq!(console.app.mode, Mode::Stopped, "quitting stops");
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn invariant_2_stop_during_jog_reaches_the_motors_and_the_latch_holds() {
     let s = start(&fast_config());

@@ -44,3 +44,26 @@ fn with_the_inner_tube_out_the_camera_tilts_and_no_law_meets_the_singularity() {
         assert_eq!(law.success_rate, 1.0, "{:?}", law.law);
     }
 }
+
+/// With the inner tube hidden the jogs of q1 and q3 move the marker a few
+/// pixels, no more than the U(±5 px) detection noise, so one frame per
+/// initialisation pose leaves J0 far from the truth. Averaging frames at
+/// the standing poses brings every law's estimate closer and does not
+/// cost successes.
+#[test]
+fn averaging_frames_at_each_init_pose_gives_a_closer_estimate() {
+    let one = singular3(&Config::default(), 40, 11);
+    let mut config = Config::default();
+    config.servo.init_frames_per_pose = 9;
+    let nine = singular3(&config, 40, 11);
+    for (a, b) in one.iter().zip(&nine) {
+        assert!(
+            b.jacobian_error.mean < 0.7 * a.jacobian_error.mean,
+            "{:?}: J error {} with 9 frames vs {} with 1",
+            a.law,
+            b.jacobian_error.mean,
+            a.jacobian_error.mean
+        );
+        assert!(b.success_rate >= a.success_rate, "{:?}", a.law);
+    }
+}
