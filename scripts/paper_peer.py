@@ -8,6 +8,13 @@ with a 3x3 square; outer contours; G = |Gx|/2 + |Gy|/2 (3x3 Sobel on grey,
 each saturated to 255) set to 0/255 at 40; the contour whose bounding
 rectangle has the largest mean G is the marker; centroid by moments.
 
+`--lean` computes P with one OpenCV call (cv2.addWeighted to float32)
+instead of NumPy's three float temporaries; the answers are the same (all
+600 frames of a test folder, 2026-12-22). It exists because the temporaries
+are fresh memory on every frame: on some VMs their page faults are most of
+the literal peer's time, so the literal peer's speed says as much about the
+machine as about the pipeline.
+
 It exists so that the speed ratio of `ctrvs detect` to a straightforward
 implementation is reproducible, and as a success baseline:
 
@@ -31,11 +38,13 @@ import numpy as np
 KERNEL = cv2.getStructuringElement(cv2.MORPH_RECT, (3, 3))
 
 
-def detect(bgr):
+def detect(bgr, lean=False):
     """The paper's pipeline; returns (u, v) or None (no contour at all)."""
-    red = bgr[:, :, 2].astype(np.float32)
     grey = cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY)
-    p = 0.6 * grey.astype(np.float32) + 0.4 * red
+    if lean:
+        p = cv2.addWeighted(grey, 0.6, bgr[:, :, 2], 0.4, 0.0, dtype=cv2.CV_32F)
+    else:
+        p = 0.6 * grey.astype(np.float32) + 0.4 * bgr[:, :, 2].astype(np.float32)
     binary = (p >= 220).astype(np.uint8) * 255
     binary = cv2.morphologyEx(binary, cv2.MORPH_OPEN, KERNEL)
     binary = cv2.morphologyEx(binary, cv2.MORPH_CLOSE, KERNEL)
@@ -62,6 +71,8 @@ def detect(bgr):
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--eval", required=True, help="folder with images and labels.csv")
+    ap.add_argument("--lean", action="store_true",
+                    help="compute P with cv2.addWeighted (same answers, no NumPy temporaries)")
     args = ap.parse_args()
     cv2.setNumThreads(1)
     counts = dict(ok=0, miss=0, wrong=0, false_pos=0, true_neg=0)
@@ -71,7 +82,7 @@ def main():
     for name, u, v in rows:
         img = cv2.imread(os.path.join(args.eval, name), cv2.IMREAD_COLOR)
         start = time.perf_counter()
-        found = detect(img)
+        found = detect(img, args.lean)
         times.append((time.perf_counter() - start) * 1e3)
         truth = (float(u), float(v)) if u else None
         if found is None:

@@ -4,9 +4,12 @@
 # (scripts/paper_peer.py), both on one labelled folder, one core, OpenCV on
 # one thread.
 #
-# Usage: scripts/peer_ratio.sh DIR [ROUNDS]
-#   DIR     a folder with labels.csv (e.g. one built by build_real_corpus.py)
-#   ROUNDS  pairs of runs, default 3
+# Usage: scripts/peer_ratio.sh DIR [ROUNDS [PEER_FLAG...]]
+#   DIR        a folder with labels.csv (e.g. one built by build_real_corpus.py)
+#   ROUNDS     pairs of runs, default 3
+#   PEER_FLAG  passed to the peer, e.g. --lean (P by one OpenCV call: the
+#              same answers without NumPy's temporaries, whose page faults
+#              make the literal peer's time depend on the VM)
 #
 # Each round runs `ctrvs detect --eval DIR` and then the peer right after
 # it, pinned to the same core, and prints both medians (ms per frame,
@@ -19,9 +22,10 @@ set -euo pipefail
 
 die() { echo "peer_ratio.sh: $*" >&2; exit 2; }
 
-[[ $# -ge 1 && $# -le 2 ]] || die "usage: scripts/peer_ratio.sh DIR [ROUNDS]"
+[[ $# -ge 1 ]] || die "usage: scripts/peer_ratio.sh DIR [ROUNDS [PEER_FLAG...]]"
 dir=$1
 rounds=${2:-3}
+peer_flags=("${@:3}")
 [[ $rounds =~ ^[1-9][0-9]*$ ]] || die "ROUNDS must be a positive whole number, got '$rounds'"
 [[ -f $dir/labels.csv ]] || die "$dir: no labels.csv (a labelled folder is needed)"
 root=$(cd "$(dirname "$0")/.." && pwd)
@@ -41,7 +45,7 @@ for k in $(seq "$rounds"); do
     ours=$(taskset -c "$core" "$ctrvs" detect --eval "$dir" 2>"$log" \
         | awk '$1 == "intensity-gradient" && $2 ~ /^[0-9.]+$/ { print $3; exit }') || true
     [[ -n $ours ]] || die "ctrvs detect --eval $dir gave no intensity-gradient row: $(tail -n 1 "$log")"
-    peer=$(taskset -c "$core" python3 "$root/scripts/paper_peer.py" --eval "$dir" \
+    peer=$(taskset -c "$core" python3 "$root/scripts/paper_peer.py" --eval "$dir" "${peer_flags[@]}" \
         | sed -n 's/.* median \([0-9.]*\) ms.*/\1/p') || true
     [[ -n $peer ]] || die "scripts/paper_peer.py printed no median"
     ratio=$(awk -v a="$peer" -v b="$ours" 'BEGIN { printf "%.2f", a / b }')
