@@ -26,16 +26,17 @@
 //!    Eq. 24 it never lets a stalled tube (dq without dx) make the estimate
 //!    singular. The covariance shrinks only by the fraction used, so
 //!    information that was refused is not counted as learned.
-//! 4. One exception to the guard: when over the last five motions the
-//!    marker went against the way the estimate predicted, by more than the
-//!    noise could explain (the predicted sum is over twice the noise of a
-//!    displacement; the observed sum telescopes to the difference of two
-//!    detections, so noise as large as a step does not fake it), the whole
-//!    update is taken. A J0 that is wrong in sign (initialised under
-//!    noise) can only be corrected through a singular estimate, which the
-//!    guard would refuse for ever while the marker leaves the view. A
-//!    stalled tube (no motion) is not a contradiction, so the guard still
-//!    keeps a wall from making the estimate singular.
+//! 4. One exception to the guard: when over any last two to five motions
+//!    the marker went against the way the estimate predicted, by more than
+//!    the noise could explain (the observed sum, along the predicted one,
+//!    is over twice the noise of a displacement the other way; it
+//!    telescopes to the difference of two detections, so noise as large as
+//!    a step does not fake it), the whole update is taken. A J0 that is
+//!    wrong in sign (initialised under noise) can only be corrected through
+//!    a singular estimate, which the guard would refuse for ever while the
+//!    marker leaves the view. A stalled tube (no motion beyond the noise)
+//!    is not a contradiction, so the guard still keeps a wall from making
+//!    the estimate singular.
 //! 5. It plans Eq. 6 within the joint limits: a joint the limits would cut
 //!    is dropped and the step planned from the others
 //!    ([`plan_within_limits`]).
@@ -50,9 +51,11 @@ use super::law::{GramPencil, JacobianUpdate};
 use crate::config::ServoConfig;
 use crate::units::{JointVector, StepLimits};
 
-/// Motions over which `jo-robust` checks that the marker goes the way its
-/// estimate predicts.
+/// The last motions over which `jo-robust` checks that the marker goes the
+/// way its estimate predicts: every run of at least `MIN_WATCH_STEPS` and
+/// at most `WATCH_STEPS` of them ending now.
 const WATCH_STEPS: usize = 5;
+const MIN_WATCH_STEPS: usize = 2;
 
 /// Candidate fractions of the update tried by the cond guard.
 const GUARD_CANDIDATES: usize = 50;
@@ -101,15 +104,25 @@ impl RobustEstimator {
     }
 
     /// Over the last [`WATCH_STEPS`] motions the marker moved against the
-    /// way the estimate predicted, which predicted more than twice the
-    /// noise of one displacement (see item 4 of the module doc).
+    /// way the estimate predicted, by more than twice the noise of one
+    /// displacement (see item 4 of the module doc).
+    ///
+    /// Why the observed motion is judged and not the predicted one: a
+    /// stalled tube under noise moves "against" the prediction half the
+    /// time, by no more than the noise, and must not count; a J0 wrong in
+    /// sign whose steps are cut by the step limit predicts little and
+    /// moves the marker far the other way, and must.
     fn diverging(&self) -> bool {
-        if self.recent.len() < WATCH_STEPS {
-            return false;
-        }
-        let predicted: Pixel = self.recent.iter().map(|(p, _)| p).sum();
-        let observed: Pixel = self.recent.iter().map(|(_, o)| o).sum();
-        predicted.norm() > 2.0 * (2.0 * self.r).sqrt() && predicted.dot(&observed) < 0.0
+        let bound = 2.0 * (2.0 * self.r).sqrt();
+        let (mut predicted, mut observed) = (Pixel::zeros(), Pixel::zeros());
+        self.recent.iter().rev().enumerate().any(|(k, (p, o))| {
+            predicted += p;
+            observed += o;
+            let length = predicted.norm();
+            k + 1 >= MIN_WATCH_STEPS
+                && length > self.r_floor.sqrt()
+                && -observed.dot(&predicted) / length > bound
+        })
     }
 
     /// The current estimate of the displacement noise variance, px^2.
@@ -292,15 +305,21 @@ mod tests {
     #[test]
     fn a_marker_that_keeps_going_the_other_way_overrides_the_cond_guard() {
         // Flipping q1's column passes through a singular estimate, which
-        // the guard refuses step by step; five clear contradictions in a
-        // row are a measurement, and the whole update is taken.
-        let updates = contradicted(20.0, 5);
-        assert!(updates[..4].iter().all(within_guard));
-        let last = &updates[4];
-        assert!(!within_guard(last) && last.kappa == 1.0, "{last:?}");
-        let before = updates[3].jacobian[(0, 0)] - updates[2].jacobian[(0, 0)];
+        // the guard refuses step by step; contradictions in a row that the
+        // noise cannot explain are a measurement, and the whole update is
+        // taken, within the watch window.
+        let updates = contradicted(20.0, WATCH_STEPS);
+        let first = updates
+            .iter()
+            .position(|u| !within_guard(u))
+            .unwrap_or_else(|| panic!("no override in {updates:?}"));
+        assert!(first + 1 >= MIN_WATCH_STEPS, "override after one motion");
+        let over = &updates[first];
+        assert_eq!(over.kappa, 1.0, "{over:?}");
+        let q1 = |k: usize| updates[k].jacobian[(0, 0)];
+        let guarded_step = q1(first - 1) - if first >= 2 { q1(first - 2) } else { -20.0 };
         assert!(
-            last.jacobian[(0, 0)] - updates[3].jacobian[(0, 0)] > 2.0 * before,
+            q1(first) - q1(first - 1) > 2.0 * guarded_step,
             "the override moves q1's column further towards +20: {:?}",
             updates
                 .iter()
@@ -312,6 +331,25 @@ mod tests {
     #[test]
     fn contradictions_within_the_noise_leave_the_guard_in_charge() {
         assert!(contradicted(1.0, 20).iter().all(within_guard));
+    }
+
+    #[test]
+    fn a_stalled_tube_under_noise_never_overrides_the_guard() {
+        // The tube does not move; the detections jitter by a pixel, here
+        // always a little against the prediction: no contradiction.
+        let cfg = || ServoConfig {
+            noise_floor_px: 0.0,
+            ..ServoConfig::default()
+        };
+        let mut j = Jacobian::new(10.0, 0.0, 3.0, 0.0, 10.0, 3.0);
+        let mut est = RobustEstimator::new(&cfg(), &j);
+        let dq = JointVector::new(1.0, 0.5, 0.0);
+        for k in 0..30usize {
+            let jitter = Pixel::new(-1.0, -0.5) * if k.is_multiple_of(2) { 1.0 } else { 0.3 };
+            let u = est.update(&cfg(), &j, &dq, &jitter);
+            assert!(within_guard(&u), "step {k}: {u:?}");
+            j = u.jacobian;
+        }
     }
 
     #[test]

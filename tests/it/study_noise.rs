@@ -42,3 +42,35 @@ fn noise_study_shows_the_papers_orderings() {
     assert_eq!(r.levels[0].laws[0].success_rate, 1.0);
     assert_eq!(r.levels[0].laws[1].success_rate, 1.0);
 }
+
+/// Issue #11's noise target for our law, on a seed no choice was made on:
+/// at every level it succeeds at least as often as MFVS and follows the
+/// reference trajectory more closely.
+#[test]
+fn jo_robust_beats_mfvs_at_every_noise_level() {
+    let opts = StudyOptions {
+        kind: StudyKind::Noise,
+        runs: 40,
+        seed: 9,
+        laws: vec![LawName::Mfvs, LawName::JoRobust],
+        geometry_only: true,
+    };
+    let r = run_study(&Config::default(), &opts, &|| {}).unwrap_or_else(|e| panic!("{e}"));
+    for level in &r.levels {
+        let (mfvs, ours) = (&level.laws[0], &level.laws[1]);
+        assert!(
+            ours.success_rate >= mfvs.success_rate,
+            "U(±{}): success {} vs MFVS {}",
+            level.noise_px,
+            ours.success_rate,
+            mfvs.success_rate
+        );
+        assert!(
+            ours.distance_px.mean < mfvs.distance_px.mean,
+            "U(±{}): distance {} vs MFVS {}",
+            level.noise_px,
+            ours.distance_px.mean,
+            mfvs.distance_px.mean
+        );
+    }
+}
