@@ -333,40 +333,37 @@ mod tests {
         assert!(contradicted(1.0, 20).iter().all(within_guard));
     }
 
-    #[test]
-    fn a_stalled_tube_under_noise_never_overrides_the_guard() {
-        // The tube does not move; the detections jitter by a pixel, here
-        // always a little against the prediction: no contradiction.
-        let cfg = || ServoConfig {
+    /// Feeds 30 secants along one dq of a tube that does not move; the
+    /// detections give `observed(k)` instead of zero. Returns the updates.
+    fn stalled(observed: impl Fn(usize) -> Pixel) -> Vec<JacobianUpdate> {
+        // The servo folds a stall in despite the noise floor (see Servo::step).
+        let cfg = ServoConfig {
             noise_floor_px: 0.0,
             ..ServoConfig::default()
         };
         let mut j = Jacobian::new(10.0, 0.0, 3.0, 0.0, 10.0, 3.0);
-        let mut est = RobustEstimator::new(&cfg(), &j);
+        let mut est = RobustEstimator::new(&cfg, &j);
         let dq = JointVector::new(1.0, 0.5, 0.0);
-        for k in 0..30usize {
-            let jitter = Pixel::new(-1.0, -0.5) * if k.is_multiple_of(2) { 1.0 } else { 0.3 };
-            let u = est.update(&cfg(), &j, &dq, &jitter);
-            assert!(within_guard(&u), "step {k}: {u:?}");
-            j = u.jacobian;
-        }
+        (0..30)
+            .map(|k| {
+                let u = est.update(&cfg, &j, &dq, &observed(k));
+                j = u.jacobian;
+                u
+            })
+            .collect()
     }
 
     #[test]
     fn a_stalled_tube_never_raises_cond_past_the_guard() {
-        // The servo folds a stall in despite the noise floor (see Servo::step).
-        let cfg = || ServoConfig {
-            noise_floor_px: 0.0,
-            ..ServoConfig::default()
-        };
-        let mut j = Jacobian::new(10.0, 0.0, 3.0, 0.0, 10.0, 3.0);
-        let mut est = RobustEstimator::new(&cfg(), &j);
-        let dq = JointVector::new(1.0, 0.5, 0.0);
-        for _ in 0..30 {
-            let before = cond(&j);
-            let u = est.update(&cfg(), &j, &dq, &Pixel::zeros());
-            assert!(u.cond_after <= before * (1.0 + cfg().cond_rise_threshold) + 1e-9);
-            j = u.jacobian;
-        }
+        assert!(stalled(|_| Pixel::zeros()).iter().all(within_guard));
+    }
+
+    #[test]
+    fn a_stalled_tube_under_noise_never_overrides_the_guard() {
+        // The detections jitter by a pixel, here always a little against
+        // the prediction: no contradiction.
+        let jitter =
+            |k: usize| Pixel::new(-1.0, -0.5) * if k.is_multiple_of(2) { 1.0 } else { 0.3 };
+        assert!(stalled(jitter).iter().all(within_guard));
     }
 }

@@ -141,6 +141,19 @@ impl Session {
         self.press("y");
         self.press("a");
     }
+
+    /// Arms, initialises the Jacobian and waits for IDLE (the app takes the
+    /// init report on its own turn).
+    async fn arm_and_initialise(&mut self) {
+        self.arm();
+        self.press("i");
+        assert!(
+            self.wait_log(|t| t.contains("init ok")).await,
+            "{}",
+            self.log_text()
+        );
+        assert!(self.wait_mode(Mode::Idle).await, "no IDLE after init");
+    }
 }
 
 /// Waits until the file's text satisfies `pred`; false on timeout.
@@ -178,15 +191,7 @@ fn moves_after_stop(rig: &MockRig, since: Instant) -> (Option<Instant>, usize) {
 async fn arm_init_servo_reaches_the_target_with_every_law() {
     let config = fast_config();
     let mut s = start(&config);
-    s.arm();
-    s.press("i");
-    assert!(
-        s.wait_log(|t| t.contains("init ok")).await,
-        "{}",
-        s.log_text()
-    );
-    // The app takes the init report on its own turn; `s` waits for IDLE.
-    assert!(s.wait_mode(Mode::Idle).await);
+    s.arm_and_initialise().await;
     let targets = [
         [320.0, 240.0],
         [300.0, 240.0],
@@ -250,14 +255,7 @@ async fn init_with_several_frames_per_pose_finishes_in_the_console() {
     let mut config = fast_config();
     config.servo.init_frames_per_pose = 4;
     let mut s = start(&config);
-    s.arm();
-    s.press("i");
-    assert!(
-        s.wait_log(|t| t.contains("init ok")).await,
-        "{}",
-        s.log_text()
-    );
-    assert!(s.wait_mode(Mode::Idle).await);
+    s.arm_and_initialise().await;
     let (_, console, ..) = s.quit().await;
     assert_eq!(console.app.mode, Mode::Stopped, "quitting stops");
 }
@@ -295,10 +293,7 @@ async fn invariant_2_stop_during_servo_and_key_to_stop_latency() {
     // A target the servo cannot reach quickly keeps the loop busy.
     config.servo.eta_px = 2.0;
     let mut s = start(&config);
-    s.arm();
-    s.press("i");
-    assert!(s.wait_log(|t| t.contains("init ok")).await);
-    assert!(s.wait_mode(Mode::Idle).await);
+    s.arm_and_initialise().await;
     let mut latencies = Vec::new();
     for round in 0..12 {
         let steps_before = count(&s.log_text(), "\nstep,");
@@ -456,10 +451,7 @@ async fn invariant_2_marker_lost_while_servoing_trips_the_stop() {
     let mut config = fast_config();
     config.servo.eta_px = 2.0;
     let mut s = start(&config);
-    s.arm();
-    s.press("i");
-    assert!(s.wait_log(|t| t.contains("init ok")).await);
-    assert!(s.wait_mode(Mode::Idle).await);
+    s.arm_and_initialise().await;
     for _ in 0..10 {
         s.press("left");
     }

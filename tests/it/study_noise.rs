@@ -1,18 +1,22 @@
 //! The noise study (Figs. 6-7): the orderings the paper reports.
 
 use ctrvs::config::{Config, LawName};
-use ctrvs::study::{StudyKind, StudyOptions, run_study};
+use ctrvs::study::{StudyKind, StudyOptions, StudyReport, run_study};
+
+fn noise_study(runs: usize, seed: u64, laws: Vec<LawName>) -> StudyReport {
+    let opts = StudyOptions {
+        kind: StudyKind::Noise,
+        runs,
+        seed,
+        laws,
+        geometry_only: true,
+    };
+    run_study(&Config::default(), &opts, &|| {}).unwrap_or_else(|e| panic!("{e}"))
+}
 
 #[test]
 fn noise_study_shows_the_papers_orderings() {
-    let opts = StudyOptions {
-        kind: StudyKind::Noise,
-        runs: 8,
-        seed: 3,
-        laws: vec![LawName::Mfvs, LawName::JoCn],
-        geometry_only: true,
-    };
-    let r = run_study(&Config::default(), &opts, &|| {}).unwrap_or_else(|e| panic!("{e}"));
+    let r = noise_study(8, 3, vec![LawName::Mfvs, LawName::JoCn]);
     assert_eq!(r.levels.len(), 4);
     let mut last = [0.0_f64; 2];
     for level in &r.levels {
@@ -48,14 +52,7 @@ fn noise_study_shows_the_papers_orderings() {
 /// reference trajectory more closely.
 #[test]
 fn jo_robust_beats_mfvs_at_every_noise_level() {
-    let opts = StudyOptions {
-        kind: StudyKind::Noise,
-        runs: 40,
-        seed: 9,
-        laws: vec![LawName::Mfvs, LawName::JoRobust],
-        geometry_only: true,
-    };
-    let r = run_study(&Config::default(), &opts, &|| {}).unwrap_or_else(|e| panic!("{e}"));
+    let r = noise_study(40, 9, vec![LawName::Mfvs, LawName::JoRobust]);
     for level in &r.levels {
         let (mfvs, ours) = (&level.laws[0], &level.laws[1]);
         assert!(
