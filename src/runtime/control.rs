@@ -82,6 +82,7 @@ impl ControlTask {
         let mut state = ControlState {
             job: Job::None,
             jacobian: None,
+            displacement_noise_px2: None,
             law: self.config.servo.law,
             target: Pixel::new(
                 self.config.servo.target_px[0],
@@ -148,8 +149,7 @@ impl ControlTask {
                     ));
                     return;
                 };
-                let mut s = Servo::new(&self.config, law, j);
-                s.set_target(st.target);
+                let s = new_servo(&self.config, law, j, st.target, st.displacement_noise_px2);
                 self.error_ring.clear();
                 self.cond_ring.clear();
                 st.step_times.clear();
@@ -177,11 +177,9 @@ impl ControlTask {
             }
             ControlCmd::SetLaw(law) => {
                 st.law = law;
+                let (target, noise) = (st.target, st.displacement_noise_px2);
                 if let Job::Servo { servo, .. } = &mut st.job {
-                    let j = *servo.jacobian();
-                    let mut s = Servo::new(&self.config, law, j);
-                    s.set_target(st.target);
-                    **servo = s;
+                    **servo = new_servo(&self.config, law, *servo.jacobian(), target, noise);
                 }
                 self.telemetry
                     .send_modify(|t| t.law = law.key().to_string());
@@ -248,6 +246,7 @@ impl ControlTask {
                     match result {
                         Ok(r) => {
                             st.jacobian = Some(r.j0);
+                            st.displacement_noise_px2 = Some(r.displacement_noise_px2);
                             self.publish_jacobian(&r);
                             self.finish_init(Ok(r));
                         }
@@ -406,10 +405,29 @@ impl ControlTask {
 struct ControlState {
     job: Job,
     jacobian: Option<Jacobian>,
+    /// The last initialisation's estimate of the displacement noise, px^2.
+    displacement_noise_px2: Option<f64>,
     law: LawName,
     target: Pixel,
     rng: ChaCha8Rng,
     step_times: Vec<Instant>,
+}
+
+/// A servo for `law` from `j` (px per motor radian), aimed at the
+/// current target and told what the initialisation measured of the noise.
+fn new_servo(
+    config: &Config,
+    law: LawName,
+    j: Jacobian,
+    target: Pixel,
+    displacement_noise_px2: Option<f64>,
+) -> Servo {
+    let mut s = Servo::new(config, law, j);
+    s.set_target(target);
+    if let Some(r) = displacement_noise_px2 {
+        s.assume_displacement_noise(r);
+    }
+    s
 }
 
 fn rate(times: &[Instant]) -> f64 {

@@ -29,6 +29,12 @@ pub struct InitResult {
     /// cond of J0 in scaled joint units (`ServoConfig::joint_scale`), the
     /// cond the laws work with.
     pub cond: f64,
+    /// Variance of one axis of an observed displacement, px^2, from how far
+    /// the marker came back after each joint's out-and-back: with the
+    /// joint back where it was, the difference of the two observations is
+    /// the detection noise of a displacement (plus any backlash, which
+    /// only makes it larger). `jo-robust` starts its noise estimate here.
+    pub displacement_noise_px2: f64,
 }
 
 /// Why initialisation refused to produce a J0.
@@ -82,6 +88,8 @@ pub struct JacobianInit {
     applied_out: f64,
     applied_back: f64,
     columns: [Pixel; 3],
+    /// Sum of |back - before|^2 over the joints done, px^2.
+    returned_sq: f64,
     result: Option<Result<InitResult, InitRefusal>>,
 }
 
@@ -100,6 +108,7 @@ impl JacobianInit {
             applied_out: 0.0,
             applied_back: 0.0,
             columns: [Pixel::zeros(); 3],
+            returned_sq: 0.0,
             result: None,
         }
     }
@@ -205,13 +214,19 @@ impl JacobianInit {
                     }));
                 }
                 self.columns[i] = 0.5 * (d_out / self.applied_out - d_back / self.applied_back);
+                self.returned_sq += (x - self.before).norm_squared();
                 self.before = x;
                 if i + 1 < 3 {
                     self.phase = Phase::Out(i + 1);
                 } else {
                     let j0 = Jacobian::from_columns(&self.columns);
                     let c = cond(&(j0 * nalgebra::Matrix3::from_diagonal(&self.scale)));
-                    self.finish(Ok(InitResult { j0, cond: c }));
+                    self.finish(Ok(InitResult {
+                        j0,
+                        cond: c,
+                        // Three joints, two axes each.
+                        displacement_noise_px2: self.returned_sq / 6.0,
+                    }));
                 }
             }
             Phase::Out(_) | Phase::Back(_) | Phase::Finished => {}
@@ -293,6 +308,26 @@ mod tests {
         };
         assert!(j0_error(drive_with(&one, &j, flip).0, &j) > 1.0);
         assert!(j0_error(drive_with(&two, &j, flip).0, &j) < 1e-9);
+    }
+
+    #[test]
+    fn the_returns_measure_the_displacement_noise() {
+        let j = Jacobian::new(10.0, -3.0, 40.0, 2.0, 8.0, -60.0);
+        let estimate = |noise: &dyn Fn(usize) -> Pixel| match drive(&j, noise) {
+            Some(Ok(r)) => r.displacement_noise_px2,
+            other => panic!("expected a J0, got {other:?}"),
+        };
+        assert_eq!(estimate(&|_| Pixel::zeros()), 0.0);
+        // Only the base observation is off, by 5 px: the first joint comes
+        // back 5 px from it, the other two come back where they left.
+        let base_off = |k: usize| {
+            if k == 0 {
+                Pixel::new(3.0, 4.0)
+            } else {
+                Pixel::zeros()
+            }
+        };
+        assert!((estimate(&base_off) - 25.0 / 6.0).abs() < 1e-9);
     }
 
     #[test]

@@ -7,15 +7,17 @@
 //! ```text
 //! // 1. Jacobian initialisation (Eq. 7), one move at a time:
 //! let mut init = JacobianInit::new(&config.servo);
-//! init.observe(marker_now);                      // base observation
+//! while init.wants_observation() { init.observe(marker_now); }  // base pose
 //! while let Some(dq) = init.next_move() {
 //!     let applied = motors.start_move(&dq)?;     // ... wait for idle ...
 //!     init.observe_applied(&applied, marker_after_move);
+//!     while init.wants_observation() { init.observe(next_marker); }
 //! }
-//! let InitResult { j0, cond } = init.result().expect("finished")?; // or InitRefusal
+//! let r = init.result().expect("finished")?;    // InitResult, or InitRefusal
 //!
 //! // 2. Servoing, one step per observation:
-//! let mut servo = Servo::new(&config, LawName::JoCn, j0);
+//! let mut servo = Servo::new(&config, LawName::JoCn, r.j0);
+//! servo.assume_displacement_noise(r.displacement_noise_px2);  // jo-robust
 //! let mut applied = JointVector::zeros();        // nothing moved yet
 //! loop {
 //!     let out = servo.step(marker, &applied, &motor_position, &mut rng);
@@ -240,6 +242,15 @@ impl Servo {
             pending_dq: JointVector::zeros(),
             lost: 0,
             steps: 0,
+        }
+    }
+
+    /// What the initialisation measured of the detection noise (see
+    /// [`InitResult::displacement_noise_px2`]): `jo-robust` starts its
+    /// noise estimate there; the other laws keep none.
+    pub fn assume_displacement_noise(&mut self, variance_px2: f64) {
+        if let Some(r) = &mut self.robust {
+            r.start_noise_at(variance_px2);
         }
     }
 

@@ -130,6 +130,17 @@ impl RobustEstimator {
         self.r
     }
 
+    /// Starts the noise estimate at `variance` (px^2, e.g. the
+    /// initialisation's [`InitResult::displacement_noise_px2`]) instead of
+    /// the guess of one step's size; ignored unless finite.
+    ///
+    /// [`InitResult::displacement_noise_px2`]: super::InitResult::displacement_noise_px2
+    pub fn start_noise_at(&mut self, variance: f64) {
+        if variance.is_finite() {
+            self.r = variance.max(self.r_floor);
+        }
+    }
+
     /// Folds the motion `(dq, dx)` (scaled units, pixels) into `j`.
     pub fn update(
         &mut self,
@@ -326,6 +337,19 @@ mod tests {
                 .map(|u| u.jacobian[(0, 0)])
                 .collect::<Vec<_>>()
         );
+    }
+
+    #[test]
+    fn the_noise_estimate_starts_where_it_is_told_within_its_floor() {
+        let mut est = RobustEstimator::new(&cfg(), &Jacobian::new(1.0, 0.0, 0.0, 0.0, 1.0, 0.0));
+        // Until told, one step's size: 2 eta^2.
+        assert_eq!(est.noise_variance(), 2.0 * cfg().eta_px.powi(2));
+        est.start_noise_at(16.7);
+        assert_eq!(est.noise_variance(), 16.7);
+        est.start_noise_at(0.0);
+        assert_eq!(est.noise_variance(), 2.0 * cfg().noise_floor_px.powi(2));
+        est.start_noise_at(f64::NAN);
+        assert_eq!(est.noise_variance(), 2.0 * cfg().noise_floor_px.powi(2));
     }
 
     #[test]

@@ -112,8 +112,8 @@ pub fn run_on_rig(
             "initialisation did not finish".into(),
         ))
     });
-    let j0 = match &init {
-        Ok(r) => r.j0,
+    let (j0, noise) = match &init {
+        Ok(r) => (r.j0, r.displacement_noise_px2),
         Err(_) => {
             return Ok(RunResult {
                 law,
@@ -126,6 +126,7 @@ pub fn run_on_rig(
     };
 
     let mut servo = Servo::new(config, law, j0);
+    servo.assume_displacement_noise(noise);
     let scale = servo.joint_scale();
     let mut applied = JointVector::zeros();
     let mut rows = Vec::new();

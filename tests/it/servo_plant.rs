@@ -276,3 +276,37 @@ fn the_true_jacobian_at_a_physical_limit_is_the_free_sides() {
         "q2 column {ca} at the limit against {cb} just off it ({rel})"
     );
 }
+
+/// The initialisation's estimate of the detection noise is for jo-robust's
+/// Kalman gain; the literal laws have no use for it and ignore it.
+#[test]
+fn the_initialisations_noise_estimate_reaches_jo_robust_only() {
+    use rand::SeedableRng;
+    let config = Config::default();
+    let j0 = Jacobian::new(8.69, 2.17, 98.7, -8.80, 1.98, -694.7);
+    let estimates = |law, told: bool| {
+        let mut servo = ctrvs::servo::Servo::new(&config, law, j0);
+        if told {
+            servo.assume_displacement_noise(1.0);
+        }
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+        let mut applied = JointVector::zeros();
+        (0..6)
+            .map(|k| {
+                let k = f64::from(k);
+                let marker = Pixel::new(500.0 - 7.0 * k, 400.0 - 3.0 * k + 2.0 * (-1.0f64).powf(k));
+                let out = servo.step(Some(marker), &applied, &JointVector::zeros(), &mut rng);
+                applied = out.dq;
+                out.jacobian
+            })
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(
+        estimates(LawName::Mfvs, false),
+        estimates(LawName::Mfvs, true)
+    );
+    assert_ne!(
+        estimates(LawName::JoRobust, false),
+        estimates(LawName::JoRobust, true)
+    );
+}
