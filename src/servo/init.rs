@@ -33,7 +33,8 @@ pub struct InitResult {
     /// the marker came back after each joint's out-and-back: with the
     /// joint back where it was, the difference of the two observations is
     /// the detection noise of a displacement (plus any backlash, which
-    /// only makes it larger). `jo-robust` starts its noise estimate here.
+    /// only makes it larger), scaled to single frames when poses average
+    /// several. `jo-robust` starts its noise estimate here.
     pub displacement_noise_px2: f64,
 }
 
@@ -224,8 +225,11 @@ impl JacobianInit {
                     self.finish(Ok(InitResult {
                         j0,
                         cond: c,
-                        // Three joints, two axes each.
-                        displacement_noise_px2: self.returned_sq / 6.0,
+                        // Three joints, two axes each; a pose's mean of N
+                        // frames has 1/N of one frame's noise variance, and
+                        // the servo sees single frames.
+                        displacement_noise_px2: self.returned_sq / 6.0
+                            * self.frames_per_pose as f64,
                     }));
                 }
             }
@@ -328,6 +332,17 @@ mod tests {
             }
         };
         assert!((estimate(&base_off) - 25.0 / 6.0).abs() < 1e-9);
+        // Two frames per pose, the first one off: the base pose's mean is
+        // off by half as much, a quarter of the variance, and the estimate
+        // is scaled back to one frame (x 2).
+        let two = ServoConfig {
+            init_frames_per_pose: 2,
+            ..ServoConfig::default()
+        };
+        match drive_with(&two, &j, base_off).0 {
+            Some(Ok(r)) => assert!((r.displacement_noise_px2 - 2.0 * 6.25 / 6.0).abs() < 1e-9),
+            other => panic!("expected a J0, got {other:?}"),
+        }
     }
 
     #[test]
