@@ -123,19 +123,12 @@ fn the_feasibility_search_finds_targets_inside_and_refuses_walled_ones() {
 #[test]
 fn unreachable_draws_are_redrawn_and_counted() {
     use ctrvs::config::LawName;
-    use ctrvs::study::{StudyKind, StudyOptions, run_study};
+    use ctrvs::study::StudyKind;
     let mut c = Config::default();
     // A marker far outside the channel's view: every draw is unreachable.
     c.plant.marker_mm = [400.0, 0.0, 60.0];
     c.study.confined.max_draws = 3;
-    let opts = StudyOptions {
-        kind: StudyKind::Confined,
-        runs: 2,
-        seed: 1,
-        laws: vec![LawName::Mfvs],
-        geometry_only: true,
-    };
-    let r = run_study(&c, &opts, &|| {}).unwrap_or_else(|e| panic!("{e}"));
+    let r = crate::support::geometry_study(&c, StudyKind::Confined, 2, 1, vec![LawName::Mfvs]);
     assert_eq!(r.unreachable, 2);
     assert_eq!(r.redraws, 6);
 }

@@ -2,9 +2,20 @@
 
 use crate::support::ctrvs;
 
+/// Runs `ctrvs` with `args`, which must succeed; its stdout.
+fn ctrvs_ok(args: &[&str]) -> String {
+    let out = ctrvs(args);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
 #[test]
 fn json_is_the_last_line_with_every_law() {
-    let out = ctrvs(&[
+    let stdout = ctrvs_ok(&[
         "sim",
         "--study",
         "singular3",
@@ -13,12 +24,6 @@ fn json_is_the_last_line_with_every_law() {
         "--geometry-only",
         "--json",
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let stdout = String::from_utf8_lossy(&out.stdout);
     let last = stdout.lines().last().unwrap_or_default();
     let v: serde_json::Value = serde_json::from_str(last).unwrap_or_else(|e| panic!("{e}: {last}"));
     assert_eq!(v["study"], "singular3");
@@ -45,7 +50,7 @@ fn json_is_the_last_line_with_every_law() {
 
 #[test]
 fn noise_json_has_four_levels() {
-    let out = ctrvs(&[
+    let stdout = ctrvs_ok(&[
         "sim",
         "--study",
         "noise",
@@ -56,12 +61,6 @@ fn noise_json_has_four_levels() {
         "--laws",
         "mfvs,jo-cn",
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let stdout = String::from_utf8_lossy(&out.stdout);
     let v: serde_json::Value =
         serde_json::from_str(stdout.lines().last().unwrap_or_default()).unwrap_or_default();
     let levels = v["levels"].as_array().cloned().unwrap_or_default();
@@ -81,7 +80,7 @@ fn noise_json_has_four_levels() {
 fn out_dir_gets_run_csvs_summary_and_plots() {
     let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
     let d = dir.path().to_string_lossy().to_string();
-    let out = ctrvs(&[
+    ctrvs_ok(&[
         "sim",
         "--study",
         "confined",
@@ -93,11 +92,6 @@ fn out_dir_gets_run_csvs_summary_and_plots() {
         "--out",
         &d,
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
     for f in [
         "summary.csv",
         "run_mfvs_0000.csv",
@@ -163,7 +157,7 @@ fn bad_arguments_fail_with_one_line() {
 
 #[test]
 fn full_pipeline_renders_and_detects() {
-    let out = ctrvs(&[
+    let stdout = ctrvs_ok(&[
         "sim",
         "--study",
         "singular3",
@@ -173,12 +167,6 @@ fn full_pipeline_renders_and_detects() {
         "jo-cn",
         "--json",
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(stdout.contains("full pipeline"), "{stdout}");
     let v: serde_json::Value =
         serde_json::from_str(stdout.lines().last().unwrap_or_default()).unwrap_or_default();
@@ -191,7 +179,7 @@ fn full_pipeline_renders_and_detects() {
 #[test]
 fn a_sweep_prints_one_row_per_value_and_law_and_writes_its_files() {
     let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
-    let out = ctrvs(&[
+    let stdout = ctrvs_ok(&[
         "sim",
         "--study",
         "singular3",
@@ -206,12 +194,6 @@ fn a_sweep_prints_one_row_per_value_and_law_and_writes_its_files() {
         "--out",
         dir.path().to_str().unwrap_or_default(),
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let stdout = String::from_utf8_lossy(&out.stdout);
     let last = stdout.lines().last().unwrap_or_default();
     let v: serde_json::Value = serde_json::from_str(last).unwrap_or_else(|e| panic!("{e}: {last}"));
     assert_eq!(v["sweep"], "servo.eta_px");
@@ -229,7 +211,7 @@ fn a_sweep_value_where_no_run_starts_says_why_instead_of_nan() {
     // 0.2 rad of play on q3 swallows the initialisation's 0.05 rad jog, so
     // the marker does not move and every initialisation is refused.
     let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
-    let out = ctrvs(&[
+    let stdout = ctrvs_ok(&[
         "sim",
         "--study",
         "confined",
@@ -243,12 +225,6 @@ fn a_sweep_value_where_no_run_starts_says_why_instead_of_nan() {
         "--out",
         dir.path().to_str().unwrap_or_default(),
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(!stdout.contains("NaN"), "{stdout}");
     let refused = stdout
         .lines()

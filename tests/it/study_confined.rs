@@ -3,15 +3,11 @@
 use ctrvs::config::{Config, LawName};
 use ctrvs::study::{StudyKind, StudyOptions, run_study};
 
+use crate::support::geometry_study;
+
 fn confined(runs: usize) -> ctrvs::study::StudyReport {
-    let opts = StudyOptions {
-        kind: StudyKind::Confined,
-        runs,
-        seed: 1,
-        laws: vec![LawName::Mfvs, LawName::JoCn, LawName::JoRobust],
-        geometry_only: true,
-    };
-    run_study(&Config::default(), &opts, &|| {}).unwrap_or_else(|e| panic!("{e}"))
+    let laws = vec![LawName::Mfvs, LawName::JoCn, LawName::JoRobust];
+    geometry_study(&Config::default(), StudyKind::Confined, runs, 1, laws)
 }
 
 /// The half of the paper's claim that the plant reproduces: SRVS-JO-CN and

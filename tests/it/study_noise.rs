@@ -1,17 +1,12 @@
 //! The noise study (Figs. 6-7): the orderings the paper reports.
 
 use ctrvs::config::{Config, LawName};
-use ctrvs::study::{StudyKind, StudyOptions, StudyReport, run_study};
+use ctrvs::study::{StudyKind, StudyReport};
+
+use crate::support::geometry_study;
 
 fn noise_study(runs: usize, seed: u64, laws: Vec<LawName>) -> StudyReport {
-    let opts = StudyOptions {
-        kind: StudyKind::Noise,
-        runs,
-        seed,
-        laws,
-        geometry_only: true,
-    };
-    run_study(&Config::default(), &opts, &|| {}).unwrap_or_else(|e| panic!("{e}"))
+    geometry_study(&Config::default(), StudyKind::Noise, runs, seed, laws)
 }
 
 #[test]

@@ -4,8 +4,10 @@
 
 use ctrvs::config::{Config, LawName};
 use ctrvs::servo::{FailReason, Outcome};
+use ctrvs::study::StudyKind;
 use ctrvs::study::oracle::run_oracle;
-use ctrvs::study::{StudyKind, StudyOptions, run_study};
+
+use crate::support::geometry_study;
 
 #[test]
 fn the_true_jacobian_servo_reaches_the_target_in_free_space() {
@@ -27,16 +29,10 @@ fn a_joint_limit_on_the_way_stops_the_true_jacobian_servo() {
 fn confined_oracle_reached(width_mm: f64) -> (usize, usize) {
     let mut base = Config::default();
     base.study.confined.width_mm = width_mm;
-    let opts = StudyOptions {
-        kind: StudyKind::Confined,
-        runs: 6,
-        seed: 1,
-        laws: vec![LawName::Mfvs],
-        geometry_only: true,
-    };
-    let r = run_study(&base, &opts, &|| {}).unwrap_or_else(|e| panic!("{e}"));
+    let runs = 6;
+    let r = geometry_study(&base, StudyKind::Confined, runs, 1, vec![LawName::Mfvs]);
     assert_eq!(r.levels[0].oracle_reached, r.oracle_reached);
-    (r.oracle_reached, opts.runs)
+    (r.oracle_reached, runs)
 }
 
 /// The measurement behind docs/servo.md's reading of the confined study:

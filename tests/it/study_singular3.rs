@@ -2,17 +2,13 @@
 //! principal point asks for a translation along the optical axis.
 
 use ctrvs::config::{Config, LawName};
-use ctrvs::study::{LawSummary, StudyKind, StudyOptions, run_study};
+use ctrvs::study::{LawSummary, StudyKind};
+
+use crate::support::geometry_study;
 
 fn singular3(config: &Config, runs: usize, seed: u64) -> Vec<LawSummary> {
-    let opts = StudyOptions {
-        kind: StudyKind::Singular3,
-        runs,
-        seed,
-        laws: vec![LawName::Mfvs, LawName::JoCn],
-        geometry_only: true,
-    };
-    let r = run_study(config, &opts, &|| {}).unwrap_or_else(|e| panic!("{e}"));
+    let laws = vec![LawName::Mfvs, LawName::JoCn];
+    let r = geometry_study(config, StudyKind::Singular3, runs, seed, laws);
     r.levels[0].laws.clone()
 }
 

@@ -2,6 +2,8 @@
 
 use std::process::{Command, Output};
 
+use ctrvs::config::{Config, LawName};
+use ctrvs::study::{StudyKind, StudyOptions, StudyReport, run_study};
 use ctrvs::trace::StepRecord;
 
 /// Runs the `ctrvs` binary cargo built, from the repository root.
@@ -11,6 +13,24 @@ pub fn ctrvs(args: &[&str]) -> Output {
         .current_dir(env!("CARGO_MANIFEST_DIR"))
         .output()
         .unwrap_or_else(|e| panic!("cannot run ctrvs: {e}"))
+}
+
+/// Runs a geometry-only study of `kind` on `config`.
+pub fn geometry_study(
+    config: &Config,
+    kind: StudyKind,
+    runs: usize,
+    seed: u64,
+    laws: Vec<LawName>,
+) -> StudyReport {
+    let opts = StudyOptions {
+        kind,
+        runs,
+        seed,
+        laws,
+        geometry_only: true,
+    };
+    run_study(config, &opts, &|| {}).unwrap_or_else(|e| panic!("{e}"))
 }
 
 /// A plausible servo step row with the marker at column `u`, for run logs
