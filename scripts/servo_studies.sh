@@ -7,6 +7,7 @@
 #   - seed 1 with --out: plots copied to docs/servo/;
 #   - +-20 % sweeps of each contact parameter of the confined study, and
 #     the channel's width up to 28 mm;
+#   - confined with the bending contact for seeds 1-3;
 #   - singular3 against the inner tube's extension at the start.
 # Everything lands in OUT/*.txt and OUT/*.json; docs/servo.md quotes them.
 set -euo pipefail
@@ -47,6 +48,12 @@ cp "$out/sweep_plots/sweep_success.png" docs/servo/sweep_breakaway_q1_success.pn
 "$bin" sim --study confined --geometry-only --runs 100 --seed 1 \
   --sweep "study.confined.width_mm=16,20,24,28" --out "$out/sweep_width_plots" > /dev/null
 cp "$out/sweep_width_plots/sweep_success.png" docs/servo/sweep_width_success.png
+# The bending contact (config/confined-bending.toml): the way is open for
+# the oracle there, so the laws' failures are their estimates'.
+for seed in 1 2 3; do
+  "$bin" sim --study confined --geometry-only --runs 100 --seed "$seed" --json \
+    --config config/confined-bending.toml > "$out/confined_bending_seed${seed}.txt"
+done
 # Singular configuration 3 against the inner tube's extension at the start.
 "$bin" sim --study singular3 --geometry-only --runs 100 --seed 1 \
   --sweep "study.singular3.inner_extension_mm=0,5,10,20,50" --json > "$out/s3sweep_inner.txt"

@@ -86,6 +86,22 @@ for p in sorted(out.glob("sweep_*.txt")):
     oracle = ", ".join(f"{row['value']:g}: {row['oracle_reached']}" for row in d["rows"])
     print(f"- `{d['sweep']}`: " + "; ".join(cells) + f" (oracle reached, of 100: {oracle})")
 print()
+print("### confined with the bending contact (config/confined-bending.toml)\n")
+print("| seed | oracle reached | " + " | ".join(NAMES[l] for l in LAWS) + " | max cond MFVS / JO-CN | how JO-CN and ours end |")
+print("|---|---|" + "---|" * len(LAWS) + "---|---|")
+for s in range(1, 6):
+    p = out / f"confined_bending_seed{s}.txt"
+    if not p.exists():
+        continue
+    d = json.loads(p.read_text().strip().splitlines()[-1])
+    L = d["laws"]
+    ends = "; ".join(
+        f"{law}: " + ", ".join(f"{k} {v}" for k, v in sorted(L[law]["outcomes"].items()))
+        for law in ("jo-cn", "jo-robust")
+    )
+    print(f"| {s} | {d['oracle_reached']} of {d['runs']} | " + " | ".join(pct(L[l]["success_rate"]) for l in LAWS)
+          + f" | {num(L['mfvs']['max_cond'])} / {num(L['jo-cn']['max_cond'])} | {ends} |")
+print()
 print("### singular3 against the inner tube's extension at the start (seed 1)\n")
 p = out / "s3sweep_inner.txt"
 if p.exists():

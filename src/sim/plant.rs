@@ -239,6 +239,19 @@ impl Plant {
         }
     }
 
+    /// The friction break-away per joint in motor radians: the drive
+    /// motion after which a tube held by a wall slips (zero under the rigid
+    /// contact model, which has no friction). For judging the plant: a
+    /// probe shorter than this measures the friction's hold, not the tube.
+    pub fn breakaway_motor_rad(&self) -> JointVector {
+        match self.contact {
+            ContactModel::Rigid => JointVector::zeros(),
+            ContactModel::StickSlip | ContactModel::Bending => {
+                self.joint_map.motor_delta(&self.breakaway).abs()
+            }
+        }
+    }
+
     /// Whether the tube is sticking to a wall with stored drive motion.
     pub fn is_stuck(&self) -> bool {
         self.stored != JointVector::zeros()

@@ -13,6 +13,14 @@
 //! Judging only, like the feasibility search: no law sees it, and it
 //! needs the plant, so it exists in simulation only.
 //!
+//! The true Jacobian it plans on is the one over a step, not an
+//! infinitesimal one ([`super::run::slipping_jacobian`]): where friction
+//! holds the tube against a wall, a short probe does not move it and the
+//! local Jacobian is zero, though the next step, longer than the
+//! friction's break-away, moves it. Planning on the local one, the oracle
+//! stopped on that zero in most draws of the bending channel, whose way
+//! is open (2026-12-22; `study_oracle.rs`).
+//!
 //! It observes the marker as the geometry-only laws do (the projected
 //! marker plus the study's detection noise), also in a full-pipeline
 //! study, and stops as they do: target reached, joint limit, marker lost
@@ -28,7 +36,7 @@ use crate::servo::reference::{desired_displacement, next_reference};
 use crate::servo::{FailReason, Outcome, Pixel};
 use crate::units::JointVector;
 
-use super::run::{GeometryOnly, grab, joints, true_jacobian};
+use super::run::{GeometryOnly, grab, joints, slipping_jacobian};
 
 /// One oracle run on a fresh mock rig built from `config`.
 pub fn run_oracle(config: &Config) -> anyhow::Result<Outcome> {
@@ -55,7 +63,7 @@ pub fn run_oracle(config: &Config) -> anyhow::Result<Outcome> {
         }
         // A probe of the true Jacobian that takes the marker out of view
         // (at the view's edge) leaves the oracle without a plan.
-        let Some(truth) = true_jacobian(&rig.plant(), &scale) else {
+        let Some(truth) = slipping_jacobian(&rig.plant(), &scale) else {
             return Ok(Outcome::Failed(FailReason::MarkerLost));
         };
         let reference = next_reference(&x, &target, servo.eta_px);

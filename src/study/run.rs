@@ -164,46 +164,92 @@ pub fn run_on_rig(
     })
 }
 
+/// The probe of [`true_jacobian`], scaled joint units: small, so that the
+/// difference is local.
+const PROBE_SCALED: f64 = 0.1;
+/// A probe that friction held is repeated this many break-aways long.
+const PAST_BREAKAWAY: f64 = 1.25;
+
 /// The plant's true image Jacobian now, pixels per scaled joint unit:
 /// central differences of the noise-free view over copies of the plant
 /// moved by +-0.1 scaled unit per motor, so contact and deadband act on
-/// them as on the real move (a tube pressed into a wall has a zero column
-/// on that side). Each copy first takes up its backlash in the probe's
-/// direction: the probe is smaller than the play of the confined study
-/// (q3: 0.005 rad against 0.009 rad), and through the play one side of
-/// the difference would not move at all, halving the column of a joint
+/// them as on the real move. Each copy first takes up its backlash in the
+/// probe's direction: the probe is smaller than the play of the confined
+/// study (q3: 0.005 rad against 0.009 rad), and through the play one side
+/// of the difference would not move at all, halving the column of a joint
 /// that moves the tube freely. Where a physical limit would cut one probe
 /// (singular3 starts with the inner tube hidden, at its limit) the
-/// difference is one-sided on the free side, for the same reason. `None`
-/// when a view is missing. For judging only: no law sees it.
+/// difference is one-sided on the free side, for the same reason.
+///
+/// A tube pressed into a wall has a zero column on that side: this is the
+/// local Jacobian, the one that the Jacobian error of the studies compares
+/// an estimate with. `None` when a view is missing. For judging only: no
+/// law sees it.
 pub fn true_jacobian(plant: &Plant, scale: &JointVector) -> Option<Jacobian> {
+    true_jacobian_with(plant, scale, &JointVector::zeros())
+}
+
+/// [`true_jacobian`], but where friction holds a copy against a wall
+/// (stick-slip or bending contact) the column is probed again past the
+/// friction's break-away ([`Plant::breakaway_motor_rad`]): a held tube
+/// does not move for a short probe, so its short column is zero, or halved
+/// with one side free, while a servo step longer than the break-away does
+/// move it. The oracle plans on this one: until 2026-12-22 it planned on
+/// the local Jacobian and stopped on a zero Jacobian in most draws of the
+/// bending channel, whose way is open (docs/servo.md). For judging only.
+pub fn slipping_jacobian(plant: &Plant, scale: &JointVector) -> Option<Jacobian> {
+    true_jacobian_with(plant, scale, &plant.breakaway_motor_rad())
+}
+
+/// The true Jacobian with probes of 0.1 scaled unit, and where friction
+/// held a probe's tube, probes `PAST_BREAKAWAY` times `breakaway` long
+/// (motor radians; zero: never).
+fn true_jacobian_with(
+    plant: &Plant,
+    scale: &JointVector,
+    breakaway: &JointVector,
+) -> Option<Jacobian> {
     let mut j = Jacobian::zeros();
     for i in 0..3 {
-        let h = 0.1;
-        let mut dq = JointVector::zeros();
-        dq[i] = h * scale[i];
-        let view = |d: &JointVector| {
-            let mut p = plant.clone();
-            p.take_up_backlash(d);
-            p.actuate(d);
-            let v = p.view();
-            v.pixel.filter(|_| v.visible).map(|(u, w)| Pixel::new(u, w))
-        };
-        // Central where both sides are free; one-sided where a physical
-        // limit (e.g. the inner tube hidden) would cut one probe, else the
-        // column would come out halved.
-        let column = match (
-            plant.within_physical_limits(&dq),
-            plant.within_physical_limits(&-dq),
-        ) {
-            (true, true) => (view(&dq)? - view(&-dq)?) / (2.0 * h),
-            (true, false) => (view(&dq)? - view(&JointVector::zeros())?) / h,
-            (false, true) => (view(&JointVector::zeros())? - view(&-dq)?) / h,
-            (false, false) => Pixel::zeros(),
-        };
-        j.set_column(i, &column);
+        let short = PROBE_SCALED * scale[i];
+        let (mut column, held) = jacobian_column(plant, i, short)?;
+        let past = PAST_BREAKAWAY * breakaway[i];
+        if held && past > short {
+            column = jacobian_column(plant, i, past)?.0;
+        }
+        j.set_column(i, &(column * scale[i]));
     }
     Some(j)
+}
+
+/// Column `joint` of the true Jacobian from probes of `probe_rad` motor
+/// radians, in pixels per motor radian, and whether friction held the tube
+/// in any of the probes.
+fn jacobian_column(plant: &Plant, joint: usize, probe_rad: f64) -> Option<(Pixel, bool)> {
+    let mut dq = JointVector::zeros();
+    dq[joint] = probe_rad;
+    let mut held = false;
+    let mut view = |d: &JointVector| {
+        let mut p = plant.clone();
+        p.take_up_backlash(d);
+        p.actuate(d);
+        held |= p.is_stuck();
+        let v = p.view();
+        v.pixel.filter(|_| v.visible).map(|(u, w)| Pixel::new(u, w))
+    };
+    // Central where both sides are free; one-sided where a physical
+    // limit (e.g. the inner tube hidden) would cut one probe, else the
+    // column would come out halved.
+    let column = match (
+        plant.within_physical_limits(&dq),
+        plant.within_physical_limits(&-dq),
+    ) {
+        (true, true) => (view(&dq)? - view(&-dq)?) / (2.0 * probe_rad),
+        (true, false) => (view(&dq)? - view(&JointVector::zeros())?) / probe_rad,
+        (false, true) => (view(&JointVector::zeros())? - view(&-dq)?) / probe_rad,
+        (false, false) => Pixel::zeros(),
+    };
+    Some((column, held))
 }
 
 /// A geometry-only run (no rendering, no detector): fast, for the studies'

@@ -277,6 +277,66 @@ fn the_true_jacobian_at_a_physical_limit_is_the_free_sides() {
     );
 }
 
+/// A tube that friction holds against a wall does not move for the short
+/// probe of the local Jacobian, so its columns there come out zero; the
+/// oracle's slipping Jacobian probes such a column past the break-away, as
+/// long as a servo step, and sees the tube move. Draw 0 of the bending
+/// channel, driven along the oracle's first step until it sticks.
+#[test]
+fn a_tube_held_by_friction_moves_for_a_probe_past_the_breakaway() {
+    use ctrvs::config::ContactModel;
+    use ctrvs::study::run::{slipping_jacobian, true_jacobian};
+    use ctrvs::study::{StudyKind, StudyOptions, run_config};
+    let mut base = Config::default();
+    base.study.confined.contact.model = ContactModel::Bending;
+    let opts = StudyOptions {
+        kind: StudyKind::Confined,
+        runs: 1,
+        seed: 1,
+        laws: vec![],
+        geometry_only: true,
+    };
+    let (config, _) = run_config(&base, &opts, 0, 0);
+    let scale = config.servo.joint_scale();
+    let mut plant = Plant::new(&config);
+    let step = JointVector::new(-0.55, 0.47, 0.0065);
+    // Drive on until friction holds the tube so that a short probe of
+    // some joint moves nothing at all.
+    let held_column = |plant: &Plant| {
+        let local = true_jacobian(plant, &scale).expect("marker in view");
+        (0..3).find(|&i| plant.is_stuck() && local.column(i).norm() < 1e-9)
+    };
+    let mut steps = 0;
+    let joint = loop {
+        if let Some(i) = held_column(&plant) {
+            break i;
+        }
+        assert!(steps < 100, "friction never held a joint");
+        plant.actuate(&step);
+        steps += 1;
+    };
+    let slipping = slipping_jacobian(&plant, &scale).expect("marker in view");
+    let moved = slipping.column(joint).norm();
+    assert!(
+        moved > 1.0,
+        "past the break-away q{} moves the marker only {moved} px per unit",
+        joint + 1
+    );
+}
+
+/// Without walls no probe is held: the slipping Jacobian is the local one.
+#[test]
+fn in_free_space_the_slipping_jacobian_is_the_local_one() {
+    use ctrvs::study::run::{slipping_jacobian, true_jacobian};
+    let config = Config::default();
+    let plant = Plant::new(&config);
+    let scale = config.servo.joint_scale();
+    assert_eq!(
+        true_jacobian(&plant, &scale),
+        slipping_jacobian(&plant, &scale)
+    );
+}
+
 /// The initialisation's estimate of the detection noise is for jo-robust's
 /// Kalman gain; the literal laws have no use for it and ignore it.
 #[test]

@@ -2,7 +2,7 @@
 //! (`study::oracle`), which judges whether a draw can be finished by
 //! servoing along the reference's way at all.
 
-use ctrvs::config::{Config, LawName};
+use ctrvs::config::{Config, ContactModel, LawName};
 use ctrvs::servo::{FailReason, Outcome};
 use ctrvs::study::StudyKind;
 use ctrvs::study::oracle::run_oracle;
@@ -29,8 +29,12 @@ fn a_joint_limit_on_the_way_stops_the_true_jacobian_servo() {
 fn confined_oracle_reached(width_mm: f64) -> (usize, usize) {
     let mut base = Config::default();
     base.study.confined.width_mm = width_mm;
+    oracle_reached(&base)
+}
+
+fn oracle_reached(base: &Config) -> (usize, usize) {
     let runs = 6;
-    let r = geometry_study(&base, StudyKind::Confined, runs, 1, vec![LawName::Mfvs]);
+    let r = geometry_study(base, StudyKind::Confined, runs, 1, vec![LawName::Mfvs]);
     assert_eq!(r.levels[0].oracle_reached, r.oracle_reached);
     (r.oracle_reached, runs)
 }
@@ -47,4 +51,20 @@ fn the_default_channel_blocks_the_servo_way_and_a_wide_one_does_not() {
         "16 mm: the oracle reached {narrow} of {runs}"
     );
     assert_eq!(wide, runs, "28 mm: the oracle reached {wide} of {runs}");
+}
+
+/// Under the bending contact the wall straightens the tube instead of
+/// holding it, and the reference's way through the default channel is
+/// open: the oracle, planning on the Jacobian past the friction's
+/// break-away, reaches every draw. (On the local Jacobian, zero while
+/// friction holds the tube, it stopped in most of them.)
+#[test]
+fn the_bending_channel_leaves_the_servo_way_open() {
+    let mut base = Config::default();
+    base.study.confined.contact.model = ContactModel::Bending;
+    let (reached, runs) = oracle_reached(&base);
+    assert_eq!(
+        reached, runs,
+        "bending: the oracle reached {reached} of {runs}"
+    );
 }
