@@ -183,6 +183,15 @@ impl StepOutcome {
     }
 }
 
+/// `jo-robust`'s re-measurement of J in progress (robust.rs, item 6).
+#[derive(Debug, Clone)]
+struct Reprobe {
+    init: JacobianInit,
+    /// A jog was commanded since the last observation: the next one comes
+    /// with the increment the motors really made.
+    jogged: bool,
+}
+
 /// A per-law controller, stepped once per observation.
 #[derive(Debug, Clone)]
 pub struct Servo {
@@ -204,6 +213,8 @@ pub struct Servo {
     cond_gradient: RowVector3<f64>,
     /// `jo-robust`'s Kalman state.
     robust: Option<RobustEstimator>,
+    /// `jo-robust`'s re-measurement of J by Eq. 7's jogs, while it runs.
+    reprobe: Option<Reprobe>,
     last_marker: Option<Pixel>,
     /// Motion applied since `last_marker` was seen.
     pending_dq: JointVector,
@@ -238,6 +249,7 @@ impl Servo {
             j,
             j_motor: j0,
             cond_gradient: RowVector3::zeros(),
+            reprobe: None,
             last_marker: None,
             pending_dq: JointVector::zeros(),
             lost: 0,
@@ -323,9 +335,35 @@ impl Servo {
         };
         self.lost = 0;
 
+        // 0. jo-robust re-measuring J: the next jog, or the new estimate.
+        let mut reprobed = false;
+        if let Some(probe) = self.reprobe.as_mut() {
+            let init = &mut probe.init;
+            if std::mem::take(&mut probe.jogged) {
+                init.observe_applied(applied_dq, Some(x));
+            } else {
+                init.observe(Some(x));
+            }
+            if init.wants_observation() {
+                // More frames at this pose (`init_frames_per_pose`).
+                return self.jog(x, &JointVector::zeros(), motor_position, None);
+            }
+            if let Some(dq) = init.next_move() {
+                probe.jogged = true;
+                return self.jog(x, &dq, motor_position, None);
+            }
+            if let Some(Ok(r)) = init.result() {
+                self.adopt_reprobed(&r.j0);
+            }
+            self.reprobe = None;
+            self.pending_dq = JointVector::zeros();
+            self.last_marker = Some(x);
+            reprobed = true;
+        }
+
         // 1. Fold the motion since the last observation into the estimate.
         let mut update = None;
-        if let Some(prev) = self.last_marker {
+        if let Some(prev) = self.last_marker.filter(|_| !reprobed) {
             let dx = x - prev;
             let dq_s = self.pending_dq.component_div(&self.scale);
             let mut u = self.update(&self.cfg.clone(), &dq_s, &dx, rng);
@@ -374,6 +412,22 @@ impl Servo {
             return out;
         }
 
+        // jo-robust: the marker went against the estimate; measure J
+        // afresh here (robust.rs, item 6).
+        if self
+            .robust
+            .as_mut()
+            .is_some_and(RobustEstimator::take_contradiction)
+        {
+            let mut init = JacobianInit::new(&self.cfg);
+            init.observe(Some(x));
+            let first = init.next_move();
+            let jogged = first.is_some();
+            self.reprobe = Some(Reprobe { init, jogged });
+            let dq = first.unwrap_or_else(JointVector::zeros);
+            return self.jog(x, &dq, motor_position, update);
+        }
+
         // 2. Plan in scaled units, command in motor radians, clamp.
         let dx_d = reference::desired_displacement(&x, &reference);
         let (dq_s, gp) = if self.robust.is_some() {
@@ -401,6 +455,34 @@ impl Servo {
         }
         out.dq = clamped;
         out
+    }
+
+    /// A step of jo-robust's re-measurement: jog `dq` (motor radians,
+    /// clamped to the limits) with the marker at `x`.
+    fn jog(
+        &self,
+        x: Pixel,
+        dq: &JointVector,
+        motor_position: &JointVector,
+        update: Option<JacobianUpdate>,
+    ) -> StepOutcome {
+        let error = (self.target - x).norm();
+        let mut out = self.idle(StepStatus::Moving, Some(x), x, error, cond(&self.j), update);
+        out.dq = self.limits.clamp(motor_position, dq);
+        out.clamped = (out.dq - dq).norm() > 1e-12;
+        out
+    }
+
+    /// Takes the J that a re-measurement found (pixels per motor radian) and
+    /// starts the Kalman state afresh on it, keeping its noise estimate.
+    fn adopt_reprobed(&mut self, j0: &Jacobian) {
+        self.j = j0 * Matrix3::from_diagonal(&self.scale);
+        self.j_motor = *j0;
+        if let Some(old) = &self.robust {
+            let mut fresh = RobustEstimator::new(&self.cfg, &self.j);
+            fresh.start_noise_at(old.noise_variance());
+            self.robust = Some(fresh);
+        }
     }
 
     /// One law update of the scaled estimate from scaled motion `dq_s`.

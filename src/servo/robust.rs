@@ -40,6 +40,19 @@
 //! 5. It plans Eq. 6 within the joint limits: a joint the limits would cut
 //!    is dropped and the step planned from the others
 //!    ([`plan_within_limits`]).
+//! 6. When item 4 fires, the estimate was wrong where the tube is now, and
+//!    no update from past motions can be trusted to fix it: the servo
+//!    ([`super::Servo`]) then measures J afresh by Eq. 7's jogs at that
+//!    pose (each joint out by `init_step_rad` and back, six motions, within
+//!    the limits) and starts this state again on the result, keeping the
+//!    noise estimate ([`RobustEstimator::take_contradiction`]). Why: where
+//!    a wall straightens the tube, the Jacobian depends on which way a
+//!    joint moves and changes as the tube presses or frees itself, so the
+//!    marker runs off under any estimate that learns only from the path
+//!    (docs/servo.md, the bending channel: every law 0-17 %, this one
+//!    82-86 % with the jogs). In free space under noise, the jogs also
+//!    replace a J0 that noise made wrong in sign. The paper's laws never
+//!    jog.
 //!
 //! Everything is in scaled joint units (see `ServoConfig::joint_scale`),
 //! which is what makes an isotropic initial covariance meaningful.
@@ -73,6 +86,8 @@ pub struct RobustEstimator {
     alpha: f64,
     /// The last motions: (predicted by the estimate, observed), pixels.
     recent: std::collections::VecDeque<(Pixel, Pixel)>,
+    /// The last update found the marker going against the prediction.
+    contradicted: bool,
 }
 
 impl RobustEstimator {
@@ -96,6 +111,7 @@ impl RobustEstimator {
         Self {
             p: Matrix3::identity() * sd0 * sd0,
             recent: Default::default(),
+            contradicted: false,
             q: drift * drift,
             r: r0,
             r_floor,
@@ -123,6 +139,12 @@ impl RobustEstimator {
                 && length > self.r_floor.sqrt()
                 && -observed.dot(&predicted) / length > bound
         })
+    }
+
+    /// Whether the last update found the marker going against the
+    /// prediction (item 4); reading it clears it.
+    pub fn take_contradiction(&mut self) -> bool {
+        std::mem::take(&mut self.contradicted)
     }
 
     /// The current estimate of the displacement noise variance, px^2.
@@ -163,6 +185,7 @@ impl RobustEstimator {
         if diverging {
             self.recent.clear();
         }
+        self.contradicted = diverging;
         let pdq = self.p * dq;
         let spread = dq.dot(&pdq).max(0.0);
         let gain = pdq / (spread + self.r);
@@ -355,6 +378,30 @@ mod tests {
     #[test]
     fn contradictions_within_the_noise_leave_the_guard_in_charge() {
         assert!(contradicted(1.0, 20).iter().all(within_guard));
+    }
+
+    /// A contradiction is reported once, for the servo's re-measurement;
+    /// noise-sized ones never are.
+    #[test]
+    fn a_contradiction_is_reported_once() {
+        let run = |moved: f64| {
+            let mut j = Jacobian::new(-moved, 0.0, 0.0, 0.0, 2.0 * moved, 0.0);
+            let mut est = RobustEstimator::new(&cfg(), &j);
+            let dq = JointVector::new(1.0, 0.0, 0.0);
+            (0..WATCH_STEPS)
+                .map(|_| {
+                    j = est
+                        .update(&cfg(), &j, &dq, &Pixel::new(moved, 0.0))
+                        .jacobian;
+                    let reported = est.take_contradiction();
+                    assert!(!est.take_contradiction(), "reported twice");
+                    reported
+                })
+                .filter(|&r| r)
+                .count()
+        };
+        assert!(run(20.0) >= 1);
+        assert_eq!(run(1.0), 0);
     }
 
     /// Feeds 30 secants along one dq of a tube that does not move; the

@@ -370,3 +370,63 @@ fn the_initialisations_noise_estimate_reaches_jo_robust_only() {
         estimates(LawName::JoRobust, true)
     );
 }
+
+/// Drives `law` from `j0` on the noise-free default plant (free space):
+/// every commanded increment and the outcome.
+fn drive_from(law: LawName, j0: Jacobian) -> (Vec<JointVector>, Option<ctrvs::servo::StepStatus>) {
+    use rand::SeedableRng;
+    let config = Config::default();
+    let mut plant = Plant::new(&config);
+    let mut servo = ctrvs::servo::Servo::new(&config, law, j0);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+    let mut applied = JointVector::zeros();
+    let mut moves = Vec::new();
+    for _ in 0..=config.servo.max_steps {
+        let marker = plant.view().pixel.map(|(u, v)| Pixel::new(u, v));
+        let out = servo.step(marker, &applied, &plant.motor_position(), &mut rng);
+        if !matches!(out.status, ctrvs::servo::StepStatus::Moving) {
+            return (moves, Some(out.status));
+        }
+        plant.actuate(&out.dq);
+        applied = out.dq;
+        moves.push(out.dq);
+    }
+    (moves, None)
+}
+
+/// Where the jogs of Eq. 7 start in `moves`: each joint alone out by
+/// `init_step_rad` and back, in joint order.
+fn jogs_at(moves: &[JointVector]) -> Option<usize> {
+    let step = JointVector::from(Config::default().servo.init_step_rad);
+    let jogs: Vec<JointVector> = (0..3)
+        .flat_map(|i| {
+            let mut d = JointVector::zeros();
+            d[i] = step[i];
+            [d, -d]
+        })
+        .collect();
+    moves
+        .windows(jogs.len())
+        .position(|w| w.iter().zip(&jogs).all(|(a, b)| (a - b).norm() < 1e-12))
+}
+
+/// jo-robust re-measures its Jacobian by Eq. 7's jogs when the marker goes
+/// against its prediction. From a J0 whose q1 column has the wrong sign it
+/// jogs each joint out and back at the pose where the contradiction showed,
+/// takes the Jacobian measured there and reaches the target; the literal
+/// laws never jog.
+#[test]
+fn jo_robust_re_measures_a_jacobian_that_the_marker_contradicts() {
+    let config = Config::default();
+    let truth = finite_difference(&config);
+    let mut wrong = truth;
+    wrong.set_column(0, &(-truth.column(0)));
+    let (moves, end) = drive_from(LawName::JoRobust, wrong);
+    let at = jogs_at(&moves).expect("jo-robust never jogged");
+    assert!(at > 0, "the jogs come after a contradiction, not at once");
+    assert_eq!(end, Some(ctrvs::servo::StepStatus::Reached));
+    for law in [LawName::Mfvs, LawName::JoCn] {
+        let (moves, _) = drive_from(law, wrong);
+        assert_eq!(jogs_at(&moves), None, "{law:?} jogged");
+    }
+}

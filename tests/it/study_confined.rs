@@ -1,6 +1,6 @@
 //! The confined study (Sec. VI.C) and the studies' determinism.
 
-use ctrvs::config::{Config, LawName};
+use ctrvs::config::{Config, ContactModel, LawName};
 use ctrvs::study::{StudyKind, StudyOptions, run_study};
 
 use crate::support::geometry_study;
@@ -49,6 +49,28 @@ fn jo_cn_succeeds_more_often_than_mfvs_in_the_channel() {
         "JO-CN {} vs MFVS {}",
         jo.success_rate,
         mfvs.success_rate
+    );
+}
+
+/// Where the wall straightens the tube (bending contact) the reference's
+/// way is open (`study_oracle.rs`), yet in contact the Jacobian depends on
+/// the direction of motion: every estimate from past motions goes wrong
+/// there. Our law re-measures J by Eq. 7's jogs when the marker goes
+/// against its prediction, and reaches the target in most draws where
+/// SRVS-JO-CN and MFVS reach none.
+#[test]
+fn jo_robust_reaches_through_the_bending_channel_where_the_literal_laws_do_not() {
+    let mut base = Config::default();
+    base.study.confined.contact.model = ContactModel::Bending;
+    let laws = vec![LawName::Mfvs, LawName::JoCn, LawName::JoRobust];
+    let r = geometry_study(&base, StudyKind::Confined, 20, 1, laws);
+    let (mfvs, jo_cn, ours) = (&r.overall[0], &r.overall[1], &r.overall[2]);
+    assert!(
+        ours.success_rate >= 0.6 && mfvs.success_rate <= 0.25 && jo_cn.success_rate <= 0.25,
+        "success: ours {}, MFVS {}, JO-CN {}",
+        ours.success_rate,
+        mfvs.success_rate,
+        jo_cn.success_rate
     );
 }
 
