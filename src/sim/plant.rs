@@ -63,6 +63,10 @@ pub struct Plant {
     /// The physical configuration (mm, mm, rad); differs from the motors'
     /// idea of it once the tube has been stopped by a wall.
     q: JointVector,
+    /// The inner tube's share of its pre-curvature at `q` (1 unless the
+    /// bending contact straightens it), kept with `q`: every view needs it,
+    /// and finding it costs up to ten contact checks.
+    shape: f64,
     time_s: f64,
     rng: ChaCha8Rng,
 }
@@ -70,6 +74,13 @@ pub struct Plant {
 impl Plant {
     /// A plant at the configured start, motors at zero.
     pub fn new(config: &Config) -> Self {
+        let mut plant = Self::unshaped(config);
+        plant.shape = plant.straightening(&plant.q);
+        plant
+    }
+
+    /// [`Self::new`] before the tube's shape at the start is known.
+    fn unshaped(config: &Config) -> Self {
         let p = &config.plant;
         let start = p.start_joint();
         let obstacles: Vec<Obstacle> = p.obstacles.iter().map(Obstacle::from_config).collect();
@@ -104,6 +115,7 @@ impl Plant {
             motor_rad: JointVector::zeros(),
             transmitted_rad: JointVector::zeros(),
             q: start,
+            shape: 1.0,
             time_s: 0.0,
             rng: ChaCha8Rng::seed_from_u64(p.seed),
         }
@@ -178,24 +190,18 @@ impl Plant {
         let sub = delta / n as f64;
         for _ in 0..n {
             let candidate = self.physical_limits(self.q + sub);
-            let free = self.is_free(&candidate);
+            let shape = self.contact_shape(&candidate);
             match self.contact {
-                ContactModel::Rigid => {
-                    if free {
-                        self.q = candidate;
-                    } else {
-                        self.slide(&sub);
-                    }
-                }
+                ContactModel::Rigid => match shape {
+                    Some(f) => self.set_q(candidate, f),
+                    None => self.slide(&sub),
+                },
                 ContactModel::StickSlip | ContactModel::Bending => {
                     // Stick-slip acts while the tube is pressed against a
                     // wall: blocked (stick-slip) or bent by it (bending).
-                    let pressed = match self.contact {
-                        ContactModel::Bending => !free || self.straightening(&candidate) < 1.0,
-                        _ => !free,
-                    };
+                    let pressed = shape.is_none_or(|f| f < 1.0);
                     if !pressed && self.stored == JointVector::zeros() {
-                        self.q = candidate;
+                        self.set_q(candidate, 1.0);
                         continue;
                     }
                     self.stored += sub;
@@ -216,8 +222,8 @@ impl Plant {
             let mut partial = self.q;
             partial[i] += sub[i];
             let partial = self.physical_limits(partial);
-            if self.is_free(&partial) {
-                self.q = partial;
+            if let Some(f) = self.contact_shape(&partial) {
+                self.set_q(partial, f);
             }
         }
     }
@@ -231,10 +237,9 @@ impl Plant {
         let sub = stored / n as f64;
         for _ in 0..n {
             let candidate = self.physical_limits(self.q + sub);
-            if self.is_free(&candidate) {
-                self.q = candidate;
-            } else {
-                self.slide(&sub);
+            match self.contact_shape(&candidate) {
+                Some(f) => self.set_q(candidate, f),
+                None => self.slide(&sub),
             }
         }
     }
@@ -277,10 +282,24 @@ impl Plant {
     }
 
     fn is_free(&self, q: &JointVector) -> bool {
+        self.contact_shape(q).is_some()
+    }
+
+    /// `None` if the backbone at `q` crosses a wall, else the share of its
+    /// pre-curvature the inner tube keeps there (below 1 only where the
+    /// bending contact straightens it).
+    fn contact_shape(&self, q: &JointVector) -> Option<f64> {
         match self.contact {
-            ContactModel::Bending => self.shape_factor(q).is_some(),
-            _ => self.nominal_free(q, &self.kinematics),
+            ContactModel::Bending => self.shape_factor_near(q, self.shape),
+            _ => self.nominal_free(q, &self.kinematics).then_some(1.0),
         }
+    }
+
+    /// Moves the tube to `q`, where its inner tube keeps `shape` of its
+    /// pre-curvature.
+    fn set_q(&mut self, q: JointVector, shape: f64) {
+        self.q = q;
+        self.shape = shape;
     }
 
     fn nominal_free(&self, q: &JointVector, k: &CtrKinematics) -> bool {
@@ -295,22 +314,36 @@ impl Plant {
     /// = even straight it would cross a wall, i.e. the outer tube does).
     /// Bisection to 1/256 of the curvature.
     fn shape_factor(&self, q: &JointVector) -> Option<f64> {
+        self.shape_factor_near(q, 0.5)
+    }
+
+    /// [`Self::shape_factor`], searched from `hint` (the factor of a nearby
+    /// configuration): the largest k/256 at which the tube is free, found by
+    /// stepping from the hint instead of bisecting. A sub-step changes the
+    /// factor by a few 1/256 at most, so this takes two or three contact
+    /// checks where bisection takes eight; as the wall only gets in the way
+    /// of more curvature, both find the same k.
+    fn shape_factor_near(&self, q: &JointVector, hint: f64) -> Option<f64> {
         if self.nominal_free(q, &self.kinematics) {
             return Some(1.0);
         }
         if !self.nominal_free(q, &self.with_factor(0.0)) {
             return None;
         }
-        let (mut lo, mut hi) = (0.0, 1.0);
-        for _ in 0..8 {
-            let mid = 0.5 * (lo + hi);
-            if self.nominal_free(q, &self.with_factor(mid)) {
-                lo = mid;
-            } else {
-                hi = mid;
+        const STEPS: f64 = 256.0;
+        let free_at = |k: f64| k == 0.0 || self.nominal_free(q, &self.with_factor(k / STEPS));
+        let mut k = (hint * STEPS).floor().clamp(0.0, STEPS - 1.0);
+        if free_at(k) {
+            while k + 1.0 < STEPS && free_at(k + 1.0) {
+                k += 1.0;
+            }
+        } else {
+            k -= 1.0;
+            while !free_at(k) {
+                k -= 1.0;
             }
         }
-        Some(lo)
+        Some(k / STEPS)
     }
 
     /// 1 unless the bending contact straightens the tube at `q`.
@@ -346,7 +379,7 @@ impl Plant {
 
     /// The tip (camera) pose.
     pub fn tip_pose(&self) -> Pose {
-        self.kinematics_at(&self.q).tip_pose(&self.q)
+        self.with_factor(self.shape).tip_pose(&self.q)
     }
 
     /// The kinematics, for tests and studies that need closed-form checks.
@@ -382,15 +415,17 @@ impl Plant {
 
     /// The noise-free view of the marker.
     pub fn view(&self) -> MarkerView {
-        self.view_at(&self.q)
+        self.view_from(&self.tip_pose())
     }
 
     /// The noise-free view of the marker from configuration `q`.
     pub fn view_at(&self, q: &JointVector) -> MarkerView {
-        let local = self
-            .kinematics_at(q)
-            .tip_pose(q)
-            .to_local(&self.marker_world());
+        self.view_from(&self.kinematics_at(q).tip_pose(q))
+    }
+
+    /// The noise-free view of the marker from a camera at `tip`.
+    fn view_from(&self, tip: &Pose) -> MarkerView {
+        let local = tip.to_local(&self.marker_world());
         let pixel = self.pinhole.project(&local);
         let depth_mm = local.z;
         let radius_px = if depth_mm > 1e-6 {
@@ -426,5 +461,52 @@ impl Plant {
     /// latches STOP while servoing) instead of panicking the capture thread.
     fn noise(&mut self, e: f64) -> Option<f64> {
         UniformFloat::<f64>::sample_single_inclusive(-e, e, &mut self.rng).ok()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::ObstacleConfig;
+
+    /// The bending contact's shape search from any hint finds the largest
+    /// k/256 at which the tube is free (the next one is not), so the hint
+    /// only saves contact checks. Probed along q2's extension into a 6 mm
+    /// channel's wall, before and in contact.
+    #[test]
+    fn the_shape_search_finds_the_same_factor_from_any_hint() {
+        let mut c = Config::default();
+        c.plant.start_s2_mm = 10.0;
+        c.plant.obstacles.push(ObstacleConfig::Channel {
+            center_xy_mm: [0.0, 0.0],
+            entry_z_mm: 45.0,
+            length_mm: 60.0,
+            width_mm: 6.0,
+            height_mm: 6.0,
+        });
+        c.plant.contact.model = ContactModel::Bending;
+        let plant = Plant::new(&c);
+        let mut straightened = 0;
+        for step in 0..60 {
+            let q = plant.joints() + JointVector::new(0.0, 0.5 * f64::from(step), 0.0);
+            let found: Vec<Option<f64>> = [0.0, 0.3, 0.5, 0.9, 1.0]
+                .iter()
+                .map(|&h| plant.shape_factor_near(&q, h))
+                .collect();
+            assert!(
+                found.windows(2).all(|w| w[0] == w[1]),
+                "q2 {}: {found:?}",
+                q[1]
+            );
+            if let Some(f) = found[0].filter(|&f| f < 1.0) {
+                straightened += 1;
+                assert!(plant.nominal_free(&q, &plant.with_factor(f)));
+                assert!(!plant.nominal_free(&q, &plant.with_factor(f + 1.0 / 256.0)));
+            }
+        }
+        assert!(
+            straightened > 10,
+            "the wall straightened the tube in {straightened} probes"
+        );
     }
 }
