@@ -7,7 +7,8 @@
 #   - seed 1 with --out: plots copied to docs/servo/;
 #   - +-20 % sweeps of each contact parameter of the confined study, and
 #     the channel's width up to 28 mm;
-#   - confined with the bending contact for seeds 1-3;
+#   - confined with the stick-slip contact (the rigid-wall variant) for
+#     seeds 1-3;
 #   - singular3 against the inner tube's extension at the start.
 # Everything lands in OUT/*.txt and OUT/*.json; docs/servo.md quotes them.
 set -euo pipefail
@@ -48,11 +49,11 @@ cp "$out/sweep_plots/sweep_success.png" docs/servo/sweep_breakaway_q1_success.pn
 "$bin" sim --study confined --geometry-only --runs 100 --seed 1 \
   --sweep "study.confined.width_mm=16,20,24,28" --out "$out/sweep_width_plots" > /dev/null
 cp "$out/sweep_width_plots/sweep_success.png" docs/servo/sweep_width_success.png
-# The bending contact (config/confined-bending.toml): the way is open for
-# the oracle there, so the laws' failures are their estimates'.
+# The stick-slip contact (config/confined-stick-slip.toml, the default until
+# 2026-12-22): the rigid wall blocks the way even for the oracle.
 for seed in 1 2 3; do
   "$bin" sim --study confined --geometry-only --runs 100 --seed "$seed" --json \
-    --config config/confined-bending.toml > "$out/confined_bending_seed${seed}.txt"
+    --config config/confined-stick-slip.toml > "$out/confined_stickslip_seed${seed}.txt"
 done
 # Singular configuration 3 against the inner tube's extension at the start.
 "$bin" sim --study singular3 --geometry-only --runs 100 --seed 1 \

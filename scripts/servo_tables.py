@@ -86,11 +86,11 @@ for p in sorted(out.glob("sweep_*.txt")):
     oracle = ", ".join(f"{row['value']:g}: {row['oracle_reached']}" for row in d["rows"])
     print(f"- `{d['sweep']}`: " + "; ".join(cells) + f" (oracle reached, of 100: {oracle})")
 print()
-print("### confined with the bending contact (config/confined-bending.toml)\n")
+print("### confined with the stick-slip contact (config/confined-stick-slip.toml)\n")
 print("| seed | oracle reached | " + " | ".join(NAMES[l] for l in LAWS) + " | max cond MFVS / JO-CN | how JO-CN and ours end |")
 print("|---|---|" + "---|" * len(LAWS) + "---|---|")
 for s in range(1, 6):
-    p = out / f"confined_bending_seed{s}.txt"
+    p = out / f"confined_stickslip_seed{s}.txt"
     if not p.exists():
         continue
     d = json.loads(p.read_text().strip().splitlines()[-1])

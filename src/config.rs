@@ -664,7 +664,7 @@ impl Default for ConfinedStudyConfig {
             width_mm: 16.0,
             height_mm: 9.0,
             contact: ContactConfig {
-                model: ContactModel::StickSlip,
+                model: ContactModel::Bending,
                 ..ContactConfig::default()
             },
             backlash_rad: [0.04, 0.04, 0.009],

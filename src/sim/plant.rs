@@ -327,20 +327,24 @@ impl Plant {
         if self.nominal_free(q, &self.kinematics) {
             return Some(1.0);
         }
-        if !self.nominal_free(q, &self.with_factor(0.0)) {
-            return None;
-        }
         const STEPS: f64 = 256.0;
-        let free_at = |k: f64| k == 0.0 || self.nominal_free(q, &self.with_factor(k / STEPS));
+        let free_at = |k: f64| self.nominal_free(q, &self.with_factor(k / STEPS));
         let mut k = (hint * STEPS).floor().clamp(0.0, STEPS - 1.0);
         if free_at(k) {
             while k + 1.0 < STEPS && free_at(k + 1.0) {
                 k += 1.0;
             }
         } else {
-            k -= 1.0;
-            while !free_at(k) {
+            // Down to the straight tube; if even that crosses a wall, the
+            // outer tube does.
+            loop {
+                if k == 0.0 {
+                    return None;
+                }
                 k -= 1.0;
+                if free_at(k) {
+                    break;
+                }
             }
         }
         Some(k / STEPS)

@@ -114,10 +114,13 @@ fn every_commanded_step_respects_the_maximum_step() {
     }
 }
 
+/// In the stick-slip channel, where the wall holds the tube and the laws
+/// push on into a joint limit, no recorded configuration leaves the limits.
 #[test]
 fn joint_limits_hold_and_end_the_run_in_the_channel() {
     use rand::SeedableRng;
-    let base = Config::default();
+    let mut base = Config::default();
+    base.study.confined.contact.model = ctrvs::config::ContactModel::StickSlip;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2);
     let (config, _) = ctrvs::study::scenarios::confined_config(&base, 2, &mut rng);
     let (lo, hi) = (

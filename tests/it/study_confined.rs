@@ -34,11 +34,11 @@ fn jo_laws_keep_a_lower_maximum_cond_than_mfvs_in_the_channel() {
 
 /// The other half (Table 3: JO-CN 100 % vs MFVS 12.5 %) does NOT hold on
 /// this plant, even with scaled joints, a feasibility-checked target and
-/// stick-slip contact: when the wall holds the tube every positive kappa
-/// makes the estimate more singular, so the PSO freezes it and JO-CN keeps
-/// commanding the free-space motion into the wall until a joint limit (see
-/// docs/servo.md). Kept, ignored, so the claim stays runnable:
-/// `cargo test -- --ignored`.
+/// an open way (the oracle reaches every draw): in contact the Jacobian
+/// depends on the direction of motion, JO-CN's PSO keeps the free-space
+/// estimate, and the marker runs off the image in every run (see
+/// docs/servo.md; MFVS fails too). Kept, ignored, so the claim stays
+/// runnable: `cargo test -- --ignored`.
 #[test]
 #[ignore = "the plant does not reproduce Table 3's success ordering; see docs/servo.md"]
 fn jo_cn_succeeds_more_often_than_mfvs_in_the_channel() {
@@ -52,8 +52,8 @@ fn jo_cn_succeeds_more_often_than_mfvs_in_the_channel() {
     );
 }
 
-/// Where the wall straightens the tube (bending contact) the reference's
-/// way is open (`study_oracle.rs`), yet in contact the Jacobian depends on
+/// Where the wall straightens the tube (the bending contact, the default)
+/// the reference's way is open (`study_oracle.rs`), yet in contact the Jacobian depends on
 /// the direction of motion: every estimate from past motions goes wrong
 /// there. Our law re-measures J by Eq. 7's jogs when the marker goes
 /// against its prediction, and reaches the target in most draws where

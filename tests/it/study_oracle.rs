@@ -26,8 +26,9 @@ fn a_joint_limit_on_the_way_stops_the_true_jacobian_servo() {
     assert_eq!(outcome, Outcome::Failed(FailReason::JointLimit));
 }
 
-fn confined_oracle_reached(width_mm: f64) -> (usize, usize) {
+fn stick_slip_oracle_reached(width_mm: f64) -> (usize, usize) {
     let mut base = Config::default();
+    base.study.confined.contact.model = ContactModel::StickSlip;
     base.study.confined.width_mm = width_mm;
     oracle_reached(&base)
 }
@@ -39,13 +40,14 @@ fn oracle_reached(base: &Config) -> (usize, usize) {
     (r.oracle_reached, runs)
 }
 
-/// The measurement behind docs/servo.md's reading of the confined study:
-/// in the Fig. 11 channel (16 mm wide) the wall holds the tube on the way
-/// even for the true Jacobian, while a channel 28 mm wide lets it through.
+/// The measurement behind docs/servo.md's reading of the stick-slip
+/// variant of the confined study: in the Fig. 11 channel (16 mm wide) its
+/// rigid wall holds the tube on the way even for the true Jacobian, while
+/// a channel 28 mm wide lets it through.
 #[test]
-fn the_default_channel_blocks_the_servo_way_and_a_wide_one_does_not() {
-    let (narrow, runs) = confined_oracle_reached(16.0);
-    let (wide, _) = confined_oracle_reached(28.0);
+fn the_stick_slip_channel_blocks_the_servo_way_and_a_wide_one_does_not() {
+    let (narrow, runs) = stick_slip_oracle_reached(16.0);
+    let (wide, _) = stick_slip_oracle_reached(28.0);
     assert!(
         narrow < runs / 2,
         "16 mm: the oracle reached {narrow} of {runs}"
@@ -53,8 +55,8 @@ fn the_default_channel_blocks_the_servo_way_and_a_wide_one_does_not() {
     assert_eq!(wide, runs, "28 mm: the oracle reached {wide} of {runs}");
 }
 
-/// Under the bending contact the wall straightens the tube instead of
-/// holding it, and the reference's way through the default channel is
+/// Under the bending contact (the default) the wall straightens the tube
+/// instead of holding it, and the reference's way through the channel is
 /// open: the oracle, planning on the Jacobian past the friction's
 /// break-away, reaches every draw. (On the local Jacobian, zero while
 /// friction holds the tube, it stopped in most of them.)
