@@ -90,6 +90,29 @@ fn bending_keeps_the_tube_inside_the_channel_and_moving() {
     );
 }
 
+/// While the plant moves, the bending contact's shape search starts from
+/// the last configuration's factor; a fresh look at the same configuration
+/// (`view_at`) searches from the middle. Both find the same shape, so the
+/// view is the same, step by step into the wall and along it.
+#[test]
+fn the_bending_shape_found_on_the_way_is_the_one_found_afresh() {
+    let mut p = Plant::new(&narrow(ContactModel::Bending));
+    let mut straightened = 0;
+    for _ in 0..60 {
+        p.actuate(&JointVector::new(0.0, 0.5, 0.0));
+        assert_eq!(p.view(), p.view_at(&p.joints()), "at {:?}", p.joints());
+        let straight = Plant::new(&Config::default()).kinematics();
+        let free_shape = straight.tip_pose(&p.joints()).position;
+        if (p.tip_pose().position - free_shape).norm() > 1e-6 {
+            straightened += 1;
+        }
+    }
+    assert!(
+        straightened > 10,
+        "the wall straightened the tube {straightened} times"
+    );
+}
+
 #[test]
 fn the_feasibility_search_finds_targets_inside_and_refuses_walled_ones() {
     // The default confined draw: reachable with the tube inside.
