@@ -31,6 +31,11 @@ use super::telemetry::{Activity, ControlTelemetry, MotorTelemetry, Observation, 
 use super::workers::Workers;
 use super::{EventSink, SharedLog};
 
+/// Said in the run log and the event panel when jo-robust starts measuring
+/// J afresh: the jogs that follow are not steps towards the target.
+const REMEASURE_TEXT: &str =
+    "the marker went against the estimate: measuring J again (each joint out and back)";
+
 /// What the control task is asked to do.
 #[derive(Debug, Clone, PartialEq)]
 pub enum ControlCmd {
@@ -268,6 +273,10 @@ impl ControlTask {
                     return;
                 };
                 let out = servo.step(obs.marker, applied, &pos, &mut st.rng);
+                if out.remeasure_started {
+                    self.log.event("SERVO", REMEASURE_TEXT);
+                    self.events.send(RuntimeEvent::Log(REMEASURE_TEXT.into()));
+                }
                 *applied = JointVector::zeros();
                 *since = Instant::now();
                 let mut dq_sent = JointVector::zeros();

@@ -140,6 +140,10 @@ pub struct StepOutcome {
     pub used_gradient_projection: bool,
     /// The limits changed the planned increment.
     pub clamped: bool,
+    /// jo-robust starts measuring J afresh with this step's jog (the
+    /// marker went against its estimate): the console says so, as the
+    /// six jogs that follow are not steps towards the target.
+    pub remeasure_started: bool,
 }
 
 impl StepOutcome {
@@ -425,7 +429,9 @@ impl Servo {
             let jogged = first.is_some();
             self.reprobe = Some(Reprobe { init, jogged });
             let dq = first.unwrap_or_else(JointVector::zeros);
-            return self.jog(x, &dq, motor_position, update);
+            let mut out = self.jog(x, &dq, motor_position, update);
+            out.remeasure_started = true;
+            return out;
         }
 
         // 2. Plan in scaled units, command in motor radians, clamp.
@@ -530,6 +536,7 @@ impl Servo {
             },
             used_gradient_projection: false,
             clamped: false,
+            remeasure_started: false,
         }
     }
 }

@@ -248,6 +248,39 @@ async fn arm_init_servo_reaches_the_target_with_every_law() {
     println!("mock rig: {rate:.1} servo steps/s while servoing (debug build)");
 }
 
+/// In the bending channel jo-robust's estimate is contradicted and it
+/// measures J again by jogging each joint out and back: the console says
+/// so in the run log and the event panel before the jogs, which are not
+/// steps towards the target.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_console_says_when_jo_robust_measures_j_again() {
+    let mut config = fast_config();
+    config
+        .plant
+        .obstacles
+        .push(ctrvs::study::scenarios::study_channel(&config));
+    config.plant.contact = config.study.confined.contact.clone();
+    config.servo.law = LawName::JoRobust;
+    let mut s = start(&config);
+    s.arm_and_initialise().await;
+    s.press("s");
+    let said = "measuring J again";
+    assert!(
+        s.wait_log(|t| t.contains(said)
+            || t.contains("target reached")
+            || t.contains("servo failed"))
+            .await,
+        "{}",
+        s.log_text()
+    );
+    assert!(s.log_text().contains(said), "{}", s.log_text());
+    let (_, console, ..) = s.quit().await;
+    assert!(
+        console.app.log.iter().any(|e| e.contains(said)),
+        "not in the event panel"
+    );
+}
+
 /// Each of a pose's frames is a fresh one: the console waits for it and
 /// does not feed one observation four times, nor wait for ever.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
