@@ -377,8 +377,17 @@ fn the_initialisations_noise_estimate_reaches_jo_robust_only() {
 /// Drives `law` from `j0` on the noise-free default plant (free space):
 /// every commanded increment and the outcome.
 fn drive_from(law: LawName, j0: Jacobian) -> (Vec<JointVector>, Option<ctrvs::servo::StepStatus>) {
+    drive_with(&Config::default(), law, j0)
+}
+
+/// [`drive_from`] with `config`.
+fn drive_with(
+    config: &Config,
+    law: LawName,
+    j0: Jacobian,
+) -> (Vec<JointVector>, Option<ctrvs::servo::StepStatus>) {
     use rand::SeedableRng;
-    let config = Config::default();
+    let config = config.clone();
     let mut plant = Plant::new(&config);
     let mut servo = ctrvs::servo::Servo::new(&config, law, j0);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
@@ -432,4 +441,34 @@ fn jo_robust_re_measures_a_jacobian_that_the_marker_contradicts() {
         let (moves, _) = drive_from(law, wrong);
         assert_eq!(jogs_at(&moves), None, "{law:?} jogged");
     }
+}
+
+/// With several frames per pose the re-measurement waits at each pose
+/// (steps without motion) as the initialisation does, and still jogs and
+/// reaches the target.
+#[test]
+fn jo_robust_re_measures_with_several_frames_per_pose() {
+    let mut config = Config::default();
+    config.servo.init_frames_per_pose = 3;
+    let truth = finite_difference(&config);
+    let mut wrong = truth;
+    wrong.set_column(0, &(-truth.column(0)));
+    let (moves, end) = drive_with(&config, LawName::JoRobust, wrong);
+    let start = jogs_at(
+        &moves
+            .iter()
+            .copied()
+            .filter(|m| m.norm() > 0.0)
+            .collect::<Vec<_>>(),
+    );
+    assert!(start.is_some(), "no jogs");
+    let waits = moves
+        .windows(2)
+        .filter(|w| w[0].norm() > 0.0 && w[1].norm() == 0.0)
+        .count();
+    assert!(
+        waits >= 6,
+        "the jogs did not wait at their poses ({waits} waits)"
+    );
+    assert_eq!(end, Some(ctrvs::servo::StepStatus::Reached));
 }
