@@ -65,7 +65,7 @@ pub struct Plant {
     q: JointVector,
     /// The inner tube's share of its pre-curvature at `q` (1 unless the
     /// bending contact straightens it), kept with `q`: every view needs it,
-    /// and finding it costs up to ten contact checks.
+    /// and finding it costs several contact checks.
     shape: f64,
     time_s: f64,
     rng: ChaCha8Rng,
@@ -74,13 +74,6 @@ pub struct Plant {
 impl Plant {
     /// A plant at the configured start, motors at zero.
     pub fn new(config: &Config) -> Self {
-        let mut plant = Self::unshaped(config);
-        plant.shape = plant.straightening(&plant.q);
-        plant
-    }
-
-    /// [`Self::new`] before the tube's shape at the start is known.
-    fn unshaped(config: &Config) -> Self {
         let p = &config.plant;
         let start = p.start_joint();
         let obstacles: Vec<Obstacle> = p.obstacles.iter().map(Obstacle::from_config).collect();
@@ -89,7 +82,7 @@ impl Plant {
             .map(Obstacle::lowest_z_mm)
             .fold(f64::INFINITY, f64::min)
             .max(0.0);
-        Self {
+        let mut plant = Self {
             kinematics: CtrKinematics {
                 outer_curvature: p.outer_curvature_per_mm,
                 inner_curvature: p.inner_curvature_per_mm,
@@ -118,7 +111,9 @@ impl Plant {
             shape: 1.0,
             time_s: 0.0,
             rng: ChaCha8Rng::seed_from_u64(p.seed),
-        }
+        };
+        plant.shape = plant.straightening(&plant.q);
+        plant
     }
 
     /// Turns the motors by `dq` motor radians and lets the tube follow as far
@@ -312,7 +307,7 @@ impl Plant {
     /// Bending contact: the fraction of its pre-curvature the inner tube
     /// keeps at `q` (1 = free shape; less = straightened by a wall; `None`
     /// = even straight it would cross a wall, i.e. the outer tube does).
-    /// Bisection to 1/256 of the curvature.
+    /// To 1/256 of the curvature, searched from the middle.
     fn shape_factor(&self, q: &JointVector) -> Option<f64> {
         self.shape_factor_near(q, 0.5)
     }
