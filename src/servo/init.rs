@@ -7,6 +7,15 @@
 //! robot stands still there, so averaging costs frames, not motion, and
 //! detection noise comparable to a jog's motion no longer decides J0.
 //!
+//! A re-measurement during servoing ([`JacobianInit::remeasure`],
+//! `jo-robust`'s item 6 in robust.rs) differs in one way: a jog that leaves
+//! the marker still is repeated at twice the length, up to
+//! [`REMEASURE_DOUBLINGS`] times, and a joint that still moves nothing keeps
+//! the servo's previous column instead of refusing the whole measurement.
+//! Why: there the tube may be pressed against a wall, where friction holds
+//! it for any jog shorter than its break-away; a refusal left the servo on
+//! the very estimate the marker had just contradicted.
+//!
 //! ```text
 //! while init.wants_observation() { init.observe(marker); }   // the base pose
 //! while let Some(dq) = init.next_move() {
@@ -20,6 +29,10 @@
 use super::jacobian::{Jacobian, Pixel, cond};
 use crate::config::ServoConfig;
 use crate::units::{JOINT_NAMES, JointVector};
+
+/// How many times a re-measurement doubles a jog that left the marker
+/// still (so up to 4x `init_step_rad`, within the step limit).
+pub const REMEASURE_DOUBLINGS: u32 = 2;
 
 /// J0 and its condition number.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -91,6 +104,12 @@ pub struct JacobianInit {
     columns: [Pixel; 3],
     /// Sum of |back - before|^2 over the joints done, px^2.
     returned_sq: f64,
+    /// Re-measurement only: the servo's estimate (pixels per motor radian),
+    /// whose column a joint keeps when no jog moves the marker.
+    previous: Option<Jacobian>,
+    /// The current joint's jog, in `init_step_rad`s (doubled on a retry).
+    jog_factor: f64,
+    doublings_left: u32,
     result: Option<Result<InitResult, InitRefusal>>,
 }
 
@@ -110,7 +129,21 @@ impl JacobianInit {
             applied_back: 0.0,
             columns: [Pixel::zeros(); 3],
             returned_sq: 0.0,
+            previous: None,
+            jog_factor: 1.0,
+            doublings_left: 0,
             result: None,
+        }
+    }
+
+    /// A re-measurement at the current pose while servoing, `previous`
+    /// being the servo's estimate (pixels per motor radian): see the module
+    /// doc for how it differs from the initialisation.
+    pub fn remeasure(cfg: &ServoConfig, previous: &Jacobian) -> Self {
+        Self {
+            previous: Some(*previous),
+            doublings_left: REMEASURE_DOUBLINGS,
+            ..Self::new(cfg)
         }
     }
 
@@ -121,7 +154,7 @@ impl JacobianInit {
             Phase::Out(i) => {
                 self.phase = Phase::SeenOut(i);
                 let mut dq = JointVector::zeros();
-                dq[i] = self.step_rad[i];
+                dq[i] = self.step_rad[i] * self.jog_factor;
                 self.applied_out = dq[i];
                 Some(dq)
             }
@@ -203,20 +236,34 @@ impl JacobianInit {
                 let d_out = self.out - self.before;
                 let d_back = self.out - x;
                 let moved = 0.5 * (d_out.norm() + d_back.norm());
-                if moved < self.noise_floor_px
-                    || self.applied_out.abs() < f64::EPSILON
-                    || self.applied_back.abs() < f64::EPSILON
-                {
+                let jogged = self.applied_out.abs() >= f64::EPSILON
+                    && self.applied_back.abs() >= f64::EPSILON;
+                let column = if moved >= self.noise_floor_px && jogged {
+                    0.5 * (d_out / self.applied_out - d_back / self.applied_back)
+                } else if jogged && self.doublings_left > 0 {
+                    self.doublings_left -= 1;
+                    self.jog_factor *= 2.0;
+                    self.before = x;
+                    self.phase = Phase::Out(i);
+                    return;
+                } else if let Some(previous) = self.previous {
+                    previous.column(i).into_owned()
+                } else {
                     return self.finish(Err(InitRefusal::NoMotion {
                         joint: JOINT_NAMES[i],
                         step_rad: self.applied_out,
                         moved_px: moved,
                         floor_px: self.noise_floor_px,
                     }));
-                }
-                self.columns[i] = 0.5 * (d_out / self.applied_out - d_back / self.applied_back);
+                };
+                self.columns[i] = column;
                 self.returned_sq += (x - self.before).norm_squared();
                 self.before = x;
+                if self.previous.is_some() {
+                    // The next joint starts again at one jog.
+                    self.jog_factor = 1.0;
+                    self.doublings_left = REMEASURE_DOUBLINGS;
+                }
                 if i + 1 < 3 {
                     self.phase = Phase::Out(i + 1);
                 } else {
@@ -374,6 +421,57 @@ mod tests {
             Some(Err(InitRefusal::NoMotion { joint, .. })) => assert_eq!(joint, "q2"),
             other => panic!("expected a refusal, got {other:?}"),
         }
+    }
+
+    /// Drives `init` on a plant whose joint 0 is held by friction: the tube
+    /// follows the drive on that joint only once the drive is more than
+    /// `band` motor radians away from it, and then all the way; the marker
+    /// is `j` times the tube's position.
+    fn drive_held(
+        mut init: JacobianInit,
+        j: &Jacobian,
+        band: f64,
+    ) -> Option<Result<InitResult, InitRefusal>> {
+        let (mut drive, mut tube) = (JointVector::zeros(), JointVector::zeros());
+        loop {
+            while init.wants_observation() {
+                init.observe(Some(j * tube));
+            }
+            let Some(dq) = init.next_move() else { break };
+            drive += dq;
+            tube[1] = drive[1];
+            tube[2] = drive[2];
+            if (drive[0] - tube[0]).abs() > band {
+                tube[0] = drive[0];
+            }
+        }
+        init.result()
+    }
+
+    #[test]
+    fn a_remeasure_doubles_a_jog_that_friction_holds() {
+        let cfg = ServoConfig::default();
+        let j = Jacobian::new(10.0, -3.0, 40.0, 2.0, 8.0, -60.0);
+        let previous = Jacobian::new(-10.0, 3.0, 0.0, 5.0, 1.0, -20.0);
+        let band = 1.5 * cfg.init_step_rad[0];
+        match drive_held(JacobianInit::new(&cfg), &j, band) {
+            Some(Err(InitRefusal::NoMotion { joint, .. })) => assert_eq!(joint, "q1"),
+            other => panic!("the initialisation refuses, got {other:?}"),
+        }
+        let r = drive_held(JacobianInit::remeasure(&cfg, &previous), &j, band);
+        assert!(j0_error(r, &j) < 1e-9, "the doubled jog measures q1");
+    }
+
+    #[test]
+    fn a_remeasure_keeps_the_previous_column_of_a_joint_that_never_moves() {
+        let cfg = ServoConfig::default();
+        let j = Jacobian::new(10.0, -3.0, 40.0, 2.0, 8.0, -60.0);
+        let previous = Jacobian::new(-10.0, 3.0, 0.0, 5.0, 1.0, -20.0);
+        let band = 2f64.powi(REMEASURE_DOUBLINGS as i32 + 1) * cfg.init_step_rad[0];
+        let r = drive_held(JacobianInit::remeasure(&cfg, &previous), &j, band);
+        let mut expected = j;
+        expected.set_column(0, &previous.column(0));
+        assert!(j0_error(r, &expected) < 1e-9);
     }
 
     #[test]

@@ -423,7 +423,7 @@ impl Servo {
             .as_mut()
             .is_some_and(RobustEstimator::take_contradiction)
         {
-            let mut init = JacobianInit::new(&self.cfg);
+            let mut init = JacobianInit::remeasure(&self.cfg, &self.j_motor);
             init.observe(Some(x));
             let first = init.next_move();
             let jogged = first.is_some();

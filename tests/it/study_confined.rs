@@ -56,8 +56,8 @@ fn jo_cn_succeeds_more_often_than_mfvs_in_the_channel() {
 /// the reference's way is open (`study_oracle.rs`), yet in contact the Jacobian depends on
 /// the direction of motion: every estimate from past motions goes wrong
 /// there. Our law re-measures J by Eq. 7's jogs when the marker goes
-/// against its prediction, and reaches the target in most draws where
-/// SRVS-JO-CN and MFVS reach none.
+/// against its prediction, and reaches the target in nearly every draw
+/// where SRVS-JO-CN and MFVS reach none.
 #[test]
 fn jo_robust_reaches_through_the_bending_channel_where_the_literal_laws_do_not() {
     let mut base = Config::default();
@@ -66,12 +66,28 @@ fn jo_robust_reaches_through_the_bending_channel_where_the_literal_laws_do_not()
     let r = geometry_study(&base, StudyKind::Confined, 20, 1, laws);
     let (mfvs, jo_cn, ours) = (&r.overall[0], &r.overall[1], &r.overall[2]);
     assert!(
-        ours.success_rate >= 0.6 && mfvs.success_rate <= 0.25 && jo_cn.success_rate <= 0.25,
+        ours.success_rate >= 0.9 && mfvs.success_rate <= 0.25 && jo_cn.success_rate <= 0.25,
         "success: ours {}, MFVS {}, JO-CN {}",
         ours.success_rate,
         mfvs.success_rate,
         jo_cn.success_rate
     );
+}
+
+/// With q1's break-away 20 % above the default (1.2 mm), friction holds
+/// the tube against the wall for a whole q1 jog of the re-measurement (1
+/// motor rad, ~1.3 mm of drive, some of it lost to backlash). The
+/// re-measurement then jogs q1 again at twice the length instead of giving
+/// up and leaving the servo on the estimate the marker had contradicted
+/// (which reached 49 % of 100 draws on seed 1).
+#[test]
+fn jo_robust_re_measures_past_a_friction_that_holds_its_jog() {
+    let mut base = Config::default();
+    base.study.confined.contact.model = ContactModel::Bending;
+    base.study.confined.contact.breakaway[0] = 1.2;
+    let r = geometry_study(&base, StudyKind::Confined, 20, 2, vec![LawName::JoRobust]);
+    let ours = &r.overall[0];
+    assert!(ours.success_rate >= 0.9, "success {}", ours.success_rate);
 }
 
 #[test]
