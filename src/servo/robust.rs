@@ -51,7 +51,7 @@
 //!    marker runs off under any estimate that learns only from the path
 //!    (docs/servo.md, the bending channel: every law 0-17 %, this one
 //!    99-100 % with the jogs). A jog that friction holds is repeated
-//!    longer ([`JacobianInit::remeasure`]). In free space under noise, the jogs also
+//!    longer ([`super::JacobianInit::remeasure`]). In free space under noise, the jogs also
 //!    replace a J0 that noise made wrong in sign. The paper's laws never
 //!    jog.
 //!
