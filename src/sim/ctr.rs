@@ -89,6 +89,42 @@ impl ArcWalk {
     }
 }
 
+impl ArcWalk {
+    /// Moves past the next point without computing it, to the same angle
+    /// the walk would reach visiting it.
+    fn pass(&mut self) {
+        let ((s, c), (sd, cd)) = (self.sin_cos, self.turn);
+        self.sin_cos = (s * cd + c * sd, c * cd - s * sd);
+        self.i += 1;
+    }
+
+    /// Whether any of the remaining points, placed in the base frame by
+    /// `place`, is blocked: `clearance` is `None` for a blocked point, else
+    /// a distance within which no point is blocked. The points closer than
+    /// that along the arc are passed unvisited: a chord is never longer
+    /// than its arc, so they lie within it too.
+    fn any_blocked(
+        mut self,
+        place: impl Fn(Vector3<f64>) -> Vector3<f64>,
+        clearance: &mut impl FnMut(&Vector3<f64>) -> Option<f64>,
+    ) -> bool {
+        // Rounding of the walked points, far below any clearance that
+        // matters (mm).
+        const SLACK_MM: f64 = 1e-9;
+        while let Some(point) = self.next() {
+            let Some(clear) = clearance(&place(point)) else {
+                return true;
+            };
+            let mut ahead = self.step;
+            while ahead < clear - SLACK_MM && self.i <= self.last {
+                self.pass();
+                ahead += self.step;
+            }
+        }
+        false
+    }
+}
+
 impl Iterator for ArcWalk {
     type Item = Vector3<f64>;
 
@@ -101,9 +137,7 @@ impl Iterator for ArcWalk {
         } else {
             chord(self.curvature, self.sin_cos)
         };
-        let ((s, c), (sd, cd)) = (self.sin_cos, self.turn);
-        self.sin_cos = (s * cd + c * sd, c * cd - s * sd);
-        self.i += 1;
+        self.pass();
         Some(point)
     }
 }
@@ -134,18 +168,21 @@ impl CtrKinematics {
             .compose(&arc(self.inner_curvature, q[1].max(0.0)))
     }
 
-    /// Whether `hit` is true for any point of [`Self::backbone`] at least
-    /// `from_arc_mm` of arc length from the base, stopping at the first
-    /// (contact checks run this thousands of times per run, so it neither
-    /// allocates nor visits points past a hit). A point within arc length s
-    /// of the base is within s of it, so a caller whose obstacles all lie
-    /// beyond z = Z passes Z and skips the points that cannot touch them.
-    pub fn any_backbone_point(
+    /// Whether any point of [`Self::backbone`] at least `from_arc_mm` of
+    /// arc length from the base is blocked, stopping at the first:
+    /// `clearance` is `None` for a blocked point, else a distance (mm)
+    /// within which no point is blocked (`Some(0.0)` when unknown). Contact
+    /// checks run this millions of times per study, so it neither allocates
+    /// nor visits points past a hit, nor the points within a visited
+    /// point's clearance. A point within arc length s of the base is within
+    /// s of it, so a caller whose obstacles all lie beyond z = Z passes Z
+    /// and skips the points that cannot touch them.
+    pub fn backbone_blocked(
         &self,
         q: &JointVector,
         spacing_mm: f64,
         from_arc_mm: f64,
-        mut hit: impl FnMut(&Vector3<f64>) -> bool,
+        mut clearance: impl FnMut(&Vector3<f64>) -> Option<f64>,
     ) -> bool {
         let s1 = q[0].max(0.0);
         let s2 = q[1].max(0.0);
@@ -155,7 +192,8 @@ impl CtrKinematics {
         let inner = |i: usize| s2 * i as f64 / n2 as f64;
         let outer_from = (1..=n1).find(|&i| outer(i) >= from_arc_mm);
         if let Some(first) = outer_from
-            && ArcWalk::new(self.outer_curvature, s1 / n1 as f64, first, n1).any(|p| hit(&p))
+            && ArcWalk::new(self.outer_curvature, s1 / n1 as f64, first, n1)
+                .any_blocked(|p| p, &mut clearance)
         {
             return true;
         }
@@ -163,8 +201,10 @@ impl CtrKinematics {
         let Some(first) = (1..=n2).find(|&i| s1 + inner(i) >= from_arc_mm) else {
             return false;
         };
-        ArcWalk::new(self.inner_curvature, s2 / n2 as f64, first, n2)
-            .any(|p| hit(&(outer_end.position + outer_end.rotation * p)))
+        ArcWalk::new(self.inner_curvature, s2 / n2 as f64, first, n2).any_blocked(
+            |p| outer_end.position + outer_end.rotation * p,
+            &mut clearance,
+        )
     }
 
     /// Points along the backbone, base to tip, at most `spacing_mm` apart;
@@ -224,6 +264,52 @@ mod tests {
         assert!((p.rotation.column(2) - Vector3::z()).norm() < 1e-12);
     }
 
+    /// Passing the points within a visited point's clearance finds the
+    /// same contacts as visiting every point, for a channel and a block
+    /// that the tube meets at many configurations.
+    #[test]
+    fn the_points_passed_within_the_clearance_hold_no_contact() {
+        use crate::sim::obstacles::Obstacle;
+        let k = CtrKinematics {
+            outer_curvature: 0.002,
+            inner_curvature: 0.0125,
+        };
+        let obstacles = [
+            Obstacle::Channel {
+                center: [0.0, 0.0],
+                half: [8.0, 4.5],
+                z: [45.0, 77.0],
+            },
+            Obstacle::Block {
+                min: Vector3::new(5.0, -30.0, 80.0),
+                max: Vector3::new(40.0, 30.0, 100.0),
+            },
+        ];
+        for o in &obstacles {
+            let (mut blocked, mut free) = (0, 0);
+            for s1 in (30..70).step_by(3) {
+                for s2 in (0..90).step_by(4) {
+                    for theta in 0..12 {
+                        let q = JointVector::new(s1 as f64, s2 as f64, 0.5 * theta as f64);
+                        let skipping = k.backbone_blocked(&q, 1.0, 45.0, |p| o.clearance(p));
+                        let every =
+                            k.backbone_blocked(&q, 1.0, 45.0, |p| (!o.blocks(p)).then_some(0.0));
+                        assert_eq!(skipping, every, "{o:?} {q}");
+                        if every {
+                            blocked += 1;
+                        } else {
+                            free += 1;
+                        }
+                    }
+                }
+            }
+            assert!(
+                blocked > 100 && free > 100,
+                "{o:?}: {blocked} blocked, {free} free"
+            );
+        }
+    }
+
     #[test]
     fn backbone_ends_at_tip() {
         let k = CtrKinematics {
@@ -234,9 +320,9 @@ mod tests {
         let pts = k.backbone(&q, 2.0);
         assert!((pts.last().copied().unwrap_or_default() - k.tip_pose(&q).position).norm() < 1e-9);
         let mut visited = Vec::new();
-        k.any_backbone_point(&q, 2.0, 0.0, |p| {
+        k.backbone_blocked(&q, 2.0, 0.0, |p| {
             visited.push(*p);
-            false
+            Some(0.0)
         });
         let same = |a: &[Vector3<f64>], b: &[Vector3<f64>]| {
             a.len() == b.len() && a.iter().zip(b).all(|(p, q)| (p - q).norm() < 1e-9)
@@ -247,9 +333,9 @@ mod tests {
         // From 60 mm of arc: the outer tube's 25 points (50 mm) are skipped,
         // and the inner tube's first 4 (58 mm at most).
         let mut visited = Vec::new();
-        k.any_backbone_point(&q, 2.0, 60.0, |p| {
+        k.backbone_blocked(&q, 2.0, 60.0, |p| {
             visited.push(*p);
-            false
+            Some(0.0)
         });
         assert!(same(&visited, &pts[29..]));
     }

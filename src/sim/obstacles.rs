@@ -51,6 +51,27 @@ impl Obstacle {
         }
     }
 
+    /// `None` if `p` lies inside solid material, else a distance (mm) within
+    /// which no point does (possibly 0): a free point is at least that far
+    /// from the material along some axis, and a ball of that radius cannot
+    /// reach past it.
+    pub fn clearance(&self, p: &Vector3<f64>) -> Option<f64> {
+        if self.blocks(p) {
+            return None;
+        }
+        Some(match self {
+            Obstacle::Channel { center, half, z } => {
+                let below_or_above = (z[0] - p.z).max(p.z - z[1]);
+                let inside =
+                    (half[0] - (p.x - center[0]).abs()).min(half[1] - (p.y - center[1]).abs());
+                below_or_above.max(inside).max(0.0)
+            }
+            Obstacle::Block { min, max } => (0..3)
+                .map(|i| (min[i] - p[i]).max(p[i] - max[i]))
+                .fold(0.0, f64::max),
+        })
+    }
+
     /// Whether a point lies inside solid material.
     pub fn blocks(&self, p: &Vector3<f64>) -> bool {
         match self {

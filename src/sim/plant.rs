@@ -299,8 +299,10 @@ impl Plant {
 
     fn nominal_free(&self, q: &JointVector, k: &CtrKinematics) -> bool {
         self.obstacles.is_empty()
-            || !k.any_backbone_point(q, BACKBONE_SPACING_MM, self.contact_from_mm, |p| {
-                self.obstacles.iter().any(|o| o.blocks(p))
+            || !k.backbone_blocked(q, BACKBONE_SPACING_MM, self.contact_from_mm, |p| {
+                self.obstacles
+                    .iter()
+                    .try_fold(f64::INFINITY, |clear, o| Some(clear.min(o.clearance(p)?)))
             })
     }
 
