@@ -36,6 +36,14 @@ use super::{EventSink, SharedLog};
 const REMEASURE_TEXT: &str =
     "the marker went against the estimate: measuring J again (each joint out and back)";
 
+/// Said when jo-robust's re-measurement makes a jog again longer.
+fn jog_repeated_text(joint: usize, factor: f64) -> String {
+    format!(
+        "{}'s jog left the marker still (held by friction?): jogging it again at {factor}x",
+        crate::units::JOINT_NAMES[joint]
+    )
+}
+
 /// What the control task is asked to do.
 #[derive(Debug, Clone, PartialEq)]
 pub enum ControlCmd {
@@ -276,6 +284,11 @@ impl ControlTask {
                 if out.remeasure_started {
                     self.log.event("SERVO", REMEASURE_TEXT);
                     self.events.send(RuntimeEvent::Log(REMEASURE_TEXT.into()));
+                }
+                if let Some((joint, factor)) = out.jog_repeated {
+                    let text = jog_repeated_text(joint, factor);
+                    self.log.event("SERVO", &text);
+                    self.events.send(RuntimeEvent::Log(text));
                 }
                 *applied = JointVector::zeros();
                 *since = Instant::now();

@@ -110,6 +110,8 @@ pub struct JacobianInit {
     /// The current joint's jog, in `init_step_rad`s (doubled on a retry).
     jog_factor: f64,
     doublings_left: u32,
+    /// A jog to be repeated longer: (joint, new length in `init_step_rad`s).
+    repeated: Option<(usize, f64)>,
     result: Option<Result<InitResult, InitRefusal>>,
 }
 
@@ -132,6 +134,7 @@ impl JacobianInit {
             previous: None,
             jog_factor: 1.0,
             doublings_left: 0,
+            repeated: None,
             result: None,
         }
     }
@@ -243,6 +246,7 @@ impl JacobianInit {
                 } else if jogged && self.doublings_left > 0 {
                     self.doublings_left -= 1;
                     self.jog_factor *= 2.0;
+                    self.repeated = Some((i, self.jog_factor));
                     self.before = x;
                     self.phase = Phase::Out(i);
                     return;
@@ -287,6 +291,13 @@ impl JacobianInit {
     fn finish(&mut self, r: Result<InitResult, InitRefusal>) {
         self.phase = Phase::Finished;
         self.result = Some(r);
+    }
+
+    /// The joint whose jog (of a re-measurement) left the marker still and
+    /// is made again longer, with its new length in `init_step_rad`s; once
+    /// per repeat, so an operator can be told why a joint moves further.
+    pub fn take_repeated(&mut self) -> Option<(usize, f64)> {
+        self.repeated.take()
     }
 
     /// `None` while running; then J0 or the refusal.

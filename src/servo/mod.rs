@@ -144,6 +144,11 @@ pub struct StepOutcome {
     /// marker went against its estimate): the console says so, as the
     /// six jogs that follow are not steps towards the target.
     pub remeasure_started: bool,
+    /// jo-robust's re-measurement repeats this step's jog longer, as the
+    /// last one left the marker still (friction?): the joint and the new
+    /// length in `init_step_rad`s. The console says so, as the joint then
+    /// moves further than a jog of the initialisation.
+    pub jog_repeated: Option<(usize, f64)>,
 }
 
 impl StepOutcome {
@@ -352,9 +357,12 @@ impl Servo {
                 // More frames at this pose (`init_frames_per_pose`).
                 return self.jog(x, &JointVector::zeros(), motor_position, None);
             }
+            let repeated = init.take_repeated();
             if let Some(dq) = init.next_move() {
                 probe.jogged = true;
-                return self.jog(x, &dq, motor_position, None);
+                let mut out = self.jog(x, &dq, motor_position, None);
+                out.jog_repeated = repeated;
+                return out;
             }
             if let Some(Ok(r)) = init.result() {
                 self.adopt_reprobed(&r.j0);
@@ -537,6 +545,7 @@ impl Servo {
             used_gradient_projection: false,
             clamped: false,
             remeasure_started: false,
+            jog_repeated: None,
         }
     }
 }

@@ -254,17 +254,33 @@ async fn arm_init_servo_reaches_the_target_with_every_law() {
 /// steps towards the target.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_console_says_when_jo_robust_measures_j_again() {
-    let mut config = fast_config();
+    let config = fast_config();
+    let q1_breakaway = config.study.confined.contact.breakaway[0];
+    servo_in_the_channel_and_expect(config, q1_breakaway, "measuring J again").await;
+}
+
+/// Where friction holds a jog of the re-measurement (q1's break-away 20 %
+/// above the default), the console says why q1 then moves twice as far.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_console_says_when_a_held_jog_is_repeated_longer() {
+    let said = "q1's jog left the marker still (held by friction?): jogging it again at 2x";
+    servo_in_the_channel_and_expect(fast_config(), 1.2, said).await;
+}
+
+/// Runs jo-robust from the console with the study's channel and contact
+/// (q1's break-away `q1_breakaway_mm`) and checks that the run log and the
+/// event panel say `said` before the run ends.
+async fn servo_in_the_channel_and_expect(mut config: Config, q1_breakaway_mm: f64, said: &str) {
     config
         .plant
         .obstacles
         .push(ctrvs::study::scenarios::study_channel(&config));
     config.plant.contact = config.study.confined.contact.clone();
+    config.plant.contact.breakaway[0] = q1_breakaway_mm;
     config.servo.law = LawName::JoRobust;
     let mut s = start(&config);
     s.arm_and_initialise().await;
     s.press("s");
-    let said = "measuring J again";
     assert!(
         s.wait_log(|t| t.contains(said)
             || t.contains("target reached")

@@ -472,3 +472,43 @@ fn jo_robust_re_measures_with_several_frames_per_pose() {
     );
     assert_eq!(end, Some(ctrvs::servo::StepStatus::Reached));
 }
+
+/// Where friction holds the tube against the channel's wall for a whole jog
+/// (q1's break-away 20 % above the default), jo-robust's re-measurement
+/// says that it repeats the jog, and makes it at twice the length.
+#[test]
+fn jo_robust_says_it_repeats_a_jog_that_friction_held_and_makes_it_twice_as_long() {
+    use rand::SeedableRng;
+    let mut base = Config::default();
+    base.study.confined.contact.model = ctrvs::config::ContactModel::Bending;
+    base.study.confined.contact.breakaway[0] = 1.2;
+    let step = base.servo.init_step_rad[0];
+    let mut repeats = 0;
+    for draw in 0..6u64 {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(draw);
+        let (config, _) = ctrvs::study::scenarios::confined_config(&base, draw, &mut rng);
+        let mut plant = Plant::new(&config);
+        let mut servo =
+            ctrvs::servo::Servo::new(&config, LawName::JoRobust, finite_difference(&config));
+        let mut applied = JointVector::zeros();
+        for _ in 0..=config.servo.max_steps {
+            let marker = plant.view().pixel.map(|(u, v)| Pixel::new(u, v));
+            let out = servo.step(marker, &applied, &plant.motor_position(), &mut rng);
+            if !matches!(out.status, ctrvs::servo::StepStatus::Moving) {
+                break;
+            }
+            if let Some((joint, factor)) = out.jog_repeated {
+                repeats += 1;
+                assert_eq!((joint, factor), (0, 2.0));
+                assert!(
+                    (out.dq[0] - 2.0 * step).abs() < 1e-12 && out.dq[1] == 0.0 && out.dq[2] == 0.0,
+                    "the repeated jog is q1 alone at twice the length: {}",
+                    out.dq
+                );
+            }
+            plant.actuate(&out.dq);
+            applied = out.dq;
+        }
+    }
+    assert!(repeats > 0, "no jog was held in 6 draws");
+}
