@@ -46,6 +46,10 @@ pub struct Knobs {
     pub homing: bool,
     /// Enter Hold:0 now, as the board's feed-hold button would.
     pub hold_now: bool,
+    /// Act on a soft reset only this long after it arrives, answering
+    /// polls and lines as before it meanwhile (a controller, or a starved
+    /// simulator, that is slow to act on its input).
+    pub reset_lag: Duration,
 }
 
 impl Default for Knobs {
@@ -65,6 +69,7 @@ impl Default for Knobs {
             raw_settings: Vec::new(),
             homing: false,
             hold_now: false,
+            reset_lag: Duration::ZERO,
         }
     }
 }
@@ -291,6 +296,8 @@ fn run(
         out.extend_from_slice(format!("\r\n{BANNER}\r\n").as_bytes());
     }
     let mut line = Vec::new();
+    // A soft reset received and not yet acted on (`Knobs::reset_lag`).
+    let mut reset_due: Option<Instant> = None;
     // Lines received and not yet answered: (bytes, answer due at, reply).
     let mut queue: VecDeque<(usize, Instant, Option<String>)> = VecDeque::new();
     let mut buf = [0u8; 256];
@@ -298,6 +305,12 @@ fn run(
         let now = Instant::now();
         m.update(now);
         let k = lock(knobs).clone();
+        if reset_due.is_some_and(|due| now >= due) {
+            reset_due = None;
+            soft_reset(&mut m, &mut out, seen);
+            queue.clear();
+            line.clear();
+        }
         if k.hold_now {
             lock(knobs).hold_now = false;
             m.halt();
@@ -334,24 +347,12 @@ fn run(
                             _ => {}
                         },
                         b'~' if m.state == State::Hold => m.state = State::Idle,
-                        0x18 => {
-                            let moving = m.state == State::Jog;
-                            m.current = None;
-                            m.jogs.clear();
+                        0x18 if k.reset_lag.is_zero() => {
+                            soft_reset(&mut m, &mut out, seen);
                             queue.clear();
                             line.clear();
-                            if moving {
-                                lock(seen).resets_in_motion += 1;
-                                m.state = State::Alarm;
-                                out.extend_from_slice(b"ALARM:3\r\n");
-                            } else if m.state != State::Alarm {
-                                m.state = State::Idle;
-                            }
-                            out.extend_from_slice(format!("\r\n{BANNER}\r\n").as_bytes());
-                            if m.state == State::Alarm {
-                                out.extend_from_slice(b"[MSG:'$H'|'$X' to unlock]\r\n");
-                            }
                         }
+                        0x18 => reset_due = Some(Instant::now() + k.reset_lag),
                         _ => {}
                     }
                 }
@@ -392,6 +393,25 @@ fn run(
             }
             out.clear();
         }
+    }
+}
+
+/// GRBL's soft reset: motion and the planner flushed, the banner sent;
+/// a reset in motion loses the position (ALARM:3).
+fn soft_reset(m: &mut Machine, out: &mut Vec<u8>, seen: &Mutex<Seen>) {
+    let moving = m.state == State::Jog;
+    m.current = None;
+    m.jogs.clear();
+    if moving {
+        lock(seen).resets_in_motion += 1;
+        m.state = State::Alarm;
+        out.extend_from_slice(b"ALARM:3\r\n");
+    } else if m.state != State::Alarm {
+        m.state = State::Idle;
+    }
+    out.extend_from_slice(format!("\r\n{BANNER}\r\n").as_bytes());
+    if m.state == State::Alarm {
+        out.extend_from_slice(b"[MSG:'$H'|'$X' to unlock]\r\n");
     }
 }
 

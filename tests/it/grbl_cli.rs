@@ -139,6 +139,29 @@ fn hw_status_jog_stop_unlock_drive_the_fake_controller_by_path() {
     assert!(fake.seen().lines.iter().any(|l| l == "$X"));
 }
 
+/// A controller that acts on the soft reset after the hold only 500 ms
+/// late (a busy or starved one) answers the polls of those 500 ms still in
+/// Hold:0. Those reports must not confirm the STOP: `ctrvs hw stop` once
+/// did, went on to its handshake while the controller still held, and
+/// `$$` was refused with error:8 (seen once in CI, under load).
+#[test]
+fn hw_stop_is_confirmed_only_once_the_reset_after_the_hold_took_effect() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let knobs = Knobs {
+        steps: [400.0, 400.0, 8.889],
+        reset_lag: std::time::Duration::from_millis(500),
+        ..Knobs::default()
+    };
+    let (fake, config) = fake_bench(knobs, dir.path());
+    let o = ctrvs(&config, &["stop"]);
+    let t = text(&o);
+    assert!(o.status.success(), "{t}");
+    assert!(t.contains("stop confirmed"), "{t}");
+    assert!(!t.contains("error:8"), "confirmed before the reset: {t}");
+    assert!(t.contains(": idle"), "{t}");
+    assert!(fake.seen().realtime.iter().any(|r| r.0 == 0x18), "no reset");
+}
+
 /// A fake controller opened by path, with `knobs`; returns it and the config.
 fn fake_bench(knobs: Knobs, dir: &Path) -> (FakeGrbl, std::path::PathBuf) {
     let (master, slave) = serialport::TTYPort::pair().unwrap_or_else(|e| panic!("{e}"));

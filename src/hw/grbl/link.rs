@@ -677,7 +677,11 @@ fn handle_line(shared: &Shared, bytes: &[u8], options: &LinkOptions) {
 fn confirm_stop(shared: &Shared, s: &mut LinkState, report: &StatusReport) {
     let Some(w) = &s.stop else { return };
     if w.reset_sent {
-        if !report.state.in_motion() {
+        // GRBL comes out of a reset Idle or in Alarm, never in Hold: a Hold
+        // report is the answer to a poll sent before the reset took
+        // effect (e.g. the controller was slow to read its input), so it
+        // cannot confirm that the reset ended the motion.
+        if !report.state.in_motion() && !matches!(report.state, GrblState::Hold(_)) {
             s.stop = None;
             s.stop_confirmed_at = Some(Instant::now());
         }
