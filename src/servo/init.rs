@@ -10,7 +10,7 @@
 //! A re-measurement during servoing ([`JacobianInit::remeasure`],
 //! `jo-robust`'s item 6 in robust.rs) differs in one way: a jog that leaves
 //! the marker still is repeated at twice the length, up to
-//! [`REMEASURE_DOUBLINGS`] times, and a joint that still moves nothing keeps
+//! [`REMEASURE_MAX_JOG`] times the first, and a joint that still moves nothing keeps
 //! the servo's previous column instead of refusing the whole measurement.
 //! Why: there the tube may be pressed against a wall, where friction holds
 //! it for any jog shorter than its break-away; a refusal left the servo on
@@ -30,9 +30,10 @@ use super::jacobian::{Jacobian, Pixel, cond};
 use crate::config::ServoConfig;
 use crate::units::{JOINT_NAMES, JointVector};
 
-/// How many times a re-measurement doubles a jog that left the marker
-/// still (so up to 4x `init_step_rad`, within the step limit).
-pub const REMEASURE_DOUBLINGS: u32 = 2;
+/// The longest jog of a re-measurement, in `init_step_rad`s: a jog that
+/// left the marker still is doubled up to this (two doublings), within the
+/// step limit.
+pub const REMEASURE_MAX_JOG: f64 = 4.0;
 
 /// J0 and its condition number.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -109,7 +110,6 @@ pub struct JacobianInit {
     previous: Option<Jacobian>,
     /// The current joint's jog, in `init_step_rad`s (doubled on a retry).
     jog_factor: f64,
-    doublings_left: u32,
     /// A jog to be repeated longer: (joint, new length in `init_step_rad`s).
     repeated: Option<(usize, f64)>,
     result: Option<Result<InitResult, InitRefusal>>,
@@ -133,7 +133,6 @@ impl JacobianInit {
             returned_sq: 0.0,
             previous: None,
             jog_factor: 1.0,
-            doublings_left: 0,
             repeated: None,
             result: None,
         }
@@ -145,7 +144,6 @@ impl JacobianInit {
     pub fn remeasure(cfg: &ServoConfig, previous: &Jacobian) -> Self {
         Self {
             previous: Some(*previous),
-            doublings_left: REMEASURE_DOUBLINGS,
             ..Self::new(cfg)
         }
     }
@@ -243,8 +241,7 @@ impl JacobianInit {
                     && self.applied_back.abs() >= f64::EPSILON;
                 let column = if moved >= self.noise_floor_px && jogged {
                     0.5 * (d_out / self.applied_out - d_back / self.applied_back)
-                } else if jogged && self.doublings_left > 0 {
-                    self.doublings_left -= 1;
+                } else if jogged && self.previous.is_some() && self.jog_factor < REMEASURE_MAX_JOG {
                     self.jog_factor *= 2.0;
                     self.repeated = Some((i, self.jog_factor));
                     self.before = x;
@@ -263,11 +260,8 @@ impl JacobianInit {
                 self.columns[i] = column;
                 self.returned_sq += (x - self.before).norm_squared();
                 self.before = x;
-                if self.previous.is_some() {
-                    // The next joint starts again at one jog.
-                    self.jog_factor = 1.0;
-                    self.doublings_left = REMEASURE_DOUBLINGS;
-                }
+                // The next joint starts again at one jog.
+                self.jog_factor = 1.0;
                 if i + 1 < 3 {
                     self.phase = Phase::Out(i + 1);
                 } else {
@@ -478,7 +472,7 @@ mod tests {
         let cfg = ServoConfig::default();
         let j = Jacobian::new(10.0, -3.0, 40.0, 2.0, 8.0, -60.0);
         let previous = Jacobian::new(-10.0, 3.0, 0.0, 5.0, 1.0, -20.0);
-        let band = 2f64.powi(REMEASURE_DOUBLINGS as i32 + 1) * cfg.init_step_rad[0];
+        let band = 2.0 * REMEASURE_MAX_JOG * cfg.init_step_rad[0];
         let r = drive_held(JacobianInit::remeasure(&cfg, &previous), &j, band);
         let mut expected = j;
         expected.set_column(0, &previous.column(0));
