@@ -50,6 +50,10 @@ pub struct Knobs {
     /// polls and lines as before it meanwhile (a controller, or a starved
     /// simulator, that is slow to act on its input).
     pub reset_lag: Duration,
+    /// A status poll of an earlier session is still unanswered: on the
+    /// next bytes received, stall this long, answer that poll (a report of
+    /// the state before those bytes), then read them. Zero: none.
+    pub earlier_poll_stall: Duration,
 }
 
 impl Default for Knobs {
@@ -70,6 +74,7 @@ impl Default for Knobs {
             homing: false,
             hold_now: false,
             reset_lag: Duration::ZERO,
+            earlier_poll_stall: Duration::ZERO,
         }
     }
 }
@@ -328,6 +333,14 @@ fn run(
                 0
             }
         };
+        if n > 0 && !k.earlier_poll_stall.is_zero() {
+            lock(knobs).earlier_poll_stall = Duration::ZERO;
+            std::thread::sleep(k.earlier_poll_stall);
+            let s = status(&mut m, &k);
+            out.extend_from_slice(format!("{s}\r\n").as_bytes());
+            let _ = port.write_all(&out);
+            out.clear();
+        }
         for &b in &buf[..n] {
             if k.silent {
                 continue;
