@@ -100,11 +100,12 @@ fn hw_status_jog_stop_unlock_drive_the_fake_controller_by_path() {
         .count();
     assert_eq!(jogs_before, jogs_after, "a refused jog must send nothing");
 
-    // A real controller answers the last poll of the session before within
-    // milliseconds; a fake starved by the other tests may answer it after
-    // the next session has sent its STOP, which then confirms that STOP
-    // too early (the known race of
-    // `hw_stop_is_not_confirmed_by_the_answer_to_an_earlier_poll`).
+    // A real controller answers the last polls of the session before within
+    // milliseconds, with one report; this fake answers each poll, and when
+    // the other tests starve it, after the next session has sent its
+    // STOP. One such report is taken care of
+    // (`hw_stop_is_not_confirmed_by_the_answer_to_an_earlier_poll`); let it
+    // finish the earlier session before a STOP that asserts on the rest.
     std::thread::sleep(std::time::Duration::from_millis(300));
     let before = fake.realtime_len();
     let t0 = std::time::Instant::now();
@@ -170,13 +171,12 @@ fn hw_stop_is_confirmed_only_once_the_reset_after_the_hold_took_effect() {
 
 /// A report that answers a poll of an earlier session (here: `Idle`,
 /// delivered only after this session's STOP bytes went out, from a busy
-/// controller) must not confirm the STOP. It does: `ctrvs hw stop` then
-/// skips the reset after the hold, and its handshake finds the controller
-/// still holding (`$$` refused with error:8; CI failed so, twice, with the
-/// fake starved under load). An empty sync line before the watch does not
-/// help: GRBL reads no line while it holds (tried on grbl-sim).
+/// controller) must not confirm the STOP. It did: `ctrvs hw stop` then
+/// skipped the reset after the hold, and its handshake found the
+/// controller still holding (`$$` refused with error:8; CI failed so,
+/// twice, with the fake starved under load). Now two reports in a row
+/// without motion confirm a STOP without a reset.
 #[test]
-#[ignore = "known race, not fixed: an answer to an earlier session's poll confirms a new STOP (docs/grbl.md)"]
 fn hw_stop_is_not_confirmed_by_the_answer_to_an_earlier_poll() {
     let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
     let knobs = Knobs {

@@ -52,7 +52,17 @@ struct StopWatch {
     kind: StopKind,
     sent_at: Instant,
     reset_sent: bool,
+    /// Reports in a row, since the STOP, that show no motion.
+    calm_reports: u8,
 }
+
+/// Reports in a row without motion that confirm a STOP without a reset.
+/// One is not enough: the first report after the STOP may answer a poll
+/// made before the controller read it (GRBL answers any number of `?`
+/// read before its next report with that one report, so at most one such
+/// report is on its way), and show it idle before a motion that the STOP
+/// then ends.
+const CALM_REPORTS_TO_CONFIRM: u8 = 2;
 
 /// The latest status report and when it arrived.
 #[derive(Debug, Clone)]
@@ -447,6 +457,7 @@ fn stop_with(shared: &Shared, kind: StopKind) -> Result<(), LinkError> {
             kind,
             sent_at: Instant::now(),
             reset_sent: false,
+            calm_reports: 0,
         });
         s.stop_confirmed_at = None;
     }
@@ -675,6 +686,13 @@ fn handle_line(shared: &Shared, bytes: &[u8], options: &LinkOptions) {
 }
 
 fn confirm_stop(shared: &Shared, s: &mut LinkState, report: &StatusReport) {
+    let Some(w) = s.stop.as_mut() else { return };
+    w.calm_reports = if report.state.in_motion() {
+        0
+    } else {
+        w.calm_reports.saturating_add(1)
+    };
+    let calm = w.calm_reports >= CALM_REPORTS_TO_CONFIRM;
     let Some(w) = &s.stop else { return };
     if w.reset_sent {
         // GRBL comes out of a reset Idle or in Alarm, never in Hold: a Hold
@@ -697,11 +715,11 @@ fn confirm_stop(shared: &Shared, s: &mut LinkState, report: &StatusReport) {
                 s.latch(e.to_string());
             }
         }
-        (_, state) if !state.in_motion() && !matches!(state, GrblState::Hold(_)) => {
+        (_, state) if calm && !matches!(state, GrblState::Hold(_)) => {
             s.stop = None;
             s.stop_confirmed_at = Some(Instant::now());
         }
-        (StopKind::JogCancel, GrblState::Hold(0)) => {
+        (StopKind::JogCancel, GrblState::Hold(0)) if calm => {
             s.stop = None;
             s.stop_confirmed_at = Some(Instant::now());
         }
