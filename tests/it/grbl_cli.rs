@@ -153,20 +153,10 @@ fn hw_status_jog_stop_unlock_drive_the_fake_controller_by_path() {
 /// `$$` was refused with error:8 (seen once in CI, under load).
 #[test]
 fn hw_stop_is_confirmed_only_once_the_reset_after_the_hold_took_effect() {
-    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
-    let knobs = Knobs {
-        steps: [400.0, 400.0, 8.889],
+    stop_ends_idle_after_the_reset(Knobs {
         reset_lag: std::time::Duration::from_millis(500),
         ..Knobs::default()
-    };
-    let (fake, config) = fake_bench(knobs, dir.path());
-    let o = ctrvs(&config, &["stop"]);
-    let t = text(&o);
-    assert!(o.status.success(), "{t}");
-    assert!(t.contains("stop confirmed"), "{t}");
-    assert!(!t.contains("error:8"), "confirmed before the reset: {t}");
-    assert!(t.contains(": idle"), "{t}");
-    assert!(fake.seen().realtime.iter().any(|r| r.0 == 0x18), "no reset");
+    });
 }
 
 /// A report that answers a poll of an earlier session (here: `Idle`,
@@ -178,21 +168,27 @@ fn hw_stop_is_confirmed_only_once_the_reset_after_the_hold_took_effect() {
 /// without motion confirm a STOP without a reset.
 #[test]
 fn hw_stop_is_not_confirmed_by_the_answer_to_an_earlier_poll() {
+    stop_ends_idle_after_the_reset(Knobs {
+        earlier_poll_stall: std::time::Duration::from_millis(50),
+        ..Knobs::default()
+    });
+}
+
+/// `ctrvs hw stop` on a fake with `knobs` (and the bench's steps per
+/// unit) confirms the STOP only after the reset out of the hold: no `$$`
+/// refused in a hold, the controller idle at the end.
+fn stop_ends_idle_after_the_reset(knobs: Knobs) {
     let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
     let knobs = Knobs {
         steps: [400.0, 400.0, 8.889],
-        earlier_poll_stall: std::time::Duration::from_millis(50),
-        ..Knobs::default()
+        ..knobs
     };
     let (fake, config) = fake_bench(knobs, dir.path());
     let o = ctrvs(&config, &["stop"]);
     let t = text(&o);
     assert!(o.status.success(), "{t}");
     assert!(t.contains("stop confirmed"), "{t}");
-    assert!(
-        !t.contains("error:8"),
-        "confirmed before the hold was reset: {t}"
-    );
+    assert!(!t.contains("error:8"), "confirmed before the reset: {t}");
     assert!(t.contains(": idle"), "{t}");
     assert!(fake.seen().realtime.iter().any(|r| r.0 == 0x18), "no reset");
 }
