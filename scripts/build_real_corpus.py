@@ -63,6 +63,10 @@ edges, radius up to 1.5x the spot's and up to 40 px, some next to the spot.
 Then: motion blur (half the frames, 3-15 px at a random angle), Gaussian
 sensor noise (sigma 0-8), JPEG quality 35-95.  10 % of frames have no spot.
 
+`--compositing sprite` draws the spot another way, as an 8-bit sRGB sprite
+(`add_sprite_spot`: an additive red glow and a near-white plateau, no light
+model), a probe of how much the detector depends on the look of the spot.
+
 Labels: DIR/<split>/labels.csv, `file,u,v` with paths relative to the split
 folder, empty u,v for no spot.  DIR/<split>/params.csv says what was drawn
 per frame (radius, bright_core = the large-amplitude draw, white_core = some
@@ -75,6 +79,7 @@ by variant.  Deterministic: same --seed, same corpus.
 Usage:
   python3 scripts/build_real_corpus.py --out /tmp/corpus [--n 600] [--seed 1]
       [--split tune|test|both|heldout] [--profile broad|issue-reserved]
+      [--compositing physical|sprite]
   ctrvs detect --eval /tmp/corpus/tune --method all
   ctrvs detect --eval /tmp/corpus/test --method all
 Needs: python3, numpy, opencv-python-headless, apt-get, dpkg-deb.
@@ -305,6 +310,54 @@ def add_spot(lin, cx, cy, radius, core, rng, look_rng, params):
     return float(xx[inside].mean()), float(yy[inside].mean())
 
 
+def add_sprite_spot(img, cx, cy, radius, core, rng, params):
+    """The spot as an 8-bit sRGB sprite (`--compositing sprite`): another
+    look than `add_spot`'s light, to measure how much the detector depends
+    on the look of the spot (docs/vision.md, sixth round). `img` is the
+    frame in sRGB levels (float, 0-255, BGR) and is changed in place;
+    returns the label.
+
+    A red glow is *added* to the levels (not light: no albedo, no gamma)
+    with a long-tailed profile 1 / (1 + (d / w)^p), p 2-3, w = radius *
+    (0.6-1.5), 40-200 levels of red, green and blue moved by c * that with
+    c in -0.35-0.25 (negative: the halo pulls them below the tissue); the
+    core is a plateau of near-white, alpha exp(-(d / (k radius))^4) with k
+    0.35-0.7 (a no-core spot: alpha at most 0.3).  The label is the centroid
+    of the visible pixels with core alpha >= 0.5 (the centre unless cut by
+    the frame edge), or of glow >= half its peak for a faint core."""
+    w = radius * rng.uniform(0.6, 1.5)
+    power = rng.uniform(2.0, 3.0)
+    red = rng.uniform(40.0, 200.0)
+    cross = rng.uniform(-0.35, 0.25, 2)
+    k = rng.uniform(0.35, 0.7)
+    core_alpha = 1.0 if core else rng.uniform(0.0, 0.3)
+    tint = rng.uniform(0.0, 30.0, 2)
+    params.update(halo=red / 255.0, amplitude=core_alpha, gaussian_halo=False,
+                  saturation=float(-cross.min()))
+    reach = int(radius * 8 + 10)
+    x0, x1 = int(max(cx - reach, 0)), int(min(cx + reach + 1, WIDTH))
+    y0, y1 = int(max(cy - reach, 0)), int(min(cy + reach + 1, HEIGHT))
+    yy, xx = np.mgrid[y0:y1, x0:x1].astype(np.float32)
+    d = np.hypot(xx - cx, yy - cy)
+    glow = red / (1.0 + (d / w) ** power)
+    patch = img[y0:y1, x0:x1]
+    before = np.clip(patch, 0, 255).astype(np.uint8)
+    patch[..., 2] += glow
+    patch[..., 1] += cross[0] * glow
+    patch[..., 0] += cross[1] * glow
+    alpha = (core_alpha * np.exp(-(d / (k * radius)) ** 4))[..., None]
+    white = np.array([255.0 - tint[0], 255.0 - tint[1], 255.0], np.float32)
+    patch[...] = patch * (1 - alpha) + white * alpha
+    np.clip(patch, 0, 255, out=patch)
+    changed = np.abs(patch.astype(np.int16) - before).max(axis=2)
+    params["visible_px"] = int((changed >= VISIBLE_LEVELS).sum())
+    params["white_core"] = bool(core)
+    inside = alpha[..., 0] >= 0.5 if core else glow >= 0.5 * red
+    if not inside.any():
+        return None
+    return float(xx[inside].mean()), float(yy[inside].mean())
+
+
 def motion_blur(img, length, angle):
     k = np.zeros((length, length), np.float32)
     c = (length - 1) / 2
@@ -323,9 +376,11 @@ PROFILES = {
 }
 
 
-def frame(photo, family, rng, look_rng, profile):
+def frame(photo, family, rng, look_rng, profile, compositing="physical"):
     """One frame: image (8-bit BGR), label (u, v) or None, and the drawn
-    parameters (for `params.csv`: which variants a detector misses)."""
+    parameters (for `params.csv`: which variants a detector misses).
+    `compositing` "sprite" draws the spot with `add_sprite_spot` after the
+    frame is in sRGB levels instead of `add_spot`'s light."""
     params = {}
     lin = background(photo, family, rng)
     has_spot = rng.random() >= 0.10
@@ -350,8 +405,13 @@ def frame(photo, family, rng, look_rng, profile):
     if has_spot:
         core = rng.random() < profile["core_share"]
         params.update(radius=radius, bright_core=core)
-        label = add_spot(lin, cx, cy, radius, core, rng, look_rng, params)
+        if compositing == "physical":
+            label = add_spot(lin, cx, cy, radius, core, rng, look_rng, params)
     img = to_8(lin)
+    if has_spot and compositing == "sprite":
+        levels = img.astype(np.float32)
+        label = add_sprite_spot(levels, cx, cy, radius, core, look_rng, params)
+        img = levels.astype(np.uint8)
     params["blur"] = 0
     if rng.random() < 0.5:
         params["blur"] = int(rng.integers(3, 16))
@@ -390,6 +450,9 @@ def main():
     ap.add_argument("--split", choices=SPLITS + ["both"], default="both",
                     help="tune, test, both (default) or heldout")
     ap.add_argument("--profile", choices=sorted(PROFILES), default="broad")
+    ap.add_argument("--compositing", choices=["physical", "sprite"], default="physical",
+                    help="how spots are drawn: light added in linear light (default) or an "
+                    "sRGB sprite (another look to evaluate on, see add_sprite_spot)")
     ap.add_argument("--cache", default=os.path.expanduser("~/.cache/ctrvs-corpus"))
     args = ap.parse_args()
     splits = ["tune", "test"] if args.split == "both" else [args.split]
@@ -411,7 +474,8 @@ def main():
         for i in range(args.n):
             family = FAMILIES[i % len(FAMILIES)]
             k = int(rng.integers(len(mine)))
-            buf, label, params = frame(images[k], family, rng, look_rng, PROFILES[args.profile])
+            buf, label, params = frame(images[k], family, rng, look_rng, PROFILES[args.profile],
+                                        args.compositing)
             name = f"{family}/{i:05d}_{photo_name(mine[k])}.jpg"
             os.makedirs(os.path.join(root, family), exist_ok=True)
             buf.tofile(os.path.join(root, name))

@@ -475,7 +475,7 @@ impl Default for DetectorConfig {
             halo_red_gain: 0.0,
             halo_red_dominance: 0.0,
             abstain_margin: 0.15,
-            spot_score_min: 0.2,
+            spot_score_min: 0.35,
             saliency_threshold: 0.5,
             saliency_downsample: 2,
             superpixel_size_px: 10,
