@@ -24,6 +24,8 @@ use ratatui::Terminal;
 use ratatui::backend::TestBackend;
 use tokio::sync::mpsc;
 
+use crate::support::build_kind;
+
 const WAIT: Duration = Duration::from_secs(90);
 
 fn fast_config() -> Config {
@@ -245,7 +247,10 @@ async fn arm_init_servo_reaches_the_target_with_every_law() {
     assert!(run.steps.iter().all(|r| r.cond.is_finite()));
     let rate = run.servo_steps_per_s();
     assert!(rate > 0.0, "every servo run is found in the log");
-    println!("mock rig: {rate:.1} servo steps/s while servoing (debug build)");
+    println!(
+        "mock rig: {rate:.1} servo steps/s while servoing ({})",
+        build_kind()
+    );
 }
 
 /// In the bending channel jo-robust's estimate is contradicted and it
@@ -329,8 +334,9 @@ async fn invariant_2_stop_during_jog_reaches_the_motors_and_the_latch_holds() {
     let stop = stop.expect("the mock motors got a stop");
     assert_eq!(moves, 0, "no move after the stop");
     println!(
-        "jog: key -> motor stop {:.3} ms (debug build)",
-        (stop - sent).as_secs_f64() * 1e3
+        "jog: key -> motor stop {:.3} ms ({})",
+        (stop - sent).as_secs_f64() * 1e3,
+        build_kind()
     );
     assert_eq!(console.app.mode, Mode::Stopped);
     assert!(console.runtime.latch.is_stopped());
@@ -370,8 +376,9 @@ async fn invariant_2_stop_during_servo_and_key_to_stop_latency() {
     latencies.sort_by(f64::total_cmp);
     let p = |q: f64| latencies[((latencies.len() - 1) as f64 * q).round() as usize];
     println!(
-        "servo busy: key -> motor stop latency over {} STOPs (debug build): p50 {:.3} ms, p99 {:.3} ms, max {:.3} ms",
+        "servo busy: key -> motor stop latency over {} STOPs ({}): p50 {:.3} ms, p99 {:.3} ms, max {:.3} ms",
         latencies.len(),
+        build_kind(),
         p(0.5),
         p(0.99),
         p(1.0)
@@ -651,7 +658,8 @@ async fn invariant_7_stop_reaches_the_motors_while_the_motor_thread_is_blocked()
         "the stop waited for the blocked motor thread"
     );
     println!(
-        "blocked motor thread: key -> motor stop {:.3} ms (debug build)",
-        latency.as_secs_f64() * 1e3
+        "blocked motor thread: key -> motor stop {:.3} ms ({})",
+        latency.as_secs_f64() * 1e3,
+        build_kind()
     );
 }

@@ -592,8 +592,9 @@ async fn hil_stop_reaches_the_wire_at_once_while_the_motor_thread_waits_on_a_rep
     latencies.sort_by(f64::total_cmp);
     let p = |q: f64| latencies[((latencies.len() - 1) as f64 * q).round() as usize];
     eprintln!(
-        "STOP key event -> first stop byte on the wire, motor thread waiting on a held reply, {} STOPs (debug build): p50 {:.3} ms, p99 {:.3} ms, max {:.3} ms",
+        "STOP key event -> first stop byte on the wire, motor thread waiting on a held reply, {} STOPs ({}): p50 {:.3} ms, p99 {:.3} ms, max {:.3} ms",
         latencies.len(),
+        crate::support::build_kind(),
         p(0.5),
         p(0.99),
         p(1.0)

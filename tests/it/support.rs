@@ -64,3 +64,13 @@ pub fn step_row(step: usize, u: f64) -> StepRecord {
         detect_ms: 1.0,
     }
 }
+
+/// "debug build" or "release build", for the timings the tests print:
+/// a latency means little without the build it was measured on.
+pub fn build_kind() -> &'static str {
+    if cfg!(debug_assertions) {
+        "debug build"
+    } else {
+        "release build"
+    }
+}
