@@ -31,11 +31,6 @@ use super::telemetry::{Activity, ControlTelemetry, MotorTelemetry, Observation, 
 use super::workers::Workers;
 use super::{EventSink, SharedLog};
 
-/// Said in the run log and the event panel when jo-robust starts measuring
-/// J afresh: the jogs that follow are not steps towards the target.
-const REMEASURE_TEXT: &str =
-    "the marker went against the estimate: measuring J again (each joint out and back)";
-
 /// Said when jo-robust's re-measurement makes a jog again longer.
 fn jog_repeated_text(joint: usize, factor: f64) -> String {
     format!(
@@ -281,9 +276,10 @@ impl ControlTask {
                     return;
                 };
                 let out = servo.step(obs.marker, applied, &pos, &mut st.rng);
-                if out.remeasure_started {
-                    self.log.event("SERVO", REMEASURE_TEXT);
-                    self.events.send(RuntimeEvent::Log(REMEASURE_TEXT.into()));
+                if let Some(reason) = out.remeasure_started {
+                    // The jogs that follow are not steps towards the target.
+                    self.log.event("SERVO", reason.text());
+                    self.events.send(RuntimeEvent::Log(reason.text().into()));
                 }
                 if let Some((joint, factor)) = out.jog_repeated {
                     let text = jog_repeated_text(joint, factor);

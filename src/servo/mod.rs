@@ -53,6 +53,17 @@ use crate::units::StepLimits;
 /// but that stayed below the noise floor is folded in anyway (see `step`).
 const STUCK_FACTOR: f64 = 2.0;
 
+/// jo-robust measures J afresh when the joint limits cut its step and what
+/// is left would make less than this share of the reference step
+/// (robust.rs, item 7).
+const BLOCKED_PROGRESS: f64 = 0.5;
+
+/// ... but only after the joints travelled this far (scaled units, one
+/// being an initialisation jog) since J was last measured: a fresh
+/// estimate that the limits block is not measured again at the same pose,
+/// and the run ends at the joint limit.
+const REMEASURE_TRAVEL: f64 = 2.0;
+
 /// Why a run ended without reaching the target.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum FailReason {
@@ -140,10 +151,10 @@ pub struct StepOutcome {
     pub used_gradient_projection: bool,
     /// The limits changed the planned increment.
     pub clamped: bool,
-    /// jo-robust starts measuring J afresh with this step's jog (the
-    /// marker went against its estimate): the console says so, as the
-    /// six jogs that follow are not steps towards the target.
-    pub remeasure_started: bool,
+    /// jo-robust starts measuring J afresh with this step's jog, and why:
+    /// the console says so, as the six jogs that follow are not steps
+    /// towards the target.
+    pub remeasure_started: Option<RemeasureReason>,
     /// jo-robust's re-measurement repeats this step's jog longer, as the
     /// last one left the marker still (friction?): the joint and the new
     /// length in `init_step_rad`s. The console says so, as the joint then
@@ -192,6 +203,30 @@ impl StepOutcome {
     }
 }
 
+/// Why `jo-robust` measures J afresh (robust.rs, items 6 and 7).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RemeasureReason {
+    /// The marker went against the estimate.
+    Contradicted,
+    /// The joint limits cut the step and the rest would not make half of
+    /// it.
+    BlockedByLimits,
+}
+
+impl RemeasureReason {
+    /// What the run log and the console's event panel say.
+    pub fn text(self) -> &'static str {
+        match self {
+            Self::Contradicted => {
+                "the marker went against the estimate: measuring J again (each joint out and back)"
+            }
+            Self::BlockedByLimits => {
+                "the joint limits leave the step unmade: measuring J again (each joint out and back)"
+            }
+        }
+    }
+}
+
 /// `jo-robust`'s re-measurement of J in progress (robust.rs, item 6).
 #[derive(Debug, Clone)]
 struct Reprobe {
@@ -225,6 +260,8 @@ pub struct Servo {
     /// `jo-robust`'s re-measurement of J by Eq. 7's jogs, while it runs.
     reprobe: Option<Reprobe>,
     last_marker: Option<Pixel>,
+    /// Joint travel (scaled units, summed) since J was last measured.
+    travel_since_measure: f64,
     /// Motion applied since `last_marker` was seen.
     pending_dq: JointVector,
     lost: u32,
@@ -260,6 +297,7 @@ impl Servo {
             cond_gradient: RowVector3::zeros(),
             reprobe: None,
             last_marker: None,
+            travel_since_measure: 0.0,
             pending_dq: JointVector::zeros(),
             lost: 0,
             steps: 0,
@@ -329,6 +367,7 @@ impl Servo {
     ) -> StepOutcome {
         self.steps += 1;
         self.pending_dq += applied_dq;
+        self.travel_since_measure += applied_dq.component_div(&self.scale).norm();
         let cond_now = cond(&self.j);
         let Some(x) = marker.filter(|m| m.iter().all(|v| v.is_finite())) else {
             self.lost += 1;
@@ -367,6 +406,7 @@ impl Servo {
             if let Some(Ok(r)) = init.result() {
                 self.adopt_reprobed(&r.j0);
             }
+            self.travel_since_measure = 0.0;
             self.reprobe = None;
             self.pending_dq = JointVector::zeros();
             self.last_marker = Some(x);
@@ -424,24 +464,6 @@ impl Servo {
             return out;
         }
 
-        // jo-robust: the marker went against the estimate; measure J
-        // afresh here (robust.rs, item 6).
-        if self
-            .robust
-            .as_mut()
-            .is_some_and(RobustEstimator::take_contradiction)
-        {
-            let mut init = JacobianInit::remeasure(&self.cfg, &self.j_motor);
-            init.observe(Some(x));
-            let first = init.next_move();
-            let jogged = first.is_some();
-            self.reprobe = Some(Reprobe { init, jogged });
-            let dq = first.unwrap_or_else(JointVector::zeros);
-            let mut out = self.jog(x, &dq, motor_position, update);
-            out.remeasure_started = true;
-            return out;
-        }
-
         // 2. Plan in scaled units, command in motor radians, clamp.
         let dx_d = reference::desired_displacement(&x, &reference);
         let (dq_s, gp) = if self.robust.is_some() {
@@ -458,11 +480,43 @@ impl Servo {
         };
         let dq = dq_s.component_mul(&self.scale);
         let clamped = self.limits.clamp(motor_position, &dq);
+        // Scaling to the maximum step keeps direction; only the joint limits
+        // can cut it.
+        let wanted = self.limits.within_max_step(&dq);
+        let cut_by_limits = (clamped - wanted).norm() > 1e-12;
+        let progress = (self.j * clamped.component_div(&self.scale)).dot(&dx_d)
+            / dx_d.norm_squared().max(1e-12);
+        let blocked = self.robust.is_some()
+            && cut_by_limits
+            && progress < BLOCKED_PROGRESS
+            && self.travel_since_measure >= REMEASURE_TRAVEL;
+
+        // jo-robust: the marker went against the estimate, or a joint held
+        // at its limit leaves the others unable to make the step; measure J
+        // afresh here (robust.rs, item 6).
+        let contradicted = self
+            .robust
+            .as_mut()
+            .is_some_and(RobustEstimator::take_contradiction);
+        let reason = if contradicted {
+            Some(RemeasureReason::Contradicted)
+        } else {
+            blocked.then_some(RemeasureReason::BlockedByLimits)
+        };
+        if let Some(reason) = reason {
+            let mut init = JacobianInit::remeasure(&self.cfg, &self.j_motor);
+            init.observe(Some(x));
+            let first = init.next_move();
+            let jogged = first.is_some();
+            self.reprobe = Some(Reprobe { init, jogged });
+            let dq = first.unwrap_or_else(JointVector::zeros);
+            let mut out = self.jog(x, &dq, motor_position, update);
+            out.remeasure_started = Some(reason);
+            return out;
+        }
+
         out.used_gradient_projection = gp;
         out.clamped = (clamped - dq).norm() > 1e-12;
-        // Scaling to the maximum step keeps direction; only the joint limits
-        // can leave nothing to move.
-        let wanted = self.limits.within_max_step(&dq);
         if clamped.norm() < self.min_dq_rad && wanted.norm() >= self.min_dq_rad {
             out.status = StepStatus::Failed(FailReason::JointLimit);
             return out;
@@ -544,7 +598,7 @@ impl Servo {
             },
             used_gradient_projection: false,
             clamped: false,
-            remeasure_started: false,
+            remeasure_started: None,
             jog_repeated: None,
         }
     }

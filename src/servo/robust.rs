@@ -54,6 +54,18 @@
 //!    longer ([`super::JacobianInit::remeasure`]). In free space under noise, the jogs also
 //!    replace a J0 that noise made wrong in sign. The paper's laws never
 //!    jog.
+//! 7. It also measures J afresh when the joint limits cut its step and
+//!    the rest would make less than half the reference step, once the
+//!    joints have travelled two initialisation jogs since J was last
+//!    measured. Why: a joint held at its limit is never moved, so its
+//!    column is never corrected, and the other joints' motion can change
+//!    what it would do. In singular3 the inner tube starts hidden at its
+//!    lower limit; an estimate that says retracting it would help (a
+//!    one-sided jog under noise) leaves q1 to retract until its limit too,
+//!    and then only q3, which rolls the camera, is free: the run ended
+//!    there in 6-17 % of runs. Measured where the limits stop it, the
+//!    tube's column shows that extending it tilts the camera towards the
+//!    target (docs/servo.md, "Where the limits stop the estimate").
 //!
 //! Everything is in scaled joint units (see `ServoConfig::joint_scale`),
 //! which is what makes an isotropic initial covariance meaningful.

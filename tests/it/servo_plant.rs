@@ -512,3 +512,88 @@ fn jo_robust_says_it_repeats_a_jog_that_friction_held_and_makes_it_twice_as_long
     }
     assert!(repeats > 0, "no jog was held in 6 draws");
 }
+
+/// Drives `law` from `j0` on a linear stand-in for the plant, `x = start +
+/// truth (m - m0)` in pixels per motor radian, from the motor position
+/// `m0`: every commanded increment, why each re-measurement of J started,
+/// and the outcome.
+fn drive_linear(
+    law: LawName,
+    j0: Jacobian,
+    truth: Jacobian,
+    start: Pixel,
+    m0: JointVector,
+) -> (
+    Vec<JointVector>,
+    Vec<ctrvs::servo::RemeasureReason>,
+    Option<ctrvs::servo::StepStatus>,
+) {
+    use rand::SeedableRng;
+    let config = Config::default();
+    let mut servo = ctrvs::servo::Servo::new(&config, law, j0);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+    let (mut m, mut applied) = (m0, JointVector::zeros());
+    let (mut moves, mut reasons) = (Vec::new(), Vec::new());
+    for _ in 0..=config.servo.max_steps {
+        let marker = start + truth * (m - m0);
+        let out = servo.step(Some(marker), &applied, &m, &mut rng);
+        reasons.extend(out.remeasure_started);
+        if !matches!(out.status, ctrvs::servo::StepStatus::Moving) {
+            return (moves, reasons, Some(out.status));
+        }
+        m += out.dq;
+        applied = out.dq;
+        moves.push(out.dq);
+    }
+    (moves, reasons, None)
+}
+
+/// The inner tube hidden at its lower limit (singular3): an estimate that
+/// says retracting it would help (its column measured wrong in sign, as
+/// the detection noise can make a one-sided jog) leaves q1 to do the work;
+/// when q1 reaches its limit too, q3 alone cannot make the step. jo-robust
+/// then measures J afresh where it is, finds that extending the tube
+/// helps, and reaches the target; the same estimate without the
+/// re-measurement ends at the joint limit (MFVS here).
+#[test]
+fn jo_robust_re_measures_when_the_joint_limits_leave_the_step_unmade() {
+    let config = Config::default();
+    let lim = config.motors.step_limits();
+    let lower = lim.map.motor_from_joint(&lim.q_min);
+    // q1 five motor radians above its lower limit, q2 at it.
+    let m0 = JointVector::new(lower[0] + 5.0, lower[1], 0.0);
+    let toward_target = Pixel::new(-1.0, -1.0);
+    // Retracting q1 or extending q2 moves the marker towards the target;
+    // q3 moves it across.
+    let truth = Jacobian::from_columns(&[
+        -0.5 * toward_target,
+        6.0 * toward_target,
+        Pixel::new(-20.0, 20.0),
+    ]);
+    let mut wrong = truth;
+    wrong.set_column(1, &(-truth.column(1)));
+    let start = Pixel::new(400.0, 320.0);
+    let (moves, reasons, end) = drive_linear(LawName::JoRobust, wrong, truth, start, m0);
+    let at = jogs_at(&moves).expect("jo-robust never re-measured");
+    assert_eq!(
+        reasons,
+        [ctrvs::servo::RemeasureReason::BlockedByLimits],
+        "one re-measurement, for the limits"
+    );
+    // Not at once (J0 was just measured), but where the limit cuts q1's
+    // step: within one maximum step (2 motor rad) of it.
+    let q1_travel: f64 = moves[..at].iter().map(|dq| dq[0]).sum();
+    assert!(
+        (-5.0..=-3.0).contains(&q1_travel),
+        "re-measured with q1 {q1_travel} motor rad from its start"
+    );
+    assert_eq!(end, Some(ctrvs::servo::StepStatus::Reached));
+    let (moves, _, end) = drive_linear(LawName::Mfvs, wrong, truth, start, m0);
+    assert_eq!(jogs_at(&moves), None, "MFVS jogged");
+    assert_eq!(
+        end,
+        Some(ctrvs::servo::StepStatus::Failed(
+            ctrvs::servo::FailReason::JointLimit
+        ))
+    );
+}

@@ -63,3 +63,29 @@ fn averaging_frames_at_each_init_pose_gives_a_closer_estimate() {
         assert!(b.success_rate >= a.success_rate, "{:?}", a.law);
     }
 }
+
+/// With the inner tube hidden at its lower limit and q1 retracting towards
+/// its own, a noisy estimate can leave only q3 free, which rolls the camera
+/// and cannot bring the marker in. jo-robust then measures J afresh where
+/// the limits stop it (robust.rs, item 7) and finds the tube's extension,
+/// so it reaches the target at least as often as MFVS and in 95 % of runs
+/// (it failed in 6-17 % of them on seeds 1-12 before it re-measured),
+/// with a lower mean max cond.
+#[test]
+fn jo_robust_reaches_the_target_where_the_limits_stop_its_first_estimate() {
+    let laws = vec![LawName::Mfvs, LawName::JoRobust];
+    let r = geometry_study(&Config::default(), StudyKind::Singular3, 100, 11, laws);
+    let (mfvs, ours) = (&r.levels[0].laws[0], &r.levels[0].laws[1]);
+    assert!(
+        ours.success_rate >= 0.95 && ours.success_rate >= mfvs.success_rate,
+        "jo-robust {} vs MFVS {}",
+        ours.success_rate,
+        mfvs.success_rate
+    );
+    assert!(
+        ours.max_cond.mean < mfvs.max_cond.mean,
+        "max cond {:?} vs {:?}",
+        ours.max_cond,
+        mfvs.max_cond
+    );
+}
