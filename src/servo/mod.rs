@@ -59,9 +59,10 @@ const STUCK_FACTOR: f64 = 2.0;
 const BLOCKED_PROGRESS: f64 = 0.5;
 
 /// ... but only after the joints travelled this far (scaled units, one
-/// being an initialisation jog) since J was last measured: a fresh
-/// estimate that the limits block is not measured again at the same pose,
-/// and the run ends at the joint limit.
+/// being an initialisation jog) since J was last measured: an estimate
+/// just measured that the limits block is not measured again at the same
+/// pose; the step makes what the limits leave, and the run ends at the
+/// joint limit when that is nothing.
 const REMEASURE_TRAVEL: f64 = 2.0;
 
 /// Why a run ended without reaching the target.
@@ -493,7 +494,7 @@ impl Servo {
 
         // jo-robust: the marker went against the estimate, or a joint held
         // at its limit leaves the others unable to make the step; measure J
-        // afresh here (robust.rs, item 6).
+        // afresh here (robust.rs, items 6 and 7).
         let contradicted = self
             .robust
             .as_mut()
