@@ -63,6 +63,12 @@ edges, radius up to 1.5x the spot's and up to 40 px, some next to the spot.
 Then: motion blur (half the frames, 3-15 px at a random angle), Gaussian
 sensor noise (sigma 0-8), JPEG quality 35-95.  10 % of frames have no spot.
 
+`--fov F` blacks out what lies outside a centred circle of radius F times
+half the frame's diagonal, as an endoscope's optics do (before the noise
+and JPEG; the label is the centroid of the spot's part inside, and a spot
+wholly outside makes a frame without a spot). Without it the frames are
+the same as before the option existed.
+
 `--compositing sprite` draws the spot another way, as an 8-bit sRGB sprite
 (`add_sprite_spot`: an additive red glow and a near-white plateau, no light
 model), a probe of how much the detector depends on the look of the spot.
@@ -79,7 +85,7 @@ by variant.  Deterministic: same --seed, same corpus.
 Usage:
   python3 scripts/build_real_corpus.py --out /tmp/corpus [--n 600] [--seed 1]
       [--split tune|test|both|heldout] [--profile broad|issue-reserved]
-      [--compositing physical|sprite]
+      [--compositing physical|sprite] [--fov 0.78]
   ctrvs detect --eval /tmp/corpus/tune --method all
   ctrvs detect --eval /tmp/corpus/test --method all
 Needs: python3, numpy, opencv-python-headless, apt-get, dpkg-deb.
@@ -263,7 +269,7 @@ def add_highlights(lin, n, max_r, near, rng):
 VISIBLE_LEVELS = 16
 
 
-def add_spot(lin, cx, cy, radius, core, rng, look_rng, params):
+def add_spot(lin, cx, cy, radius, core, rng, look_rng, params, view=None):
     """The laser spot (model in the module doc); returns the label.
 
     `look_rng` draws the camera's look of the spot (halo profile, ISP
@@ -303,6 +309,8 @@ def add_spot(lin, cx, cy, radius, core, rng, look_rng, params):
     changed = np.abs(to_8(patch).astype(np.int16) - before).max(axis=2)
     params["visible_px"] = int((changed >= VISIBLE_LEVELS).sum())
     inside = e >= 0.5 * amp * (1 + h)
+    if view is not None:  # only what the endoscope's optics show
+        inside &= view[y0:y1, x0:x1]
     if not inside.any():
         return None
     core_px = lin[y0:y1, x0:x1][inside]
@@ -310,7 +318,7 @@ def add_spot(lin, cx, cy, radius, core, rng, look_rng, params):
     return float(xx[inside].mean()), float(yy[inside].mean())
 
 
-def add_sprite_spot(img, cx, cy, radius, core, rng, params):
+def add_sprite_spot(img, cx, cy, radius, core, rng, params, view=None):
     """The spot as an 8-bit sRGB sprite (`--compositing sprite`): another
     look than `add_spot`'s light, to measure how much the detector depends
     on the look of the spot (docs/vision.md, sixth round). `img` is the
@@ -353,6 +361,8 @@ def add_sprite_spot(img, cx, cy, radius, core, rng, params):
     params["visible_px"] = int((changed >= VISIBLE_LEVELS).sum())
     params["white_core"] = bool(core)
     inside = alpha[..., 0] >= 0.5 if core else glow >= 0.5 * red
+    if view is not None:
+        inside &= view[y0:y1, x0:x1]
     if not inside.any():
         return None
     return float(xx[inside].mean()), float(yy[inside].mean())
@@ -376,11 +386,26 @@ PROFILES = {
 }
 
 
-def frame(photo, family, rng, look_rng, profile, compositing="physical"):
+def field_of_view(fov):
+    """The endoscope's circular field of view, radius `fov` times half the
+    frame's diagonal, centred: (inside as booleans, gain 0..1 with a 4 px
+    soft edge), or None for the whole frame."""
+    if fov is None:
+        return None
+    yy, xx = np.mgrid[0:HEIGHT, 0:WIDTH].astype(np.float32)
+    d = np.hypot(xx - WIDTH / 2, yy - HEIGHT / 2)
+    r = fov * 0.5 * np.hypot(WIDTH, HEIGHT)
+    return d <= r - 2.0, np.clip((r - d) / 4.0, 0.0, 1.0)[..., None]
+
+
+def frame(photo, family, rng, look_rng, profile, compositing="physical", view=None):
     """One frame: image (8-bit BGR), label (u, v) or None, and the drawn
     parameters (for `params.csv`: which variants a detector misses).
     `compositing` "sprite" draws the spot with `add_sprite_spot` after the
-    frame is in sRGB levels instead of `add_spot`'s light."""
+    frame is in sRGB levels instead of `add_spot`'s light. `view` (from
+    `field_of_view`) blacks out what lies outside the endoscope's optics
+    before the sensor noise and JPEG; a spot then counts only by its part
+    inside."""
     params = {}
     lin = background(photo, family, rng)
     has_spot = rng.random() >= 0.10
@@ -406,16 +431,20 @@ def frame(photo, family, rng, look_rng, profile, compositing="physical"):
         core = rng.random() < profile["core_share"]
         params.update(radius=radius, bright_core=core)
         if compositing == "physical":
-            label = add_spot(lin, cx, cy, radius, core, rng, look_rng, params)
+            label = add_spot(lin, cx, cy, radius, core, rng, look_rng, params,
+                             None if view is None else view[0])
     img = to_8(lin)
     if has_spot and compositing == "sprite":
         levels = img.astype(np.float32)
-        label = add_sprite_spot(levels, cx, cy, radius, core, look_rng, params)
+        label = add_sprite_spot(levels, cx, cy, radius, core, look_rng, params,
+                                None if view is None else view[0])
         img = levels.astype(np.uint8)
     params["blur"] = 0
     if rng.random() < 0.5:
         params["blur"] = int(rng.integers(3, 16))
         img = motion_blur(img, params["blur"], rng.uniform(0, np.pi))
+    if view is not None:
+        img = (img * view[1] + 0.5).astype(np.uint8)
     sigma = rng.uniform(0, 8)
     img = np.clip(img + rng.normal(0, sigma, img.shape), 0, 255).astype(np.uint8)
     quality = int(rng.integers(35, 96))
@@ -453,8 +482,15 @@ def main():
     ap.add_argument("--compositing", choices=["physical", "sprite"], default="physical",
                     help="how spots are drawn: light added in linear light (default) or an "
                     "sRGB sprite (another look to evaluate on, see add_sprite_spot)")
+    ap.add_argument("--fov", type=float, default=None,
+                    help="black out all but a centred circle of this radius, as a fraction of "
+                    "half the frame's diagonal (an endoscope's field of view; 0.78 blacks the "
+                    "corners); a spot counts only by its part inside")
     ap.add_argument("--cache", default=os.path.expanduser("~/.cache/ctrvs-corpus"))
     args = ap.parse_args()
+    if args.fov is not None and not 0.1 <= args.fov <= 1.0:
+        ap.error("--fov must be between 0.1 and 1.0")
+    view = field_of_view(args.fov)
     splits = ["tune", "test"] if args.split == "both" else [args.split]
     photos = [] if splits == ["heldout"] else sorted(
         fetch_sources(args.cache, PACKAGES), key=os.path.basename)
@@ -475,7 +511,7 @@ def main():
             family = FAMILIES[i % len(FAMILIES)]
             k = int(rng.integers(len(mine)))
             buf, label, params = frame(images[k], family, rng, look_rng, PROFILES[args.profile],
-                                        args.compositing)
+                                        args.compositing, view)
             name = f"{family}/{i:05d}_{photo_name(mine[k])}.jpg"
             os.makedirs(os.path.join(root, family), exist_ok=True)
             buf.tofile(os.path.join(root, name))
