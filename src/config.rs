@@ -452,6 +452,11 @@ pub struct DetectorConfig {
     /// marker to be reported, 0..1 (0 = a marker in every frame with a
     /// candidate, as the paper's rule).
     pub spot_score_min: f64,
+    /// Intensity+gradient: the endoscope's circular field of view, `[cx,
+    /// cy, r]` in frame pixels, or empty for the whole frame. Outside it
+    /// the frame is black, which the search would take for dark tissue
+    /// (see `vision::field_of_view`).
+    pub field_of_view_px: Vec<f64>,
     /// MR/BD: saliency threshold as a fraction of the map's maximum (0..1).
     pub saliency_threshold: f64,
     /// MR/BD: the frame is shrunk by this integer factor before SLIC.
@@ -476,6 +481,7 @@ impl Default for DetectorConfig {
             halo_red_dominance: 0.0,
             abstain_margin: 0.15,
             spot_score_min: 0.35,
+            field_of_view_px: Vec::new(),
             saliency_threshold: 0.5,
             saliency_downsample: 2,
             superpixel_size_px: 10,

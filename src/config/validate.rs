@@ -374,6 +374,18 @@ fn detector(c: &Config) -> Check {
     if d.lambda + d.mu <= 0.0 || d.lambda + d.mu > 1.0 + 1e-9 {
         return fail("detector.mu", "lambda + mu must be in (0, 1]");
     }
+    if !matches!(d.field_of_view_px[..], [] | [_, _, _])
+        || d.field_of_view_px.iter().any(|v| !v.is_finite())
+        || d.field_of_view_px.get(2).is_some_and(|&r| r <= 0.0)
+    {
+        return fail(
+            "detector.field_of_view_px",
+            format!(
+                "must be [] (the whole frame) or [cx, cy, r] in pixels with r > 0, got {:?}",
+                d.field_of_view_px
+            ),
+        );
+    }
     Ok(())
 }
 

@@ -46,6 +46,7 @@ use opencv::core::{Mat, Point, Rect};
 use opencv::prelude::*;
 
 use super::candidates::{self, Region, Weights, grey, grow};
+use super::field_of_view::FieldOfView;
 use super::frame::to_bgr8;
 use super::spot::{self, Candidate, SpotSearch};
 use super::{Detector, Marker};
@@ -102,7 +103,7 @@ impl IntensityGradient {
             },
             kernel: None,
             point: None,
-            search: SpotSearch::default(),
+            search: SpotSearch::with_field_of_view(FieldOfView::from_config(&c.field_of_view_px)),
             abstention: None,
         }
     }

@@ -12,6 +12,7 @@
 pub mod boost;
 pub mod candidates;
 pub mod dataset;
+pub mod field_of_view;
 pub mod frame;
 pub mod image_file;
 pub mod intensity;

@@ -52,6 +52,7 @@ use opencv::imgproc;
 use opencv::prelude::*;
 
 use super::candidates::Weights;
+use super::field_of_view::FieldOfView;
 
 mod model;
 mod region;
@@ -151,6 +152,9 @@ pub struct SpotSearch {
     /// level. A seed inside one of them, at the same or a lower level,
     /// would flood it again (textured frames offer many such seeds).
     overflowed: Vec<(u16, u8)>,
+    /// The endoscope's field of view, if configured: the half image's
+    /// pixels outside it take the colour of the view.
+    fov: Option<FieldOfView>,
     /// Offset of the half image in the frame (full pixels) and its size.
     origin: (i32, i32),
     size: (i32, i32),
@@ -184,6 +188,15 @@ static RINGS: std::sync::LazyLock<Vec<Vec<(i32, i32)>>> = std::sync::LazyLock::n
 });
 
 impl SpotSearch {
+    /// A search that treats what lies outside `fov` (frame pixels) as no
+    /// tissue; `None`: the whole frame is the view.
+    pub fn with_field_of_view(fov: Option<FieldOfView>) -> Self {
+        Self {
+            fov,
+            ..Self::default()
+        }
+    }
+
     /// Halves the `crop` of the continuous BGR frame `bgr` (means of 2 x 2
     /// pixels: the smallest spots stay a peak) and computes P, its 5 x 5
     /// maximum and the background grid of C. Returns false when the crop
@@ -215,6 +228,9 @@ impl SpotSearch {
             0.0,
             imgproc::INTER_AREA,
         )?;
+        if let Some(fov) = &self.fov {
+            fov.fill_outside(self.half.data_bytes_mut()?, (hw, hh), self.origin);
+        }
         opencv::core::split(&self.half, &mut self.planes)?;
         let plane = |k: usize| self.planes.get(k);
         let (b, g, r) = (plane(0)?, plane(1)?, plane(2)?);

@@ -158,3 +158,46 @@ fn centroid_is_sub_pixel_on_a_clean_spot() {
         assert!(!m.contour.is_empty());
     }
 }
+
+/// `detector.field_of_view_px`: what lies outside the endoscope's disc is
+/// not searched, full frame and tracked alike. A clean spot in a corner is
+/// found without the setting and not with a disc that leaves the corner
+/// out, while a spot inside the disc still is.
+#[test]
+fn nothing_outside_the_field_of_view_is_a_marker() {
+    let mut config = Config::default();
+    let mut renderer = Renderer::new(720, 576, 8, RenderStyle::default());
+    let frame = |renderer: &mut Renderer, (u, v): (f64, f64), k: u64| {
+        let view = ctrvs::sim::MarkerView {
+            pixel: Some((u, v)),
+            depth_mm: 100.0,
+            radius_px: 8.0,
+            visible: true,
+        };
+        renderer.render(&view, k).expect("render").0
+    };
+    let corner = frame(&mut renderer, (60.0, 50.0), 0);
+    let centre = frame(&mut renderer, (400.0, 300.0), 1);
+    for tracked in [false, true] {
+        let mut det =
+            vision::detector_for(DetectorMethod::IntensityGradient, &config.detector, tracked);
+        let m = det
+            .detect(&corner)
+            .expect("detect")
+            .expect("the corner spot, no disc set");
+        assert!((m.u - 60.0).hypot(m.v - 50.0) < 2.0, "{:?}", (m.u, m.v));
+    }
+    config.detector.field_of_view_px = vec![360.0, 288.0, 300.0];
+    ctrvs::config::validate::validate(&config).expect("a valid disc");
+    for tracked in [false, true] {
+        let mut det =
+            vision::detector_for(DetectorMethod::IntensityGradient, &config.detector, tracked);
+        let found = det.detect(&corner).expect("detect");
+        assert!(found.is_none(), "outside the disc: {found:?}");
+        let m = det
+            .detect(&centre)
+            .expect("detect")
+            .expect("the spot inside the disc");
+        assert!((m.u - 400.0).hypot(m.v - 300.0) < 2.0, "{:?}", (m.u, m.v));
+    }
+}
