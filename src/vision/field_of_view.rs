@@ -5,8 +5,8 @@
 //! down the background of C near the rim (so texture there stands out)
 //! and darkens the tissue rings of every candidate that reaches it. On the
 //! real-photograph corpus with its corners blacked out
-//! (`build_real_corpus.py --fov 0.78`) that cost 3-5 points of success on
-//! the spots inside the view, some far from the rim (docs/vision.md).
+//! (`build_real_corpus.py --fov 0.78`) the search lost 3-4 % of the spots
+//! inside the view, some far from the rim (docs/vision.md).
 //! With the disc configured, the half image's pixels outside it take the
 //! mean colour of the pixels inside (of the searched window), so the rim
 //! adds no contrast of its own.
