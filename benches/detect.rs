@@ -5,7 +5,9 @@
 //! Run with `cargo bench --bench detect`. With `CTRVS_BENCH_FRAME=PATH` (an
 //! image, e.g. a frame of the real-photograph corpus of
 //! scripts/build_real_corpus.py) intensity+gradient, full frame and tracked,
-//! is also timed on that frame.
+//! is also timed on that frame; with `CTRVS_BENCH_FOV=CX,CY,R` as well,
+//! again with that `detector.field_of_view_px` (a frame with black corners,
+//! e.g. from `build_real_corpus.py --fov 0.78`).
 
 use std::hint::black_box;
 
@@ -58,15 +60,29 @@ fn bench(c: &mut Criterion) {
             Ok(m) => m,
             Err(e) => panic!("CTRVS_BENCH_FRAME: {e}"),
         };
-        let mut d = vision::detector_for(DetectorMethod::IntensityGradient, &config, false);
-        group.bench_function("intensity-gradient-real-frame", |b| {
-            b.iter(|| black_box(d.detect(black_box(&real))))
-        });
-        let mut tracked = Tracked::new(&config);
-        let _ = tracked.detect(&real);
-        group.bench_function("intensity-gradient-tracked-real-frame", |b| {
-            b.iter(|| black_box(tracked.detect(black_box(&real))))
-        });
+        let mut configs = vec![("", config.clone())];
+        if let Ok(fov) = std::env::var("CTRVS_BENCH_FOV") {
+            let disc = fov
+                .split(',')
+                .map(|v| v.trim().parse::<f64>())
+                .collect::<Result<Vec<_>, _>>()
+                .unwrap_or_else(|e| panic!("CTRVS_BENCH_FOV: CX,CY,R in pixels: {e}"));
+            let mut with = config.clone();
+            with.field_of_view_px = disc;
+            configs.push(("-fov", with));
+        }
+        for (suffix, c) in &configs {
+            let mut d = vision::detector_for(DetectorMethod::IntensityGradient, c, false);
+            group.bench_function(format!("intensity-gradient-real-frame{suffix}"), |b| {
+                b.iter(|| black_box(d.detect(black_box(&real))))
+            });
+            let mut tracked = Tracked::new(c);
+            let _ = tracked.detect(&real);
+            group.bench_function(
+                format!("intensity-gradient-tracked-real-frame{suffix}"),
+                |b| b.iter(|| black_box(tracked.detect(black_box(&real)))),
+            );
+        }
     }
     group.finish();
 }
