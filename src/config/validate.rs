@@ -375,13 +375,15 @@ fn detector(c: &Config) -> Check {
         return fail("detector.mu", "lambda + mu must be in (0, 1]");
     }
     if !matches!(d.field_of_view_px[..], [] | [_, _, _])
-        || d.field_of_view_px.iter().any(|v| !v.is_finite())
+        || d.field_of_view_px
+            .iter()
+            .any(|v| v.is_nan() || v.abs() > 1e6)
         || d.field_of_view_px.get(2).is_some_and(|&r| r <= 0.0)
     {
         return fail(
             "detector.field_of_view_px",
             format!(
-                "must be [] (the whole frame) or [cx, cy, r] in pixels with r > 0, got {:?}",
+                "must be [] (the whole frame) or [cx, cy, r] in pixels, each within +-1000000 and r > 0, got {:?}",
                 d.field_of_view_px
             ),
         );
