@@ -16,11 +16,14 @@ lock on a highlight). Each frame gets its own sensor noise; the motion
 blur and the JPEG quality are the sequence's. Frames go into an MJPEG AVI
 (read back by `ctrvs detect`, which tracks in a video) and, decoded from
 that AVI, into PNGs with labels.csv for `ctrvs detect --eval` (the same
-pixels, judged one by one).
+pixels, judged one by one). `--fov` blacks out the corners as
+`build_real_corpus.py --fov` does; `--config` is passed to `ctrvs detect`
+(e.g. one with `[detector] field_of_view_px`).
 
 Usage:
   python3 scripts/tracked_sequences.py --out /tmp/seq [--sequences 50]
       [--frames 60] [--gap 15] [--seed 1] [--ctrvs target/release/ctrvs]
+      [--fov 0.78 [--config with-fov.toml]]
   prints ok / miss / wrong place / false positive / true negative per
   family for both modes (success as `ctrvs detect --eval`: within 5 px,
   or nothing reported where there is no spot).
@@ -44,8 +47,9 @@ import build_real_corpus as corpus  # noqa: E402
 TOLERANCE_PX = 5.0
 
 
-def sequence(photo, family, rng, frames, gap):
-    """Frames (8-bit BGR) and labels ((u, v) or None) of one sequence."""
+def sequence(photo, family, rng, frames, gap, view=None):
+    """Frames (8-bit BGR) and labels ((u, v) or None) of one sequence;
+    `view` as `build_real_corpus.field_of_view` gives it."""
     base = corpus.background(photo, family, rng)
     profile = corpus.PROFILES["issue-reserved"]
     r_lo, r_hi = profile["radius"]
@@ -77,10 +81,13 @@ def sequence(photo, family, rng, frames, gap):
             pos = pos + step
             label = corpus.add_spot(lin, pos[0], pos[1], radius, True,
                                     np.random.default_rng(spot_seed),
-                                    np.random.default_rng(look_seed), {})
+                                    np.random.default_rng(look_seed), {},
+                                    None if view is None else view[0])
         img = corpus.to_8(lin)
         if blur:
             img = corpus.motion_blur(img, blur, blur_angle)
+        if view is not None:
+            img = (img * view[1] + 0.5).astype(np.uint8)
         img = np.clip(img + rng.normal(0, sigma, img.shape), 0, 255).astype(np.uint8)
         out.append((img, label))
     return out, quality
@@ -118,9 +125,11 @@ def outcome(label, found):
     return "ok" if math.dist(label, found) <= TOLERANCE_PX else "wrong"
 
 
-def detect(ctrvs, paths):
-    """`ctrvs detect PATHS`; exits with its last line of stderr if it fails."""
-    res = subprocess.run([ctrvs, "detect", *paths], capture_output=True, text=True)
+def detect(ctrvs, config, paths):
+    """`ctrvs detect [--config CONFIG] PATHS`; exits with its last line of
+    stderr if it fails."""
+    flags = [] if config is None else ["--config", config]
+    res = subprocess.run([ctrvs, "detect", *flags, *paths], capture_output=True, text=True)
     if res.returncode != 0:
         last = res.stderr.strip().splitlines()[-1:] or ["no message"]
         sys.exit(f"tracked_sequences.py: ctrvs detect failed: {last[0]}")
@@ -146,6 +155,10 @@ def main():
     ap.add_argument("--gap", type=int, default=15, help="frames without the spot at the end")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--ctrvs", default="target/release/ctrvs")
+    ap.add_argument("--config", default=None,
+                    help="config file for ctrvs detect (e.g. with [detector] field_of_view_px)")
+    ap.add_argument("--fov", type=float, default=None,
+                    help="black out all but a centred disc, as build_real_corpus.py --fov")
     ap.add_argument("--cache", default=os.path.expanduser("~/.cache/ctrvs-corpus"))
     args = ap.parse_args()
     if not 0 <= args.gap < args.frames:
@@ -154,6 +167,11 @@ def main():
         ap.error("--sequences must be at least 1")
     if not os.access(args.ctrvs, os.X_OK):
         ap.error(f"{args.ctrvs} is not an executable: run cargo build --release first")
+    if args.fov is not None and not 0.1 <= args.fov <= 1.0:
+        ap.error("--fov must be between 0.1 and 1.0")
+    if args.config is not None and not os.path.isfile(args.config):
+        ap.error(f"--config {args.config}: no such file")
+    view = corpus.field_of_view(args.fov)
     photos = sorted(corpus.fetch_sources(args.cache, corpus.PACKAGES), key=os.path.basename)
     test = [p for i, p in enumerate(photos) if corpus.split_of(i) == "test"]
     images = [cv2.imread(p, cv2.IMREAD_COLOR) for p in test]
@@ -165,7 +183,7 @@ def main():
     for s in range(args.sequences):
         family = corpus.FAMILIES[s % len(corpus.FAMILIES)]
         k = int(rng.integers(len(test)))
-        frames, quality = sequence(images[k], family, rng, args.frames, args.gap)
+        frames, quality = sequence(images[k], family, rng, args.frames, args.gap, view)
         name = f"{family}_{s:03d}_{corpus.photo_name(test[k])}"
         path, names = write(args.out, name, frames, quality)
         videos.append((path, family, [lab for _, lab in frames]))
@@ -178,7 +196,7 @@ def main():
 
     tracked = collections.defaultdict(collections.Counter)
     for path, family, labs in videos:
-        res = detect(args.ctrvs, [path])
+        res = detect(args.ctrvs, args.config, [path])
         lines = [json.loads(line) for line in res.stdout.splitlines()]
         if len(lines) != len(labs):
             raise RuntimeError(f"{path}: {len(lines)} results for {len(labs)} frames")
@@ -189,8 +207,9 @@ def main():
             tracked["(all)"][o] += 1
     still = collections.defaultdict(collections.Counter)
     folders = os.path.join(args.out, "frames")
-    res = detect(args.ctrvs, sorted(os.path.join(folders, d) for d in os.listdir(folders)
-                                    if os.path.isdir(os.path.join(folders, d))))
+    res = detect(args.ctrvs, args.config,
+                 sorted(os.path.join(folders, d) for d in os.listdir(folders)
+                        if os.path.isdir(os.path.join(folders, d))))
     root = os.path.join(args.out, "frames") + os.sep
     for line in res.stdout.splitlines():
         j = json.loads(line)
