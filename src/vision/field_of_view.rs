@@ -9,7 +9,10 @@
 //! inside the view, some far from the rim (docs/vision.md).
 //! With the disc configured, the half image's pixels outside it take the
 //! mean colour of the pixels inside (of the searched window), so the rim
-//! adds no contrast of its own.
+//! adds no contrast of its own: the detector then behaves as on frames
+//! without black corners, the spots won back and, where no spot is, the
+//! false positives that the rim's candidates had hidden by making it
+//! abstain.
 
 /// A disc in full-frame pixels: centre and radius.
 #[derive(Debug, Clone, Copy, PartialEq)]
