@@ -398,6 +398,14 @@ def field_of_view(fov):
     return d <= r - 2.0, np.clip((r - d) / 4.0, 0.0, 1.0)[..., None]
 
 
+def black_out(img, view):
+    """`img` (8-bit) with what lies outside `view` (from `field_of_view`)
+    blacked out; unchanged for the whole frame (`view` None)."""
+    if view is None:
+        return img
+    return (img * view[1] + 0.5).astype(np.uint8)
+
+
 def frame(photo, family, rng, look_rng, profile, compositing="physical", view=None):
     """One frame: image (8-bit BGR), label (u, v) or None, and the drawn
     parameters (for `params.csv`: which variants a detector misses).
@@ -443,8 +451,7 @@ def frame(photo, family, rng, look_rng, profile, compositing="physical", view=No
     if rng.random() < 0.5:
         params["blur"] = int(rng.integers(3, 16))
         img = motion_blur(img, params["blur"], rng.uniform(0, np.pi))
-    if view is not None:
-        img = (img * view[1] + 0.5).astype(np.uint8)
+    img = black_out(img, view)
     sigma = rng.uniform(0, 8)
     img = np.clip(img + rng.normal(0, sigma, img.shape), 0, 255).astype(np.uint8)
     quality = int(rng.integers(35, 96))

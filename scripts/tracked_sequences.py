@@ -86,8 +86,7 @@ def sequence(photo, family, rng, frames, gap, view=None):
         img = corpus.to_8(lin)
         if blur:
             img = corpus.motion_blur(img, blur, blur_angle)
-        if view is not None:
-            img = (img * view[1] + 0.5).astype(np.uint8)
+        img = corpus.black_out(img, view)
         img = np.clip(img + rng.normal(0, sigma, img.shape), 0, 255).astype(np.uint8)
         out.append((img, label))
     return out, quality
