@@ -443,10 +443,13 @@ pub struct DetectorConfig {
     /// 0..1. Both 0 (the default): no gate; the spot score weighs colour.
     pub halo_red_dominance: f64,
     /// Intensity+gradient: when a second candidate (not part of the best
-    /// one) has at least (1 - this) of the best's probability of being the
-    /// spot, report no marker rather than guess, 0..1 (0 = never abstain,
-    /// the paper's rule).
-    pub abstain_margin: f64,
+    /// one) has log-odds of being the spot within this of the best's,
+    /// report no marker rather than guess, 0..20 (0 = never abstain, the
+    /// paper's rule). Log-odds, because given that one of the two is the
+    /// spot, the best is it with probability sigmoid(difference): 1 means
+    /// abstain below 73 %, whatever the two probabilities are (0.9999
+    /// against 0.94 is a clear choice; 0.6 against 0.5 is not).
+    pub abstain_log_odds: f64,
     /// Intensity+gradient: the best candidate's probability of being the
     /// spot (the learned score, see `vision::spot`) must reach this for a
     /// marker to be reported, 0..1 (0 = a marker in every frame with a
@@ -479,7 +482,7 @@ impl Default for DetectorConfig {
             spot_contrast: 20.0,
             halo_red_gain: 0.0,
             halo_red_dominance: 0.0,
-            abstain_margin: 0.15,
+            abstain_log_odds: 1.0,
             spot_score_min: 0.35,
             field_of_view_px: Vec::new(),
             saliency_threshold: 0.5,

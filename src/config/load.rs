@@ -195,6 +195,13 @@ fn line_of_key(text: &str, dotted: &str) -> usize {
     table_line.unwrap_or(1)
 }
 
+/// Keys that earlier versions had, and what took their place: a config
+/// written for one of them gets this instead of a guess at a spelling.
+const REPLACED_KEYS: &[(&str, &str)] = &[(
+    "abstain_margin",
+    "was replaced by `abstain_log_odds` on 2026-12-22 (a margin in log-odds, default 1; see config/default.toml)",
+)];
+
 /// Rewrites serde's "unknown field `x`, expected one of `a`, `b`" into
 /// "unknown key `x` (did you mean `a`?)" and lower-cases the rest.
 fn reason_with_hint(message: &str) -> String {
@@ -210,6 +217,10 @@ fn reason_with_hint(message: &str) -> String {
         "unknown value"
     };
     let bad = quoted[0];
+    let replaced = REPLACED_KEYS.iter().find(|(old, _)| *old == bad);
+    if let Some((_, instead)) = replaced.filter(|_| what == "unknown key") {
+        return format!("key `{bad}` {instead}");
+    }
     let best = quoted[1..]
         .iter()
         .map(|c| (strsim::levenshtein(bad, c), *c))
@@ -270,6 +281,11 @@ mod tests {
     fn hint_picks_closest_key() {
         let r = reason_with_hint("unknown field `fxx`, expected one of `fx`, `fy`, `width`");
         assert_eq!(r, "unknown key `fxx` (did you mean `fx`?)");
+        let r = reason_with_hint("unknown field `abstain_margin`, expected one of `mu`");
+        assert!(
+            r.starts_with("key `abstain_margin` was replaced by `abstain_log_odds`"),
+            "{r}"
+        );
     }
 
     #[test]

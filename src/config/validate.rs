@@ -151,7 +151,7 @@ const RANGES: &[Range] = &[
     Range { key: "detector.spot_contrast", lo: 1.0, hi: 255.0, why: "levels of P above the tissue", get: |c| vec![c.detector.spot_contrast] },
     Range { key: "detector.halo_red_gain", lo: 0.0, hi: 1.0, why: "fraction of the tissue's redness", get: |c| vec![c.detector.halo_red_gain] },
     Range { key: "detector.halo_red_dominance", lo: 0.0, hi: 1.0, why: "fraction of the red gain", get: |c| vec![c.detector.halo_red_dominance] },
-    Range { key: "detector.abstain_margin", lo: 0.0, hi: 1.0, why: "fraction of the best score", get: |c| vec![c.detector.abstain_margin] },
+    Range { key: "detector.abstain_log_odds", lo: 0.0, hi: 20.0, why: "a difference of log-odds", get: |c| vec![c.detector.abstain_log_odds] },
     Range { key: "detector.spot_score_min", lo: 0.0, hi: 1.0, why: "a probability", get: |c| vec![c.detector.spot_score_min] },
     Range { key: "detector.saliency_threshold", lo: 0.0, hi: 1.0, why: "", get: |c| vec![c.detector.saliency_threshold] },
     Range { key: "detector.saliency_downsample", lo: 1.0, hi: 8.0, why: "", get: |c| vec![f64::from(c.detector.saliency_downsample)] },

@@ -34,9 +34,10 @@
 //!   tissue does not merge with it), centroid by moments.
 //! - *Abstain rather than guess.* A best candidate below `spot_score_min`
 //!   (probability) gives no marker; when a second candidate far from it
-//!   scores at least (1 - `abstain_margin`) of its probability, no marker
-//!   is reported and [`Detector::abstention`] says why: for servoing a wrong
-//!   position is worse than "marker lost".
+//!   has log-odds within `abstain_log_odds` of its own (given that one of
+//!   the two is the spot, the best is it with less than sigmoid of that),
+//!   no marker is reported and [`Detector::abstention`] says why: for
+//!   servoing a wrong position is worse than "marker lost".
 //! - *Optional colour gate* (`halo_red_gain`, `halo_red_dominance`, both 0
 //!   by default): the winner's halo must be redder than the tissue (see
 //!   [`red_halo`]); the score already weighs colour, softly.
@@ -68,7 +69,7 @@ struct Params {
     halo_red_gain: f64,
     halo_red_dominance: f64,
     spot_score_min: f64,
-    abstain_margin: f64,
+    abstain_log_odds: f64,
 }
 
 /// Intensity + gradient detector over the whole frame (or a given window).
@@ -99,7 +100,7 @@ impl IntensityGradient {
                 halo_red_gain: c.halo_red_gain,
                 halo_red_dominance: c.halo_red_dominance,
                 spot_score_min: c.spot_score_min,
-                abstain_margin: c.abstain_margin,
+                abstain_log_odds: c.abstain_log_odds,
             },
             kernel: None,
             point: None,
@@ -244,12 +245,19 @@ impl IntensityGradient {
             (oc.u - bc.u).hypot(oc.v - bc.v) > bc.radius + oc.radius + 5.0
         });
         if let Some(r) = rival
-            && p.abstain_margin > 0.0
-            && r.probability >= (1.0 - p.abstain_margin) * best.probability
+            && too_close_to_choose(bc.logit, r.candidate.logit, p.abstain_log_odds)
         {
             self.abstention = Some(format!(
-                "two candidates score alike: ({:.0}, {:.0}) {:.2} and ({:.0}, {:.0}) {:.2}",
-                bc.u, bc.v, best.probability, r.candidate.u, r.candidate.v, r.probability
+                "two candidates score alike: ({:.0}, {:.0}) {:.3} and ({:.0}, {:.0}) {:.3} \
+                 (log-odds {:.2} and {:.2})",
+                bc.u,
+                bc.v,
+                best.probability,
+                r.candidate.u,
+                r.candidate.v,
+                r.probability,
+                bc.logit,
+                r.candidate.logit
             ));
             return Ok(None);
         }
@@ -290,6 +298,15 @@ impl Detector for IntensityGradient {
     fn abstention(&self) -> Option<&str> {
         self.abstention.as_deref()
     }
+}
+
+/// Whether the best candidate and a far rival score too close to choose:
+/// given that one of the two is the spot, the best is it with probability
+/// sigmoid(best - rival) of their log-odds, so the rule abstains when that
+/// difference is below `margin` (0 = never). A margin on the probabilities
+/// themselves would abstain on 0.9999 against 0.94, a clear choice.
+fn too_close_to_choose(best_logit: f64, rival_logit: f64, margin: f64) -> bool {
+    margin > 0.0 && best_logit - rival_logit < margin
 }
 
 /// Whether the halo around the region `rect` is redder than the tissue
@@ -410,4 +427,27 @@ pub(crate) fn mean_gradient(
         }
     }
     255.0 * f64::from(on) / f64::from(n.max(1))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::too_close_to_choose;
+
+    fn logit(p: f64) -> f64 {
+        (p / (1.0 - p)).ln()
+    }
+
+    #[test]
+    fn candidates_are_too_close_to_choose_by_their_log_odds() {
+        // Probabilities near 1 that a fraction of the best would call
+        // alike are far apart in log-odds: a clear choice.
+        assert!(!too_close_to_choose(logit(0.9999), logit(0.94), 1.0));
+        // Alike, and equal, candidates are not.
+        assert!(too_close_to_choose(logit(0.6), logit(0.5), 1.0));
+        assert!(too_close_to_choose(2.0, 2.0, 1.0));
+        // Just past the margin the best is chosen; a margin of 0 never
+        // abstains.
+        assert!(!too_close_to_choose(3.1, 2.0, 1.0));
+        assert!(!too_close_to_choose(2.0, 2.0, 0.0));
+    }
 }

@@ -68,7 +68,7 @@ pub trait Detector {
     fn reset(&mut self) {}
 
     /// Why the last frame gave no marker when the detector saw candidates
-    /// but declined to choose (see `detector.abstain_margin`); `None` when
+    /// but declined to choose (see `detector.abstain_log_odds`); `None` when
     /// it found a marker or nothing worth reporting.
     fn abstention(&self) -> Option<&str> {
         None

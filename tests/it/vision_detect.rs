@@ -104,7 +104,7 @@ fn two_alike_spots_make_the_detector_abstain_with_a_reason() {
     assert!(why.contains("two candidates score alike"), "{why}");
     // Without abstention one of the two is reported.
     let mut config = Config::default();
-    config.detector.abstain_margin = 0.0;
+    config.detector.abstain_log_odds = 0.0;
     let mut det = vision::detector_for(DetectorMethod::IntensityGradient, &config.detector, false);
     let m = det.detect(&img).expect("detect").expect("a spot");
     let d = |u: f64, v: f64| (m.u - u).hypot(m.v - v);
@@ -120,7 +120,7 @@ fn two_alike_spots_make_the_detector_abstain_with_a_reason() {
 fn without_score_floor_or_abstention_the_best_highlight_is_reported() {
     let mut config = Config::default();
     config.detector.spot_score_min = 0.0;
-    config.detector.abstain_margin = 0.0;
+    config.detector.abstain_log_odds = 0.0;
     let img = no_spot_frame();
     let mut det = vision::detector_for(DetectorMethod::IntensityGradient, &config.detector, false);
     let m = det.detect(&img).expect("detect").expect("a highlight");
