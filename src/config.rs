@@ -442,12 +442,12 @@ pub struct DetectorConfig {
     /// exceed its green and blue gains (a white highlight gains all alike),
     /// 0..1. Both 0 (the default): no gate; the spot score weighs colour.
     pub halo_red_dominance: f64,
-    /// Intensity+gradient: when a second candidate (not part of the best
-    /// one) has log-odds of being the spot within this of the best's,
-    /// report no marker rather than guess, 0..20 (0 = never abstain, the
-    /// paper's rule). Log-odds, because given that one of the two is the
-    /// spot, the best is it with probability sigmoid(difference): 1 means
-    /// abstain below 73 %, whatever the two probabilities are (0.9999
+    /// Intensity+gradient: when the best candidate's log-odds of being the
+    /// spot are less than this above the log of its rivals' summed odds
+    /// (the candidates apart from it), report no marker rather than guess,
+    /// 0..20 (0 = never abstain, the paper's rule). Given that one of them
+    /// is the spot, the best is it with probability sigmoid(difference): 1
+    /// means abstain below 73 %, whatever the probabilities are (0.9999
     /// against 0.94 is a clear choice; 0.6 against 0.5 is not).
     pub abstain_log_odds: f64,
     /// Intensity+gradient: the best candidate's probability of being the

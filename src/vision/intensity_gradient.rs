@@ -33,10 +33,10 @@
 //!   the tissue to the spot's peak (its core: a nearby highlight or bright
 //!   tissue does not merge with it), centroid by moments.
 //! - *Abstain rather than guess.* A best candidate below `spot_score_min`
-//!   (probability) gives no marker; when a second candidate far from it
-//!   has log-odds within `abstain_log_odds` of its own (given that one of
-//!   the two is the spot, the best is it with less than sigmoid of that),
-//!   no marker is reported and [`Detector::abstention`] says why: for
+//!   (probability) gives no marker; when its log-odds are less than
+//!   `abstain_log_odds` above the log of the summed odds of the candidates
+//!   far from it (given that one of them is the spot, the best is it with
+//!   less than sigmoid of that margin), no marker is reported and [`Detector::abstention`] says why: for
 //!   servoing a wrong position is worse than "marker lost".
 //! - *Optional colour gate* (`halo_red_gain`, `halo_red_dominance`, both 0
 //!   by default): the winner's halo must be redder than the tissue (see
@@ -240,15 +240,27 @@ impl IntensityGradient {
             return Ok(None);
         }
         let bc = &best.candidate;
-        let rival = found.find(|o| {
-            let oc = &o.candidate;
-            (oc.u - bc.u).hypot(oc.v - bc.v) > bc.radius + oc.radius + 5.0
-        });
-        if let Some(r) = rival
-            && too_close_to_choose(bc.logit, r.candidate.logit, p.abstain_log_odds)
+        // The rivals: candidates apart from the best (strongest first).
+        let rivals: Vec<Scored> = found
+            .filter(|o| {
+                let oc = &o.candidate;
+                (oc.u - bc.u).hypot(oc.v - bc.v) > bc.radius + oc.radius + 5.0
+            })
+            .collect();
+        if let Some(r) = rivals.first()
+            && too_close_to_choose(
+                bc.logit,
+                rivals.iter().map(|o| o.candidate.logit),
+                p.abstain_log_odds,
+            )
         {
+            let others = match rivals.len() - 1 {
+                0 => String::new(),
+                1 => ", and 1 other".into(),
+                n => format!(", and {n} others"),
+            };
             self.abstention = Some(format!(
-                "two candidates score alike: ({:.0}, {:.0}) {:.3} and ({:.0}, {:.0}) {:.3} \
+                "two candidates score alike: ({:.0}, {:.0}) {:.3} and ({:.0}, {:.0}) {:.3}{others} \
                  (log-odds {:.2} and {:.2})",
                 bc.u,
                 bc.v,
@@ -300,13 +312,21 @@ impl Detector for IntensityGradient {
     }
 }
 
-/// Whether the best candidate and a far rival score too close to choose:
-/// given that one of the two is the spot, the best is it with probability
-/// sigmoid(best - rival) of their log-odds, so the rule abstains when that
-/// difference is below `margin` (0 = never). A margin on the probabilities
-/// themselves would abstain on 0.9999 against 0.94, a clear choice.
-fn too_close_to_choose(best_logit: f64, rival_logit: f64, margin: f64) -> bool {
-    margin > 0.0 && best_logit - rival_logit < margin
+/// Whether the best candidate and its rivals (the candidates apart from
+/// it) score too close to choose. Given that one of them is the spot, the
+/// best is it with probability odds_best / (odds_best + sum of the rivals'
+/// odds), i.e. sigmoid(best - log sum exp(rivals)) in log-odds, so the rule
+/// abstains when that difference is below `margin` (0 = never). With one
+/// rival it is the difference of the two log-odds. A margin on the
+/// probabilities themselves would abstain on 0.9999 against 0.94, a clear
+/// choice.
+fn too_close_to_choose(best_logit: f64, rivals: impl Iterator<Item = f64>, margin: f64) -> bool {
+    let rivals: Vec<f64> = rivals.collect();
+    let Some(top) = rivals.iter().copied().reduce(f64::max) else {
+        return false;
+    };
+    let log_sum = top + rivals.iter().map(|l| (l - top).exp()).sum::<f64>().ln();
+    margin > 0.0 && best_logit - log_sum < margin
 }
 
 /// Whether the halo around the region `rect` is redder than the tissue
@@ -437,17 +457,34 @@ mod tests {
         (p / (1.0 - p)).ln()
     }
 
+    fn close(best: f64, rivals: &[f64], margin: f64) -> bool {
+        too_close_to_choose(best, rivals.iter().copied(), margin)
+    }
+
     #[test]
     fn candidates_are_too_close_to_choose_by_their_log_odds() {
         // Probabilities near 1 that a fraction of the best would call
         // alike are far apart in log-odds: a clear choice.
-        assert!(!too_close_to_choose(logit(0.9999), logit(0.94), 1.0));
+        assert!(!close(logit(0.9999), &[logit(0.94)], 1.0));
         // Alike, and equal, candidates are not.
-        assert!(too_close_to_choose(logit(0.6), logit(0.5), 1.0));
-        assert!(too_close_to_choose(2.0, 2.0, 1.0));
+        assert!(close(logit(0.6), &[logit(0.5)], 1.0));
+        assert!(close(2.0, &[2.0], 1.0));
         // Just past the margin the best is chosen; a margin of 0 never
-        // abstains.
-        assert!(!too_close_to_choose(3.1, 2.0, 1.0));
-        assert!(!too_close_to_choose(2.0, 2.0, 0.0));
+        // abstains, and neither does a best without rivals.
+        assert!(!close(3.1, &[2.0], 1.0));
+        assert!(!close(2.0, &[2.0], 0.0));
+        assert!(!close(-3.0, &[], 1.0));
+    }
+
+    #[test]
+    fn several_rivals_together_can_make_the_choice_too_close() {
+        // Each rival alone is 1.2 behind, a clear choice; three of them
+        // hold three times the odds (log 3 = 1.1), leaving the best 0.1
+        // ahead of them together: given that one of the four is the spot,
+        // the best is it with 52 %.
+        assert!(!close(3.2, &[2.0], 1.0));
+        assert!(close(3.2, &[2.0, 2.0, 2.0], 1.0));
+        // Far-behind rivals add almost nothing.
+        assert!(!close(3.2, &[2.0, -5.0, -5.0], 1.0));
     }
 }
