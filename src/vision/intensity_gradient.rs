@@ -36,8 +36,9 @@
 //!   (probability) gives no marker; when its log-odds are less than
 //!   `abstain_log_odds` above the log of the summed odds of the candidates
 //!   far from it (given that one of them is the spot, the best is it with
-//!   less than sigmoid of that margin), no marker is reported and [`Detector::abstention`] says why: for
-//!   servoing a wrong position is worse than "marker lost".
+//!   less than sigmoid of that margin), no marker is reported and
+//!   [`Detector::abstention`] says why: for servoing a wrong position is
+//!   worse than "marker lost".
 //! - *Optional colour gate* (`halo_red_gain`, `halo_red_dominance`, both 0
 //!   by default): the winner's halo must be redder than the tissue (see
 //!   [`red_halo`]); the score already weighs colour, softly.
@@ -247,12 +248,9 @@ impl IntensityGradient {
                 (oc.u - bc.u).hypot(oc.v - bc.v) > bc.radius + oc.radius + 5.0
             })
             .collect();
+        let rival_logits: Vec<f64> = rivals.iter().map(|o| o.candidate.logit).collect();
         if let Some(r) = rivals.first()
-            && too_close_to_choose(
-                bc.logit,
-                rivals.iter().map(|o| o.candidate.logit),
-                p.abstain_log_odds,
-            )
+            && too_close_to_choose(bc.logit, &rival_logits, p.abstain_log_odds)
         {
             let others = match rivals.len() - 1 {
                 0 => String::new(),
@@ -320,12 +318,17 @@ impl Detector for IntensityGradient {
 /// rival it is the difference of the two log-odds. A margin on the
 /// probabilities themselves would abstain on 0.9999 against 0.94, a clear
 /// choice.
-fn too_close_to_choose(best_logit: f64, rivals: impl Iterator<Item = f64>, margin: f64) -> bool {
-    let rivals: Vec<f64> = rivals.collect();
-    let Some(top) = rivals.iter().copied().reduce(f64::max) else {
+fn too_close_to_choose(best_logit: f64, rival_logits: &[f64], margin: f64) -> bool {
+    let Some(top) = rival_logits.iter().copied().reduce(f64::max) else {
         return false;
     };
-    let log_sum = top + rivals.iter().map(|l| (l - top).exp()).sum::<f64>().ln();
+    // log sum exp, shifted by the largest term so that exp cannot overflow.
+    let log_sum = top
+        + rival_logits
+            .iter()
+            .map(|l| (l - top).exp())
+            .sum::<f64>()
+            .ln();
     margin > 0.0 && best_logit - log_sum < margin
 }
 
@@ -451,14 +454,10 @@ pub(crate) fn mean_gradient(
 
 #[cfg(test)]
 mod tests {
-    use super::too_close_to_choose;
+    use super::too_close_to_choose as close;
 
     fn logit(p: f64) -> f64 {
         (p / (1.0 - p)).ln()
-    }
-
-    fn close(best: f64, rivals: &[f64], margin: f64) -> bool {
-        too_close_to_choose(best, rivals.iter().copied(), margin)
     }
 
     #[test]
