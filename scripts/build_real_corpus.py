@@ -31,6 +31,9 @@ Within a split, frames are grouped in subfolders by background family, so
   dark        gain 0.2-0.45 (poorly lit cavity)
   overexposed gain 1.4-2.0, partly clipped
   textured    the photograph's own colours with its local contrast doubled
+  natural     the photograph as it is (cropped and scaled only); not in the
+              default cycle, so that earlier corpora rebuild the same:
+              `--families natural` (or a list with it) draws it
 
 Laser spot model (linear light, sRGB-ish gamma 2.2):
   irradiance E(d) = A * (exp(-d^2 / (2 s^2)) + h * halo(d))
@@ -102,6 +105,9 @@ import numpy as np
 
 WIDTH, HEIGHT = 720, 576
 FAMILIES = ["pale", "red", "dark", "overexposed", "textured"]
+# Not in the default cycle (which keeps earlier corpora reproducible):
+# the photograph as it is, only cropped and scaled; `--families` adds it.
+EXTRA_FAMILIES = ["natural"]
 PACKAGES = {
     "opencv-doc": "usr/share/doc/opencv-doc/examples/data",
     "mate-backgrounds": "usr/share/backgrounds/mate/nature",
@@ -493,8 +499,16 @@ def main():
                     help="black out all but a centred circle of this radius, as a fraction of "
                     "half the frame's diagonal (an endoscope's field of view; 0.78 blacks the "
                     "corners); a spot counts only by its part inside")
+    ap.add_argument("--families", default=",".join(FAMILIES),
+                    help="comma-separated background families, drawn in turn (default: "
+                    + ",".join(FAMILIES) + "; also: " + ",".join(EXTRA_FAMILIES) + ")")
     ap.add_argument("--cache", default=os.path.expanduser("~/.cache/ctrvs-corpus"))
     args = ap.parse_args()
+    families = args.families.split(",")
+    unknown = [f for f in families if f not in FAMILIES + EXTRA_FAMILIES]
+    if unknown or not families:
+        ap.error(f"--families: unknown family {unknown[0] if unknown else ''!r}; "
+                 f"known: {', '.join(FAMILIES + EXTRA_FAMILIES)}")
     if args.fov is not None and not 0.1 <= args.fov <= 1.0:
         ap.error("--fov must be between 0.1 and 1.0")
     view = field_of_view(args.fov)
@@ -515,7 +529,7 @@ def main():
         rows = ["file,u,v"]
         param_rows = ["file," + ",".join(PARAM_COLUMNS)]
         for i in range(args.n):
-            family = FAMILIES[i % len(FAMILIES)]
+            family = families[i % len(families)]
             k = int(rng.integers(len(mine)))
             buf, label, params = frame(images[k], family, rng, look_rng, PROFILES[args.profile],
                                         args.compositing, view)

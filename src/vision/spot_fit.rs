@@ -1,7 +1,7 @@
-//! Reproducible fit of the spot score's two stages ([`super::spot`]) on a
-//! labelled folder (the tune half of the real-photograph corpus), run by
-//! `CTRVS_FIT_DIR=/tmp/corpus/tune CTRVS_FIT_SYNTHETIC=3000
-//! CTRVS_FIT_OUT=src/vision cargo test --release --test it
+//! Reproducible fit of the spot score's two stages ([`super::spot`]) on
+//! labelled folders (the tune photographs of the real-photograph corpus),
+//! run by `CTRVS_FIT_DIR=/tmp/corpus-fit/tune:/tmp/corpus-fit-natural/tune
+//! CTRVS_FIT_SYNTHETIC=3000 CTRVS_FIT_OUT=src/vision cargo test --release --test it
 //! vision_eval::fit_spot_score -- --ignored --nocapture`: it prints the
 //! stage-1 constants that `spot/model.rs` holds and writes the two forests
 //! (`spot_stage1.forest`, `spot_stage2.forest`).
@@ -16,7 +16,7 @@
 //! a boosted forest ([`super::boost`], default [`FitParams`]) is fitted on
 //! them.
 
-use std::path::Path;
+use std::path::PathBuf;
 
 use anyhow::Result;
 use opencv::core::Rect;
@@ -60,11 +60,15 @@ pub struct Fitted {
     pub forest: Forest,
 }
 
-/// Fits both stages on `dir` (images + labels.csv) and `synthetic` frames
-/// of the renderer (seed [`SYNTHETIC_SEED`]).
-pub fn fit_dir(dir: &Path, synthetic: u64, config: &Config) -> Result<Fitted> {
+/// Fits both stages on the labelled folders `dirs` (images + labels.csv
+/// each, in turn) and `synthetic` frames of the renderer (seed
+/// [`SYNTHETIC_SEED`]).
+pub fn fit_dirs(dirs: &[PathBuf], synthetic: u64, config: &Config) -> Result<Fitted> {
     let samples = || -> Result<Box<dyn Iterator<Item = Result<Sample>>>> {
-        let real = labelled_dir(dir)?;
+        let mut real: Box<dyn Iterator<Item = Result<Sample>>> = Box::new(std::iter::empty());
+        for dir in dirs {
+            real = Box::new(real.chain(labelled_dir(dir)?));
+        }
         Ok(Box::new(real.chain(dataset::synthetic(
             config,
             synthetic,

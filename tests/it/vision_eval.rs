@@ -261,14 +261,17 @@ fn saliency_methods_run_on_the_synthetic_set() {
 #[test]
 #[ignore = "fits the spot score on CTRVS_FIT_DIR (e.g. /tmp/corpus/tune)"]
 fn fit_spot_score() {
-    let dir = std::env::var("CTRVS_FIT_DIR").expect("CTRVS_FIT_DIR: the tune folder to fit on");
+    // One folder or several, separated as in PATH.
+    let dirs: Vec<std::path::PathBuf> = std::env::split_paths(
+        &std::env::var_os("CTRVS_FIT_DIR").expect("CTRVS_FIT_DIR: the tune folder(s) to fit on"),
+    )
+    .collect();
     let synthetic = std::env::var("CTRVS_FIT_SYNTHETIC")
         .ok()
         .and_then(|n| n.parse().ok())
         .unwrap_or(0);
-    let fitted =
-        vision::spot_fit::fit_dir(std::path::Path::new(&dir), synthetic, &Config::default())
-            .unwrap_or_else(|e| panic!("{e:#}"));
+    let fitted = vision::spot_fit::fit_dirs(&dirs, synthetic, &Config::default())
+        .unwrap_or_else(|e| panic!("{e:#}"));
     println!("{}", fitted.stage1_source);
     let out = std::env::var("CTRVS_FIT_OUT")
         .expect("CTRVS_FIT_OUT: the folder to write spot_stage1.forest and spot_stage2.forest to");
@@ -281,6 +284,49 @@ fn fit_spot_score() {
             .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
         println!("// {} written", path.display());
     }
+}
+
+/// The fit reads every folder it is given, in turn (the stored models are
+/// fitted on the restyled and the natural tune folders together): a folder
+/// given twice gives twice its samples at every stage.
+#[test]
+fn the_fit_reads_every_folder_it_is_given() {
+    let config = Config::default();
+    let dir = tempfile::tempdir().expect("tempdir");
+    write_frames(&config, dir.path(), 3, 7).expect("render");
+    let counts = |dirs: &[std::path::PathBuf]| -> Vec<u64> {
+        let fitted = vision::spot_fit::fit_dirs(dirs, 0, &config).expect("fit");
+        // "// stage 1: N samples, P positive; its forest: ...; stage 2: ..."
+        let summary = fitted
+            .stage1_source
+            .lines()
+            .next()
+            .expect("summary line")
+            .to_owned();
+        summary
+            .split(';')
+            .flat_map(|stage| {
+                let counts = stage.rsplit(':').next().unwrap_or_default().to_owned();
+                counts
+                    .split(|c: char| !c.is_ascii_digit())
+                    .filter(|t| !t.is_empty())
+                    .map(|t| t.parse::<u64>().expect("count"))
+                    .collect::<Vec<_>>()
+            })
+            .collect()
+    };
+    let one = counts(&[dir.path().to_path_buf()]);
+    let two = counts(&[dir.path().to_path_buf(), dir.path().to_path_buf()]);
+    assert_eq!(
+        one.len(),
+        6,
+        "samples and positives of three stages: {one:?}"
+    );
+    assert!(
+        one.iter().all(|&n| n > 0),
+        "every stage has samples and positives: {one:?}"
+    );
+    assert_eq!(two, one.iter().map(|n| 2 * n).collect::<Vec<_>>());
 }
 
 /// Where the intensity+gradient detector loses the spot, frame by frame
