@@ -506,8 +506,8 @@ def main():
     args = ap.parse_args()
     families = args.families.split(",")
     unknown = [f for f in families if f not in FAMILIES + EXTRA_FAMILIES]
-    if unknown or not families:
-        ap.error(f"--families: unknown family {unknown[0] if unknown else ''!r}; "
+    if unknown:
+        ap.error(f"--families: unknown family {unknown[0]!r}; "
                  f"known: {', '.join(FAMILIES + EXTRA_FAMILIES)}")
     if args.fov is not None and not 0.1 <= args.fov <= 1.0:
         ap.error("--fov must be between 0.1 and 1.0")
