@@ -322,6 +322,9 @@ fn too_close_to_choose(best_logit: f64, rival_logits: &[f64], margin: f64) -> bo
     let Some(top) = rival_logits.iter().copied().reduce(f64::max) else {
         return false;
     };
+    if margin <= 0.0 {
+        return false;
+    }
     // log sum exp, shifted by the largest term so that exp cannot overflow.
     let log_sum = top
         + rival_logits
@@ -329,7 +332,7 @@ fn too_close_to_choose(best_logit: f64, rival_logits: &[f64], margin: f64) -> bo
             .map(|l| (l - top).exp())
             .sum::<f64>()
             .ln();
-    margin > 0.0 && best_logit - log_sum < margin
+    best_logit - log_sum < margin
 }
 
 /// Whether the halo around the region `rect` is redder than the tissue
