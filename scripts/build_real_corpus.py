@@ -64,7 +64,12 @@ Laser spot model (linear light, sRGB-ish gamma 2.2):
 Specular highlights: 0-6 per frame, saturated white ellipses with soft
 edges, radius up to 1.5x the spot's and up to 40 px, some next to the spot.
 Then: motion blur (half the frames, 3-15 px at a random angle), Gaussian
-sensor noise (sigma 0-8), JPEG quality 35-95.  10 % of frames have no spot.
+sensor noise (sigma 0-8), JPEG quality 35-95.  10 % of frames have no spot,
+and a frame whose spot the final frame does not show (no pixel changed by
+max(16 levels, 3 sigma) after the blur: `perceptible_px` 0, e.g. a spot on
+clipped white tissue) is labelled as one without: a detector can only be
+asked for what the frame shows (until 2026-12-23 such frames were labelled
+with their spot; the images are the same).
 
 `--fov F` blacks out what lies outside a centred circle of radius F times
 half the frame's diagonal, as an endoscope's optics do (before the noise
@@ -81,7 +86,9 @@ folder, empty u,v for no spot.  DIR/<split>/params.csv says what was drawn
 per frame (radius, bright_core = the large-amplitude draw, white_core = some
 core pixel clipped in every channel, gaussian_halo, saturation = k above,
 visible_px = pixels the spot changes by >= 16 levels before blur, noise and
-JPEG (0: invisible, e.g. on clipped tissue), amplitude, halo strength,
+JPEG (0: invisible, e.g. on clipped tissue), perceptible_px = pixels the
+spot still changes after the blur by >= max(16 levels, 3 sigma of the
+noise), amplitude, halo strength,
 highlights, blur length, noise sigma, JPEG quality), to break failures down
 by variant.  Deterministic: same --seed, same corpus.
 
@@ -441,6 +448,11 @@ def frame(photo, family, rng, look_rng, profile, compositing="physical", view=No
     near = (cx, cy, radius) if has_spot and rng.random() < 0.3 else None
     add_highlights(lin, n_hl, max_r, near, rng)
     params.update(highlights=n_hl, highlight_near=near is not None)
+    # The frame as it would be without the spot, taken through the same
+    # blur and mask: what the spot changes in the final frame
+    # (`perceptible_px`). No random draw is added, so every frame is the
+    # same as before this column existed.
+    plain = to_8(lin)
     if has_spot:
         core = rng.random() < profile["core_share"]
         params.update(radius=radius, bright_core=core)
@@ -456,9 +468,23 @@ def frame(photo, family, rng, look_rng, profile, compositing="physical", view=No
     params["blur"] = 0
     if rng.random() < 0.5:
         params["blur"] = int(rng.integers(3, 16))
-        img = motion_blur(img, params["blur"], rng.uniform(0, np.pi))
+        angle = rng.uniform(0, np.pi)
+        img = motion_blur(img, params["blur"], angle)
+        plain = motion_blur(plain, params["blur"], angle)
     img = black_out(img, view)
+    plain = black_out(plain, view)
     sigma = rng.uniform(0, 8)
+    # Pixels the spot still changes after blur (before noise and JPEG) by
+    # more than the noise can: >= max(16 levels, 3 sigma) in some channel.
+    # A spot with none is not there to be seen (e.g. on clipped tissue, or
+    # faint and smeared by motion blur).
+    changed = np.abs(img.astype(np.int16) - plain).max(axis=2)
+    params["perceptible_px"] = (
+        int((changed >= max(VISIBLE_LEVELS, 3.0 * sigma)).sum()) if has_spot else 0)
+    if params["perceptible_px"] == 0:
+        # Drawn but not shown (on clipped tissue, say): the frame holds no
+        # spot for a detector to find, so it is labelled as one without.
+        label = None
     img = np.clip(img + rng.normal(0, sigma, img.shape), 0, 255).astype(np.uint8)
     quality = int(rng.integers(35, 96))
     params.update(noise_sigma=sigma, jpeg_quality=quality)
@@ -469,7 +495,8 @@ def frame(photo, family, rng, look_rng, profile, compositing="physical", view=No
 
 
 # params.csv: what was drawn for each frame (empty when not applicable).
-PARAM_COLUMNS = ["radius", "bright_core", "white_core", "visible_px", "amplitude", "halo",
+PARAM_COLUMNS = ["radius", "bright_core", "white_core", "visible_px", "perceptible_px",
+                 "amplitude", "halo",
                  "gaussian_halo", "saturation",
                  "highlights", "highlight_near", "blur", "noise_sigma", "jpeg_quality"]
 
