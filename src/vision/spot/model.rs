@@ -117,7 +117,7 @@ pub fn model_source<const N: usize>(name: &str, m: &Model<N>) -> String {
     )
 }
 
-// stage 1: 1598653 samples, 10155 positive; its forest: 319401 samples, 9664 positive; stage 2: 49865 samples, 7841 positive
+// stage 1: 1598653 samples, 10139 positive; its forest: 318194 samples, 9658 positive; stage 2: 49822 samples, 7833 positive
 /// Stage-1 model, fitted on the tune corpus ([`crate::vision::spot_fit`]).
 pub const STAGE1_MODEL: Model<14> = Model {
     lo: [
@@ -185,22 +185,22 @@ pub const STAGE1_MODEL: Model<14> = Model {
         1.968215e0,
     ],
     w: [
-        3.631699e-1,
-        -1.578238e-1,
-        2.042813e-1,
-        -1.321557e-1,
-        -1.200848e-2,
-        -1.178022e0,
-        1.386864e0,
-        1.444420e-1,
-        3.873121e-1,
-        -1.663809e-1,
-        4.636323e-1,
-        7.548676e-1,
-        1.104819e-1,
-        3.796376e-1,
+        3.626895e-1,
+        -1.573399e-1,
+        2.035472e-1,
+        -1.327872e-1,
+        -1.151239e-2,
+        -1.180076e0,
+        1.388135e0,
+        1.444606e-1,
+        3.866388e-1,
+        -1.654892e-1,
+        4.634770e-1,
+        7.536405e-1,
+        1.098680e-1,
+        3.800326e-1,
     ],
-    b: -6.927242e0,
+    b: -6.930432e0,
 };
 /// Stage-1 forest: ranks the [`STAGE1_RERANK`] best peaks of the logistic
 /// model again, on the same features, fitted on the tune corpus
@@ -269,7 +269,7 @@ pub static STAGE2_FOREST: std::sync::LazyLock<Forest> = std::sync::LazyLock::new
 });
 /// Stage 2 skips peaks scoring below this in stage 1 (the 1st percentile
 /// of the spots' stage-1 scores in the fit).
-pub const STAGE1_FLOOR: f64 = -7.1121;
+pub const STAGE1_FLOOR: f64 = -7.0891;
 
 #[cfg(test)]
 mod tests {
