@@ -88,7 +88,8 @@ core pixel clipped in every channel, gaussian_halo, saturation = k above,
 visible_px = pixels the spot changes by >= 16 levels before blur, noise and
 JPEG (0: invisible, e.g. on clipped tissue), perceptible_px = pixels the
 spot still changes after the blur by >= max(16 levels, 3 sigma of the
-noise), amplitude, halo strength,
+noise), red_px = those where red rose by 16 levels more than green and
+blue (the halo as the frame shows it), amplitude, halo strength,
 highlights, blur length, noise sigma, JPEG quality), to break failures down
 by variant.  Deterministic: same --seed, same corpus.
 
@@ -481,6 +482,14 @@ def frame(photo, family, rng, look_rng, profile, compositing="physical", view=No
     changed = np.abs(img.astype(np.int16) - plain).max(axis=2)
     params["perceptible_px"] = (
         int((changed >= max(VISIBLE_LEVELS, 3.0 * sigma)).sum()) if has_spot else 0)
+    # Of those, the pixels where red rose more than green and blue did, by
+    # 16 levels: the halo as a camera shows it. A spot with none reads as a
+    # white disc, which nothing in the frame tells from a highlight.
+    delta = img.astype(np.int16) - plain
+    redder = delta[..., 2] - np.maximum(delta[..., 0], delta[..., 1]) >= VISIBLE_LEVELS
+    params["red_px"] = (
+        int(((delta[..., 2] >= max(VISIBLE_LEVELS, 3.0 * sigma)) & redder).sum())
+        if has_spot else 0)
     if params["perceptible_px"] == 0:
         # Drawn but not shown (on clipped tissue, say): the frame holds no
         # spot for a detector to find, so it is labelled as one without.
@@ -496,7 +505,7 @@ def frame(photo, family, rng, look_rng, profile, compositing="physical", view=No
 
 # params.csv: what was drawn for each frame (empty when not applicable).
 PARAM_COLUMNS = ["radius", "bright_core", "white_core", "visible_px", "perceptible_px",
-                 "amplitude", "halo",
+                 "red_px", "amplitude", "halo",
                  "gaussian_halo", "saturation",
                  "highlights", "highlight_near", "blur", "noise_sigma", "jpeg_quality"]
 
