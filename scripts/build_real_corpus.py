@@ -453,7 +453,7 @@ def frame(photo, family, rng, look_rng, profile, compositing="physical", view=No
     # blur and mask: what the spot changes in the final frame
     # (`perceptible_px`). No random draw is added, so every frame is the
     # same as before this column existed.
-    plain = to_8(lin)
+    plain = to_8(lin) if has_spot else None
     if has_spot:
         core = rng.random() < profile["core_share"]
         params.update(radius=radius, bright_core=core)
@@ -471,25 +471,23 @@ def frame(photo, family, rng, look_rng, profile, compositing="physical", view=No
         params["blur"] = int(rng.integers(3, 16))
         angle = rng.uniform(0, np.pi)
         img = motion_blur(img, params["blur"], angle)
-        plain = motion_blur(plain, params["blur"], angle)
+        if has_spot:
+            plain = motion_blur(plain, params["blur"], angle)
     img = black_out(img, view)
-    plain = black_out(plain, view)
     sigma = rng.uniform(0, 8)
-    # Pixels the spot still changes after blur (before noise and JPEG) by
-    # more than the noise can: >= max(16 levels, 3 sigma) in some channel.
-    # A spot with none is not there to be seen (e.g. on clipped tissue, or
-    # faint and smeared by motion blur).
-    changed = np.abs(img.astype(np.int16) - plain).max(axis=2)
-    params["perceptible_px"] = (
-        int((changed >= max(VISIBLE_LEVELS, 3.0 * sigma)).sum()) if has_spot else 0)
-    # Of those, the pixels where red rose more than green and blue did, by
-    # 16 levels: the halo as a camera shows it. A spot with none reads as a
-    # white disc, which nothing in the frame tells from a highlight.
-    delta = img.astype(np.int16) - plain
-    redder = delta[..., 2] - np.maximum(delta[..., 0], delta[..., 1]) >= VISIBLE_LEVELS
-    params["red_px"] = (
-        int(((delta[..., 2] >= max(VISIBLE_LEVELS, 3.0 * sigma)) & redder).sum())
-        if has_spot else 0)
+    params.update(perceptible_px=0, red_px=0)
+    if has_spot:
+        # What the spot still changes after blur (before noise and JPEG),
+        # by more than the noise can: >= max(16 levels, 3 sigma). A spot
+        # with no such pixel is not there to be seen (clipped tissue, or
+        # faint and smeared by motion blur); one with no such pixel where
+        # red also rose 16 levels more than green and blue shows no halo,
+        # a white disc that nothing in the frame tells from a highlight.
+        delta = img.astype(np.int16) - black_out(plain, view)
+        floor = max(VISIBLE_LEVELS, 3.0 * sigma)
+        redder = delta[..., 2] - np.maximum(delta[..., 0], delta[..., 1]) >= VISIBLE_LEVELS
+        params["perceptible_px"] = int((np.abs(delta).max(axis=2) >= floor).sum())
+        params["red_px"] = int(((delta[..., 2] >= floor) & redder).sum())
     if params["perceptible_px"] == 0:
         # Drawn but not shown (on clipped tissue, say): the frame holds no
         # spot for a detector to find, so it is labelled as one without.
