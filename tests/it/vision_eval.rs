@@ -163,6 +163,39 @@ fn intensity_gradient_succeeds_on_the_synthetic_set() {
     assert!(c.wrong + c.false_pos <= 4, "{c:?}");
 }
 
+/// The shipped cautious preset (`config/cautious-detector.toml`) reports a
+/// subset of the default detector's markers, each at the same place and
+/// scored at least its floor, and drops some that the default reports: it
+/// trades misses for fewer guesses and changes nothing else.
+#[test]
+fn the_cautious_preset_reports_only_markers_it_is_all_but_sure_of() {
+    let path = std::path::Path::new("config/cautious-detector.toml");
+    let cautious = ctrvs::config::load_config(path).unwrap_or_else(|e| panic!("{e}"));
+    let default = Config::default();
+    let floor = cautious.detector.spot_score_min;
+    assert!(floor > default.detector.spot_score_min);
+    let method = DetectorMethod::IntensityGradient;
+    let mut by_default = vision::detector_for(method, &default.detector, false);
+    let mut by_preset = vision::detector_for(method, &cautious.detector, false);
+    let (mut kept, mut dropped) = (0, 0);
+    for sample in dataset::synthetic(&default, 200, 3) {
+        let sample = sample.expect("frame");
+        let a = by_default.detect(&sample.image).expect("detect");
+        let b = by_preset.detect(&sample.image).expect("detect");
+        match (a, b) {
+            (Some(a), Some(b)) => {
+                assert_eq!((a.u, a.v), (b.u, b.v), "{}", sample.name);
+                assert!(b.score >= floor, "{}: {}", sample.name, b.score);
+                kept += 1;
+            }
+            (Some(_), None) => dropped += 1,
+            (None, Some(b)) => panic!("{}: only the preset reported {b:?}", sample.name),
+            (None, None) => {}
+        }
+    }
+    assert!(kept > 0 && dropped > 0, "kept {kept}, dropped {dropped}");
+}
+
 /// Every style of the synthetic set (background families: pink, reddish,
 /// pale, dark, over-exposed; spot variants: dim, without a white core,
 /// blurred; highlights many, large, next to the spot) is evaluated and found
