@@ -455,6 +455,12 @@ pub struct DetectorConfig {
     /// marker to be reported, 0..1 (0 = a marker in every frame with a
     /// candidate, as the paper's rule).
     pub spot_score_min: f64,
+    /// Tracked intensity+gradient: inside the window around a tracked
+    /// marker the floor is the smaller of this and `spot_score_min`, 0..1
+    /// (1, the default: the same floor everywhere). A track is a prior that
+    /// the marker is near its last position, so a strict full-frame floor
+    /// (acquiring) can go with a lax one in the window (keeping).
+    pub track_score_min: f64,
     /// Intensity+gradient: the endoscope's circular field of view, `[cx,
     /// cy, r]` in frame pixels, or empty for the whole frame. Outside it
     /// the frame is black, which the search would take for dark tissue
@@ -484,6 +490,7 @@ impl Default for DetectorConfig {
             halo_red_dominance: 0.0,
             abstain_log_odds: 1.0,
             spot_score_min: 0.35,
+            track_score_min: 1.0,
             field_of_view_px: Vec::new(),
             saliency_threshold: 0.5,
             saliency_downsample: 2,

@@ -153,6 +153,7 @@ const RANGES: &[Range] = &[
     Range { key: "detector.halo_red_dominance", lo: 0.0, hi: 1.0, why: "fraction of the red gain", get: |c| vec![c.detector.halo_red_dominance] },
     Range { key: "detector.abstain_log_odds", lo: 0.0, hi: 20.0, why: "a difference of log-odds", get: |c| vec![c.detector.abstain_log_odds] },
     Range { key: "detector.spot_score_min", lo: 0.0, hi: 1.0, why: "a probability", get: |c| vec![c.detector.spot_score_min] },
+    Range { key: "detector.track_score_min", lo: 0.0, hi: 1.0, why: "a probability", get: |c| vec![c.detector.track_score_min] },
     Range { key: "detector.saliency_threshold", lo: 0.0, hi: 1.0, why: "", get: |c| vec![c.detector.saliency_threshold] },
     Range { key: "detector.saliency_downsample", lo: 1.0, hi: 8.0, why: "", get: |c| vec![f64::from(c.detector.saliency_downsample)] },
     Range { key: "detector.superpixel_size_px", lo: 4.0, hi: 64.0, why: "", get: |c| vec![f64::from(c.detector.superpixel_size_px)] },

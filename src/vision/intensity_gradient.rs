@@ -230,6 +230,19 @@ impl IntensityGradient {
     /// Detects the marker whose peak lies inside `roi` of a continuous
     /// 8-bit BGR frame (see [`to_bgr8`]).
     pub fn detect_in(&mut self, bgr: &Mat, roi: Rect) -> Result<Option<Marker>> {
+        let floor = self.params.spot_score_min;
+        self.detect_in_with_floor(bgr, roi, floor)
+    }
+
+    /// [`Self::detect_in`] with the score floor `floor` in place of
+    /// `spot_score_min` (the tracked mode's window, see
+    /// `detector.track_score_min`).
+    pub fn detect_in_with_floor(
+        &mut self,
+        bgr: &Mat,
+        roi: Rect,
+        floor: f64,
+    ) -> Result<Option<Marker>> {
         self.abstention = None;
         let found = self.candidates(bgr, roi, None)?;
         let p = self.params.clone();
@@ -237,7 +250,7 @@ impl IntensityGradient {
         let Some(best) = found.next() else {
             return Ok(None);
         };
-        if best.probability < p.spot_score_min {
+        if best.probability < floor {
             return Ok(None);
         }
         let bc = &best.candidate;

@@ -5,6 +5,8 @@
 //! frame. When the marker is not in the window it is searched again in a
 //! window twice as large, then in the whole frame; when the whole frame has
 //! no marker the track is dropped and the next frame is searched in full.
+//! Inside the windows the score floor may be laxer than in the whole frame
+//! (`detector.track_score_min`): strict to acquire, lax to keep.
 
 use anyhow::Result;
 use opencv::core::{Mat, Rect};
@@ -27,6 +29,8 @@ pub enum Scope {
 pub struct Tracked {
     inner: IntensityGradient,
     half_window: i32,
+    /// The score floor inside a window around the track.
+    window_floor: f64,
     last: Option<(f64, f64)>,
     scope: Scope,
 }
@@ -36,6 +40,7 @@ impl Tracked {
         Self {
             inner: IntensityGradient::new(c),
             half_window: c.track_window_px as i32,
+            window_floor: c.track_score_min.min(c.spot_score_min),
             last: None,
             scope: Scope::Full,
         }
@@ -67,7 +72,10 @@ impl Detector for Tracked {
                     2 * half + 1,
                     2 * half + 1,
                 ) & full;
-                if let Some(m) = self.inner.detect_in(&bgr, window)? {
+                if let Some(m) = self
+                    .inner
+                    .detect_in_with_floor(&bgr, window, self.window_floor)?
+                {
                     self.last = Some((m.u, m.v));
                     self.scope = Scope::Window(window);
                     return Ok(Some(m));

@@ -65,3 +65,61 @@ fn detector_from_config_is_the_tracked_intensity_gradient() {
     let d = detector_from_config(&config.detector);
     assert_eq!(d.name(), "intensity-gradient-tracked");
 }
+
+/// `detector.track_score_min`: a floor so strict that only the best frame
+/// of a moving spot reaches it acquires the track there; the frames after
+/// it score lower, and only the laxer floor inside the window keeps them.
+#[test]
+fn a_lax_window_floor_keeps_a_track_that_the_strict_floor_acquired() {
+    use ctrvs::vision::IntensityGradient;
+    let mut r = Renderer::new(720, 576, 9, RenderStyle::default());
+    let frames: Vec<_> = (0..36)
+        .map(|k| {
+            let (u, v) = (200.0 + 3.0 * f64::from(k), 150.0 + 2.0 * f64::from(k));
+            let (img, _) = r.render(&view(u, v), 100 + k as u64).expect("render");
+            (img, (u, v))
+        })
+        .collect();
+    // Every frame's score, with no floor.
+    let mut config = Config::default();
+    config.detector.spot_score_min = 0.0;
+    let mut plain = IntensityGradient::new(&config.detector);
+    let scores: Vec<f64> = frames[..30]
+        .iter()
+        .map(|(img, _)| plain.detect(img).expect("detect").expect("a spot").score)
+        .collect();
+    let (best, &floor) = scores
+        .iter()
+        .enumerate()
+        .max_by(|a, b| a.1.total_cmp(b.1))
+        .expect("scores");
+    config.detector.spot_score_min = floor;
+    let next = &frames[best + 1..best + 6];
+    // Frame by frame at that floor, none of the next frames is a marker.
+    let mut strict = IntensityGradient::new(&config.detector);
+    assert!(
+        next.iter()
+            .all(|(img, _)| strict.detect(img).expect("detect").is_none())
+    );
+    // Tracked with the same floor everywhere (the default): the track is
+    // acquired and then lost.
+    let mut same = Tracked::new(&config.detector);
+    assert!(same.detect(&frames[best].0).expect("detect").is_some());
+    assert!(same.detect(&next[0].0).expect("detect").is_none());
+    // With a lax floor in the window the track holds, at the right place.
+    config.detector.track_score_min = 0.0;
+    let mut lax = Tracked::new(&config.detector);
+    assert!(lax.detect(&frames[best].0).expect("detect").is_some());
+    for (img, (u, v)) in next {
+        let m = lax
+            .detect(img)
+            .expect("detect")
+            .expect("kept in the window");
+        assert!(
+            (m.u - u).hypot(m.v - v) < 1.5,
+            "{:?} vs {u},{v}",
+            (m.u, m.v)
+        );
+        assert!(matches!(lax.last_scope(), Scope::Window(_)));
+    }
+}
