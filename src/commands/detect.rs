@@ -62,6 +62,9 @@ pub fn run(config: &Config, args: &DetectArgs) -> ExitCode {
     };
     match result {
         Ok(code) => code,
+        // The reader went away (`ctrvs detect DIR | head`): it has what it
+        // wanted, so stop quietly as other command-line tools do.
+        Err(e) if is_broken_pipe(&e) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("ctrvs detect: {e:#}");
             if e.downcast_ref::<BadInput>().is_some() {
@@ -71,6 +74,14 @@ pub fn run(config: &Config, args: &DetectArgs) -> ExitCode {
             }
         }
     }
+}
+
+/// Whether `e` is a write to a pipe whose reader has closed it.
+fn is_broken_pipe(e: &anyhow::Error) -> bool {
+    e.chain().any(|c| {
+        c.downcast_ref::<std::io::Error>()
+            .is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe)
+    })
 }
 
 /// An error in the command line or its files (exit code 2).

@@ -215,3 +215,29 @@ fn detects_on_a_video_file_with_the_tracked_mode() {
         assert!((u - (200.0 + 10.0 * k as f64)).abs() < 2.0, "{l}");
     }
 }
+
+/// `ctrvs detect DIR | head -1`: the reader closes the pipe after one line;
+/// the command stops quietly with exit 0 instead of an error line.
+#[test]
+fn a_reader_that_stops_early_ends_the_output_quietly() {
+    use std::io::{BufRead, BufReader};
+    use std::process::Stdio;
+    let dir = tempfile::tempdir().expect("tmp");
+    write_frames(&Config::default(), dir.path(), 40, 22).expect("render");
+    let mut child = ctrvs()
+        .arg("detect")
+        .arg(dir.path())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("run");
+    let mut first = String::new();
+    BufReader::new(child.stdout.take().expect("stdout"))
+        .read_line(&mut first)
+        .expect("a line");
+    // The reader is dropped here: later writes meet a closed pipe.
+    let out = child.wait_with_output().expect("exit");
+    assert!(first.starts_with('{'), "{first}");
+    assert!(out.status.success(), "{:?}", out.status);
+    assert_eq!(String::from_utf8_lossy(&out.stderr), "");
+}
