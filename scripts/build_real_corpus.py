@@ -104,6 +104,7 @@ Needs: python3, numpy, opencv-python-headless, apt-get, dpkg-deb.
 
 import argparse
 import glob
+import hashlib
 import os
 import subprocess
 import sys
@@ -557,6 +558,11 @@ def main():
         if split == "tune":
             mine += sorted(fetch_sources(args.cache, TUNE_ONLY_PACKAGES), key=os.path.basename)
         images = [cv2.imread(p, cv2.IMREAD_COLOR) for p in mine]
+        photos_digest = hashlib.sha256()
+        for p in mine:
+            with open(p, "rb") as f:
+                photos_digest.update(f.read())
+        frames_digest = hashlib.sha256()
         rng = np.random.default_rng([args.seed, SPLITS.index(split)])
         look_rng = np.random.default_rng([args.seed, SPLITS.index(split), 1])
         root = os.path.join(args.out, split)
@@ -570,14 +576,22 @@ def main():
             name = f"{family}/{i:05d}_{photo_name(mine[k])}.jpg"
             os.makedirs(os.path.join(root, family), exist_ok=True)
             buf.tofile(os.path.join(root, name))
+            frames_digest.update(name.encode() + buf.tobytes())
             rows.append(f"{name},," if label is None else f"{name},{label[0]:.2f},{label[1]:.2f}")
             param_rows.append(name + "," + ",".join(param_text(params.get(c)) for c in PARAM_COLUMNS))
         with open(os.path.join(root, "labels.csv"), "w") as f:
             f.write("\n".join(rows) + "\n")
         with open(os.path.join(root, "params.csv"), "w") as f:
             f.write("\n".join(param_rows) + "\n")
+        frames_digest.update("\n".join(rows).encode())
         print(f"{root}: {args.n} frames from {len(mine)} photographs: "
               + ", ".join(photo_name(p) for p in mine), file=sys.stderr)
+        # Two folders built the same way hold the same frames exactly when
+        # their digests agree; when they do not, the photographs' digest
+        # tells a changed package from a changed encoder or library.
+        print(f"{root}: frames {frames_digest.hexdigest()[:16]}, photographs "
+              f"{photos_digest.hexdigest()[:16]} (numpy {np.__version__}, "
+              f"OpenCV {cv2.__version__})", file=sys.stderr)
 
 
 if __name__ == "__main__":
