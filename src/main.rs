@@ -11,10 +11,22 @@ fn main() -> ExitCode {
     // terminal; our errors are one line.
     ctrvs::hw::camera::silence_opencv_logs();
     let cli = Cli::parse();
-    if cli.print_config_template {
-        print!("{}", ctrvs::config::TEMPLATE);
-        return ExitCode::SUCCESS;
+    let code = if cli.print_config_template {
+        ctrvs::stdout::out!("{}", ctrvs::config::TEMPLATE);
+        ExitCode::SUCCESS
+    } else {
+        command(cli)
+    };
+    // A report that could not be written (other than to a closed pipe) is a
+    // failure even when the command itself succeeded.
+    if code == ExitCode::SUCCESS && ctrvs::stdout::failed() {
+        return ExitCode::FAILURE;
     }
+    code
+}
+
+/// Runs the command line's subcommand, or the console.
+fn command(cli: Cli) -> ExitCode {
     match cli.command {
         // check-config reads the file it is given, not --config.
         Some(Command::CheckConfig { path }) => check_config::run(&path),

@@ -13,7 +13,7 @@ fn main() -> ExitCode {
         match a.as_str() {
             "--config" => config = args.next().map(PathBuf::from),
             "-h" | "--help" => {
-                println!(
+                ctrvs::stdout::outln!(
                     "usage: ctrvs-stop [--config PATH]   (stops the GRBL controller of [motors])"
                 );
                 return ExitCode::SUCCESS;

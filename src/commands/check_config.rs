@@ -25,8 +25,8 @@ pub fn run(path: &Path) -> ExitCode {
     }
     match toml::to_string(&config) {
         Ok(text) => {
-            println!("# effective configuration of {}", path.display());
-            print!("{text}");
+            crate::stdout::outln!("# effective configuration of {}", path.display());
+            crate::stdout::out!("{text}");
             ExitCode::SUCCESS
         }
         Err(e) => {

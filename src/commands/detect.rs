@@ -179,7 +179,7 @@ fn print_results(methods: &[DetectorMethod], results: &[MethodResult], as_json: 
     if as_json {
         for r in results {
             let (median, p95) = r.median_p95_ms();
-            println!(
+            crate::stdout::outln!(
                 "{}",
                 json!({"method": r.method, "success_pct": r.success_pct(), "median_ms": median,
                        "p95_ms": p95, "n": r.n, "errors": r.errors,
@@ -193,14 +193,20 @@ fn print_results(methods: &[DetectorMethod], results: &[MethodResult], as_json: 
         }
         return;
     }
-    println!(
+    crate::stdout::outln!(
         "{:<20} {:>9} {:>10} {:>8} {:>6}   {:>13} {:>13}",
-        "method", "success %", "median ms", "p95 ms", "n", "paper success", "paper s/frame"
+        "method",
+        "success %",
+        "median ms",
+        "p95 ms",
+        "n",
+        "paper success",
+        "paper s/frame"
     );
     for (m, r) in methods.iter().zip(results) {
         let (median, p95) = r.median_p95_ms();
         let (ps, pt) = paper_row(*m);
-        println!(
+        crate::stdout::outln!(
             "{:<20} {:>9.2} {:>10.3} {:>8.3} {:>6}   {:>12.2}% {:>13.3}",
             r.method,
             r.success_pct(),
@@ -211,10 +217,18 @@ fn print_results(methods: &[DetectorMethod], results: &[MethodResult], as_json: 
             pt
         );
     }
-    println!();
-    println!(
+    crate::stdout::outln!();
+    crate::stdout::outln!(
         "{:<20} {:<16} {:>6} {:>9} {:>6} {:>6} {:>6} {:>6} {:>6}",
-        "method", "group", "n", "success %", "ok", "miss", "wrong", "f.pos", "t.neg"
+        "method",
+        "group",
+        "n",
+        "success %",
+        "ok",
+        "miss",
+        "wrong",
+        "f.pos",
+        "t.neg"
     );
     for r in results {
         let all = std::iter::once(("(all)", &r.counts));
@@ -227,7 +241,7 @@ fn print_results(methods: &[DetectorMethod], results: &[MethodResult], as_json: 
         };
         for (g, c) in rows {
             let g = if g.is_empty() { "(top level)" } else { g };
-            println!(
+            crate::stdout::outln!(
                 "{:<20} {:<16} {:>6} {:>9.2} {:>6} {:>6} {:>6} {:>6} {:>6}",
                 r.method,
                 g,
@@ -242,10 +256,12 @@ fn print_results(methods: &[DetectorMethod], results: &[MethodResult], as_json: 
         }
     }
     if r_errors(results) > 0 {
-        println!("(frames the detector refused count as failures and are in n only)");
+        crate::stdout::outln!("(frames the detector refused count as failures and are in n only)");
     }
     if cfg!(debug_assertions) {
-        println!("(times from a debug build; see docs/vision.md for release benchmarks)");
+        crate::stdout::outln!(
+            "(times from a debug build; see docs/vision.md for release benchmarks)"
+        );
     }
 }
 

@@ -115,12 +115,14 @@ fn ports() -> Outcome {
     // serialport's sysfs scan panics when /sys/class/tty is missing
     // (containers); say so instead.
     if cfg!(target_os = "linux") && !std::path::Path::new("/sys/class/tty").is_dir() {
-        println!("no serial ports: /sys/class/tty does not exist here");
+        crate::stdout::outln!("no serial ports: /sys/class/tty does not exist here");
         return Ok(());
     }
     let ports = serialport::available_ports().map_err(motors_err)?;
     if ports.is_empty() {
-        println!("no serial ports found (is the controller plugged in? see docs/grbl.md)");
+        crate::stdout::outln!(
+            "no serial ports found (is the controller plugged in? see docs/grbl.md)"
+        );
     }
     for p in ports {
         let kind = match p.port_type {
@@ -134,7 +136,7 @@ fn ports() -> Outcome {
             serialport::SerialPortType::BluetoothPort => "bluetooth".into(),
             serialport::SerialPortType::Unknown => "unknown".into(),
         };
-        println!("{}\t{kind}", p.port_name);
+        crate::stdout::outln!("{}\t{kind}", p.port_name);
     }
     Ok(())
 }
@@ -166,19 +168,19 @@ fn print_status(config: &Config, motors: &dyn Motors, status: &MotorStatus, as_j
             "q": q,
             "raw": raw,
         });
-        println!("{v}");
+        crate::stdout::outln!("{v}");
         return;
     }
     let position = match q {
         Some(q) => format!("q1 {:.3} mm  q2 {:.3} mm  q3 {:.2} deg", q[0], q[1], q[2]),
         None => "position UNKNOWN (re-home, or `ctrvs hw unlock` once verified)".into(),
     };
-    println!("{}: {state}  {position}", motors.describe());
+    crate::stdout::outln!("{}: {state}  {position}", motors.describe());
     if let Some(a) = alarm {
-        println!("  alarm: {a}");
+        crate::stdout::outln!("  alarm: {a}");
     }
     if let Some(r) = raw {
-        println!("  raw: {r}");
+        crate::stdout::outln!("  raw: {r}");
     }
 }
 
@@ -284,7 +286,7 @@ fn stop(config: &Config) -> Outcome {
     }
     m.confirm_stopped().map_err(motors_err)?;
     let s = m.poll().map_err(motors_err)?;
-    println!("stop confirmed");
+    crate::stdout::outln!("stop confirmed");
     print_status(config, &*m, &s, false);
     Ok(())
 }
@@ -305,7 +307,7 @@ fn home(config: &Config, timeout_s: f64) -> Outcome {
             let s = m.poll().map_err(motors_err)?;
             print_status(config, &*m, &s, false);
         }
-        Homing::NotApplicable(why) => println!("{why}"),
+        Homing::NotApplicable(why) => crate::stdout::outln!("{why}"),
     }
     Ok(())
 }

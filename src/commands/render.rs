@@ -18,7 +18,7 @@ use crate::sim::{RenderStyle, Renderer};
 pub fn run(config: &Config, out: &Path, n: u64, seed: u64) -> ExitCode {
     match write_frames(config, out, n, seed) {
         Ok(()) => {
-            println!("wrote {n} frames and labels.csv to {}", out.display());
+            crate::stdout::outln!("wrote {n} frames and labels.csv to {}", out.display());
             ExitCode::SUCCESS
         }
         Err(e) => {

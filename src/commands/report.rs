@@ -69,9 +69,15 @@ pub fn run(config: &Config, path: &Path, out: &Path) -> ExitCode {
         f64::from(config.camera.height),
     );
     let mut files = 0;
-    println!(
+    crate::stdout::outln!(
         "{:<4} {:<7} {:>5} {:>9} {:>9} {:>9} {:>8}",
-        "run", "law", "steps", "final px", "cond avg", "cond max", "quality"
+        "run",
+        "law",
+        "steps",
+        "final px",
+        "cond avg",
+        "cond max",
+        "quality"
     );
     for (i, s) in segs.iter().enumerate() {
         // run_plots makes the law text safe as part of a file name.
@@ -93,7 +99,7 @@ pub fn run(config: &Config, path: &Path, out: &Path) -> ExitCode {
         }
         let (avg, max) = cond_stats(&s.rows);
         let last = s.rows.last().map_or(f64::NAN, |r| r.error_px);
-        println!(
+        crate::stdout::outln!(
             "{:<4} {:<7} {:>5} {:>9.2} {:>9.2} {:>9.2} {:>8.3}",
             i + 1,
             s.law,
@@ -104,10 +110,10 @@ pub fn run(config: &Config, path: &Path, out: &Path) -> ExitCode {
             trajectory_quality(&s.rows)
         );
     }
-    println!("events:");
+    crate::stdout::outln!("events:");
     for (t, mode, text) in &run.events {
-        println!("  {t:>9.3}s {mode:<8} {text}");
+        crate::stdout::outln!("  {t:>9.3}s {mode:<8} {text}");
     }
-    println!("wrote {files} files to {}", out.display());
+    crate::stdout::outln!("wrote {files} files to {}", out.display());
     ExitCode::SUCCESS
 }

@@ -132,24 +132,24 @@ fn run_inner(config: &Config, args: &SimArgs) -> anyhow::Result<()> {
             spec: spec.clone(),
             reports,
         };
-        print!("{}", sweep::table(&sw));
+        crate::stdout::out!("{}", sweep::table(&sw));
         if let Some(dir) = &args.out {
             crate::outfile::write_output(&dir.join("sweep.csv"), sweep::csv(&sw).as_bytes())?;
             let plots = crate::report::sweep_plots(dir, &sw)?;
-            println!("\nwrote sweep.csv and {plots} plots to {}", dir.display());
+            crate::stdout::outln!("\nwrote sweep.csv and {plots} plots to {}", dir.display());
         }
         if args.json {
-            println!("{}", sweep::json_summary(&sw));
+            crate::stdout::outln!("{}", sweep::json_summary(&sw));
         }
         return Ok(());
     }
     let report = run_study(config, &opts, &|| bar.inc(1))?;
     bar.finish_and_clear();
-    print!("{}", output::table(&report));
+    crate::stdout::out!("{}", output::table(&report));
     if let Some(dir) = &args.out {
         output::write_csvs(dir, &report)?;
         let plots = crate::report::study_plots(dir, &report)?;
-        println!(
+        crate::stdout::outln!(
             "\nwrote {} run CSVs, summary.csv and {} plots to {}",
             report.runs.len(),
             plots,
@@ -157,7 +157,7 @@ fn run_inner(config: &Config, args: &SimArgs) -> anyhow::Result<()> {
         );
     }
     if args.json {
-        println!("{}", output::json_summary(&report));
+        crate::stdout::outln!("{}", output::json_summary(&report));
     }
     Ok(())
 }

@@ -126,3 +126,65 @@ fn bad_arguments_fail_with_exit_2() {
     assert_eq!(out.status.code(), Some(2));
     assert!(text(&out.stderr).contains("camera.fy: must be between 1 and 100000"));
 }
+
+/// The reports of commands that print one (`print!` used to panic on
+/// these): the config template, check-config, a study, an evaluation.
+const REPORTING: [&[&str]; 4] = [
+    &["--print-config-template"],
+    &["check-config", "config/default.toml"],
+    &[
+        "sim",
+        "--study",
+        "singular3",
+        "--geometry-only",
+        "--runs",
+        "2",
+    ],
+    &["detect", "--eval", "synthetic", "--n", "3"],
+];
+
+fn run_with_stdout(args: &[&str], stdout: std::process::Stdio) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_ctrvs"))
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .args(args)
+        .stdout(stdout)
+        .stderr(std::process::Stdio::piped())
+        .output()
+        .expect("run")
+}
+
+/// `ctrvs sim ... | head -1` with the reader gone before the report: the
+/// command ends as it would have, exit 0, nothing on stderr.
+#[test]
+fn a_report_to_a_closed_pipe_ends_quietly_without_a_panic() {
+    for args in REPORTING {
+        let (reader, writer) = std::io::pipe().expect("pipe");
+        drop(reader);
+        let out = run_with_stdout(args, writer.into());
+        let err = text(&out.stderr);
+        assert!(!err.contains("panicked"), "{args:?}: {err}");
+        assert!(out.status.success(), "{args:?}: {:?} {err}", out.status);
+    }
+}
+
+/// A report to a full disk: one line on stderr, exit 1, no panic.
+#[cfg(target_os = "linux")]
+#[test]
+fn a_report_that_cannot_be_written_is_one_line_and_exit_1() {
+    for args in REPORTING {
+        let full = std::fs::OpenOptions::new()
+            .write(true)
+            .open("/dev/full")
+            .expect("/dev/full");
+        let out = run_with_stdout(args, full.into());
+        let err = text(&out.stderr);
+        assert!(!err.contains("panicked"), "{args:?}: {err}");
+        assert_eq!(out.status.code(), Some(1), "{args:?}: {err}");
+        let lines: Vec<&str> = err
+            .lines()
+            .filter(|l| l.contains("standard output"))
+            .collect();
+        assert_eq!(lines.len(), 1, "{args:?}: {err}");
+        assert!(lines[0].contains("No space left on device"), "{err}");
+    }
+}
