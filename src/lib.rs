@@ -20,7 +20,7 @@ pub mod report;
 pub mod runtime;
 pub mod servo;
 pub mod sim;
-pub mod stdout;
+pub mod stdio;
 pub mod study;
 pub mod textfile;
 pub mod trace;

@@ -12,14 +12,14 @@ fn main() -> ExitCode {
     ctrvs::hw::camera::silence_opencv_logs();
     let cli = Cli::parse();
     let code = if cli.print_config_template {
-        ctrvs::stdout::out!("{}", ctrvs::config::TEMPLATE);
+        ctrvs::stdio::out!("{}", ctrvs::config::TEMPLATE);
         ExitCode::SUCCESS
     } else {
         command(cli)
     };
     // A report that could not be written (other than to a closed pipe) is a
     // failure even when the command itself succeeded.
-    if code == ExitCode::SUCCESS && ctrvs::stdout::failed() {
+    if code == ExitCode::SUCCESS && ctrvs::stdio::failed() {
         return ExitCode::FAILURE;
     }
     code

@@ -13,13 +13,13 @@ fn main() -> ExitCode {
         match a.as_str() {
             "--config" => config = args.next().map(PathBuf::from),
             "-h" | "--help" => {
-                ctrvs::stdout::outln!(
+                ctrvs::stdio::outln!(
                     "usage: ctrvs-stop [--config PATH]   (stops the GRBL controller of [motors])"
                 );
                 return ExitCode::SUCCESS;
             }
             other => {
-                eprintln!("ctrvs-stop: unexpected argument `{other}`");
+                ctrvs::stdio::errln!("ctrvs-stop: unexpected argument `{other}`");
                 return ExitCode::from(2);
             }
         }

@@ -15,22 +15,22 @@ pub fn run(path: &Path) -> ExitCode {
     let config = match load_config(path) {
         Ok(c) => c,
         Err(e) => {
-            eprintln!("{e}");
+            crate::stdio::errln!("{e}");
             return ExitCode::from(EXIT_BAD_INPUT);
         }
     };
     if let Err(e) = keymap_for(&config) {
-        eprintln!("{}", error_at_key(path, "console.keymap", e.to_string()));
+        crate::stdio::errln!("{}", error_at_key(path, "console.keymap", e.to_string()));
         return ExitCode::from(EXIT_BAD_INPUT);
     }
     match toml::to_string(&config) {
         Ok(text) => {
-            crate::stdout::outln!("# effective configuration of {}", path.display());
-            crate::stdout::out!("{text}");
+            crate::stdio::outln!("# effective configuration of {}", path.display());
+            crate::stdio::out!("{text}");
             ExitCode::SUCCESS
         }
         Err(e) => {
-            eprintln!("ctrvs: cannot print the effective config: {e}");
+            crate::stdio::errln!("ctrvs: cannot print the effective config: {e}");
             ExitCode::FAILURE
         }
     }

@@ -58,15 +58,6 @@ pub fn exit_code(exit: &Exit) -> u8 {
     }
 }
 
-/// One line to stderr, whatever became of it. After a hang-up (SSH
-/// dropped, terminal closed) stderr is a dead pty, where `eprintln!` panics:
-/// the motors are stopped by then, but the run log and the exit code would
-/// say "panic" instead of how the session really ended.
-fn say(line: &str) {
-    use std::io::Write;
-    let _ = writeln!(io::stderr(), "{line}");
-}
-
 fn restore_terminal() {
     let _ = terminal::disable_raw_mode();
     let _ = crossterm::execute!(
@@ -78,7 +69,7 @@ fn restore_terminal() {
     );
     TERMINAL_IN_USE.store(false, Ordering::SeqCst);
     if let Some(report) = crate::runtime::safety::lock(&PANIC_REPORT).take() {
-        say(&format!("ctrvs: {report}"));
+        crate::stdio::errln!("ctrvs: {report}");
     }
 }
 
@@ -133,12 +124,12 @@ pub fn run(config: &Config) -> ExitCode {
     let keymap = match super::keys::keymap_for(config) {
         Ok(k) => k,
         Err(e) => {
-            eprintln!("ctrvs: keymap: {e}");
+            crate::stdio::errln!("ctrvs: keymap: {e}");
             return ExitCode::from(EXIT_BAD_INPUT);
         }
     };
     if !io::stdout().is_terminal() {
-        eprintln!("ctrvs: the console needs a terminal (stdout is not a tty)");
+        crate::stdio::errln!("ctrvs: the console needs a terminal (stdout is not a tty)");
         return ExitCode::from(EXIT_BAD_INPUT);
     }
     let _log_guard = init_logging(config);
@@ -150,7 +141,7 @@ pub fn run(config: &Config) -> ExitCode {
             ..p
         },
         Err(e) => {
-            eprintln!("ctrvs: {e}");
+            crate::stdio::errln!("ctrvs: {e}");
             return ExitCode::from(EXIT_START_FAILED);
         }
     };
@@ -161,7 +152,7 @@ pub fn run(config: &Config) -> ExitCode {
     {
         Ok(rt) => rt,
         Err(e) => {
-            eprintln!("ctrvs: tokio: {e}");
+            crate::stdio::errln!("ctrvs: tokio: {e}");
             return ExitCode::from(EXIT_START_FAILED);
         }
     };
@@ -172,18 +163,20 @@ pub fn run(config: &Config) -> ExitCode {
     match result {
         Ok(Ok((exit, summary))) => {
             if !summary.is_empty() {
-                say(&summary);
+                crate::stdio::errln!("{summary}");
             }
             ExitCode::from(exit_code(&exit))
         }
         Ok(Err(e)) => {
             restore_terminal();
-            say(&format!("ctrvs: {e:#}"));
+            crate::stdio::errln!("ctrvs: {e:#}");
             ExitCode::from(EXIT_START_FAILED)
         }
         Err(_) => {
             restore_terminal();
-            say("ctrvs: the console panicked: motors were stopped; see the run log");
+            crate::stdio::errln!(
+                "ctrvs: the console panicked: motors were stopped; see the run log"
+            );
             ExitCode::from(EXIT_PANIC)
         }
     }

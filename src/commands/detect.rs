@@ -66,7 +66,7 @@ pub fn run(config: &Config, args: &DetectArgs) -> ExitCode {
         // wanted, so stop quietly as other command-line tools do.
         Err(e) if is_broken_pipe(&e) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("ctrvs detect: {e:#}");
+            crate::stdio::errln!("ctrvs detect: {e:#}");
             if e.downcast_ref::<BadInput>().is_some() {
                 ExitCode::from(EXIT_BAD_INPUT)
             } else {
@@ -129,7 +129,7 @@ fn run_eval(config: &Config, args: &DetectArgs, set: &str) -> Result<ExitCode> {
         if o.method == 0 {
             frames += 1;
             if frames.is_multiple_of(250) {
-                eprintln!("ctrvs detect: {frames} frames evaluated");
+                crate::stdio::errln!("ctrvs detect: {frames} frames evaluated");
             }
         }
         let Some(dir) = &args.overlay else {
@@ -179,7 +179,7 @@ fn print_results(methods: &[DetectorMethod], results: &[MethodResult], as_json: 
     if as_json {
         for r in results {
             let (median, p95) = r.median_p95_ms();
-            crate::stdout::outln!(
+            crate::stdio::outln!(
                 "{}",
                 json!({"method": r.method, "success_pct": r.success_pct(), "median_ms": median,
                        "p95_ms": p95, "n": r.n, "errors": r.errors,
@@ -193,7 +193,7 @@ fn print_results(methods: &[DetectorMethod], results: &[MethodResult], as_json: 
         }
         return;
     }
-    crate::stdout::outln!(
+    crate::stdio::outln!(
         "{:<20} {:>9} {:>10} {:>8} {:>6}   {:>13} {:>13}",
         "method",
         "success %",
@@ -206,7 +206,7 @@ fn print_results(methods: &[DetectorMethod], results: &[MethodResult], as_json: 
     for (m, r) in methods.iter().zip(results) {
         let (median, p95) = r.median_p95_ms();
         let (ps, pt) = paper_row(*m);
-        crate::stdout::outln!(
+        crate::stdio::outln!(
             "{:<20} {:>9.2} {:>10.3} {:>8.3} {:>6}   {:>12.2}% {:>13.3}",
             r.method,
             r.success_pct(),
@@ -217,8 +217,8 @@ fn print_results(methods: &[DetectorMethod], results: &[MethodResult], as_json: 
             pt
         );
     }
-    crate::stdout::outln!();
-    crate::stdout::outln!(
+    crate::stdio::outln!();
+    crate::stdio::outln!(
         "{:<20} {:<16} {:>6} {:>9} {:>6} {:>6} {:>6} {:>6} {:>6}",
         "method",
         "group",
@@ -241,7 +241,7 @@ fn print_results(methods: &[DetectorMethod], results: &[MethodResult], as_json: 
         };
         for (g, c) in rows {
             let g = if g.is_empty() { "(top level)" } else { g };
-            crate::stdout::outln!(
+            crate::stdio::outln!(
                 "{:<20} {:<16} {:>6} {:>9.2} {:>6} {:>6} {:>6} {:>6} {:>6}",
                 r.method,
                 g,
@@ -256,10 +256,10 @@ fn print_results(methods: &[DetectorMethod], results: &[MethodResult], as_json: 
         }
     }
     if r_errors(results) > 0 {
-        crate::stdout::outln!("(frames the detector refused count as failures and are in n only)");
+        crate::stdio::outln!("(frames the detector refused count as failures and are in n only)");
     }
     if cfg!(debug_assertions) {
-        crate::stdout::outln!(
+        crate::stdio::outln!(
             "(times from a debug build; see docs/vision.md for release benchmarks)"
         );
     }
@@ -428,7 +428,7 @@ fn run_frames(config: &Config, args: &DetectArgs) -> Result<ExitCode> {
     if run.failures.frames == 0 {
         return Ok(ExitCode::SUCCESS);
     }
-    eprintln!("ctrvs detect: {}", run.failures.summary(run.total));
+    crate::stdio::errln!("ctrvs detect: {}", run.failures.summary(run.total));
     Ok(ExitCode::from(EXIT_BAD_INPUT))
 }
 

@@ -99,7 +99,7 @@ pub fn run(config: &Config, action: &HwAction) -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err((code, message)) => {
-            eprintln!("ctrvs hw: {message}");
+            crate::stdio::errln!("ctrvs hw: {message}");
             ExitCode::from(code)
         }
     }
@@ -115,12 +115,12 @@ fn ports() -> Outcome {
     // serialport's sysfs scan panics when /sys/class/tty is missing
     // (containers); say so instead.
     if cfg!(target_os = "linux") && !std::path::Path::new("/sys/class/tty").is_dir() {
-        crate::stdout::outln!("no serial ports: /sys/class/tty does not exist here");
+        crate::stdio::outln!("no serial ports: /sys/class/tty does not exist here");
         return Ok(());
     }
     let ports = serialport::available_ports().map_err(motors_err)?;
     if ports.is_empty() {
-        crate::stdout::outln!(
+        crate::stdio::outln!(
             "no serial ports found (is the controller plugged in? see docs/grbl.md)"
         );
     }
@@ -136,7 +136,7 @@ fn ports() -> Outcome {
             serialport::SerialPortType::BluetoothPort => "bluetooth".into(),
             serialport::SerialPortType::Unknown => "unknown".into(),
         };
-        crate::stdout::outln!("{}\t{kind}", p.port_name);
+        crate::stdio::outln!("{}\t{kind}", p.port_name);
     }
     Ok(())
 }
@@ -168,26 +168,26 @@ fn print_status(config: &Config, motors: &dyn Motors, status: &MotorStatus, as_j
             "q": q,
             "raw": raw,
         });
-        crate::stdout::outln!("{v}");
+        crate::stdio::outln!("{v}");
         return;
     }
     let position = match q {
         Some(q) => format!("q1 {:.3} mm  q2 {:.3} mm  q3 {:.2} deg", q[0], q[1], q[2]),
         None => "position UNKNOWN (re-home, or `ctrvs hw unlock` once verified)".into(),
     };
-    crate::stdout::outln!("{}: {state}  {position}", motors.describe());
+    crate::stdio::outln!("{}: {state}  {position}", motors.describe());
     if let Some(a) = alarm {
-        crate::stdout::outln!("  alarm: {a}");
+        crate::stdio::outln!("  alarm: {a}");
     }
     if let Some(r) = raw {
-        crate::stdout::outln!("  raw: {r}");
+        crate::stdio::outln!("  raw: {r}");
     }
 }
 
 fn open(config: &Config) -> Result<Box<dyn Motors>, (u8, String)> {
     let m = open_motors(config, None).map_err(motors_err)?;
     for n in m.notes() {
-        eprintln!("  {n}");
+        crate::stdio::errln!("  {n}");
     }
     Ok(m)
 }
@@ -282,11 +282,11 @@ fn nothing_sent(config: &Config, index: usize, m: &dyn Motors, remaining: &Joint
 fn stop(config: &Config) -> Outcome {
     let mut m = open_and_stop(config).map_err(motors_err)?;
     for n in m.notes() {
-        eprintln!("  {n}");
+        crate::stdio::errln!("  {n}");
     }
     m.confirm_stopped().map_err(motors_err)?;
     let s = m.poll().map_err(motors_err)?;
-    crate::stdout::outln!("stop confirmed");
+    crate::stdio::outln!("stop confirmed");
     print_status(config, &*m, &s, false);
     Ok(())
 }
@@ -307,7 +307,7 @@ fn home(config: &Config, timeout_s: f64) -> Outcome {
             let s = m.poll().map_err(motors_err)?;
             print_status(config, &*m, &s, false);
         }
-        Homing::NotApplicable(why) => crate::stdout::outln!("{why}"),
+        Homing::NotApplicable(why) => crate::stdio::outln!("{why}"),
     }
     Ok(())
 }
@@ -323,7 +323,7 @@ fn stop_on_interrupt(m: &dyn Motors) {
     {
         Ok(rt) => rt,
         Err(e) => {
-            eprintln!("ctrvs hw: no Ctrl-C handler ({e}); Ctrl-C will not send STOP");
+            crate::stdio::errln!("ctrvs hw: no Ctrl-C handler ({e}); Ctrl-C will not send STOP");
             return;
         }
     };
@@ -336,7 +336,7 @@ fn stop_on_interrupt(m: &dyn Motors) {
     let mut signal = match signal {
         Ok(s) => s,
         Err(e) => {
-            eprintln!("ctrvs hw: no Ctrl-C handler ({e}); Ctrl-C will not send STOP");
+            crate::stdio::errln!("ctrvs hw: no Ctrl-C handler ({e}); Ctrl-C will not send STOP");
             return;
         }
     };
@@ -350,8 +350,8 @@ fn stop_on_interrupt(m: &dyn Motors) {
             if got {
                 INTERRUPTED.store(true, Ordering::SeqCst);
                 match stopper() {
-                    Ok(()) => eprintln!("ctrvs hw: interrupted; STOP sent"),
-                    Err(e) => eprintln!("ctrvs hw: interrupted; STOP failed: {e}"),
+                    Ok(()) => crate::stdio::errln!("ctrvs hw: interrupted; STOP sent"),
+                    Err(e) => crate::stdio::errln!("ctrvs hw: interrupted; STOP failed: {e}"),
                 }
                 // Let the jog loop see the motion end and return 130 itself
                 // (the controller has then provably read the byte); exit
@@ -361,7 +361,7 @@ fn stop_on_interrupt(m: &dyn Motors) {
             }
         });
     if let Err(e) = spawned {
-        eprintln!("ctrvs hw: no Ctrl-C handler ({e}); Ctrl-C will not send STOP");
+        crate::stdio::errln!("ctrvs hw: no Ctrl-C handler ({e}); Ctrl-C will not send STOP");
     }
 }
 

@@ -22,7 +22,7 @@ pub fn run(config: &Config, json: bool) -> ExitCode {
     let keymap = match keymap_for(config) {
         Ok(k) => k,
         Err(e) => {
-            eprintln!("ctrvs: keymap: {e}");
+            crate::stdio::errln!("ctrvs: keymap: {e}");
             return ExitCode::from(EXIT_BAD_INPUT);
         }
     };
@@ -35,7 +35,7 @@ pub fn run(config: &Config, json: bool) -> ExitCode {
                 let _ = writeln!(out, "{text}");
             }
             Err(e) => {
-                eprintln!("ctrvs: {e}");
+                crate::stdio::errln!("ctrvs: {e}");
                 return ExitCode::FAILURE;
             }
         }

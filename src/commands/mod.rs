@@ -26,7 +26,7 @@ pub fn config_or_exit(path: Option<&Path>) -> Result<Config, ExitCode> {
     match chosen {
         None => Ok(Config::default()),
         Some(p) => load_config(&p).map_err(|e| {
-            eprintln!("ctrvs: {e}");
+            crate::stdio::errln!("ctrvs: {e}");
             ExitCode::from(EXIT_BAD_INPUT)
         }),
     }

@@ -18,11 +18,11 @@ use crate::sim::{RenderStyle, Renderer};
 pub fn run(config: &Config, out: &Path, n: u64, seed: u64) -> ExitCode {
     match write_frames(config, out, n, seed) {
         Ok(()) => {
-            crate::stdout::outln!("wrote {n} frames and labels.csv to {}", out.display());
+            crate::stdio::outln!("wrote {n} frames and labels.csv to {}", out.display());
             ExitCode::SUCCESS
         }
         Err(e) => {
-            eprintln!("ctrvs render: {e:#}");
+            crate::stdio::errln!("ctrvs render: {e:#}");
             ExitCode::FAILURE
         }
     }

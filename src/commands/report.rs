@@ -47,13 +47,13 @@ pub fn run(config: &Config, path: &Path, out: &Path) -> ExitCode {
     let run = match read_run(path) {
         Ok(r) => r,
         Err(e) => {
-            eprintln!("ctrvs: {e:#}");
+            crate::stdio::errln!("ctrvs: {e:#}");
             return ExitCode::from(EXIT_BAD_INPUT);
         }
     };
     let segs = segments(&run);
     if segs.is_empty() {
-        eprintln!(
+        crate::stdio::errln!(
             "ctrvs: {}: no servo steps recorded ({} events); nothing to plot",
             path.display(),
             run.events.len()
@@ -61,7 +61,7 @@ pub fn run(config: &Config, path: &Path, out: &Path) -> ExitCode {
         return ExitCode::from(EXIT_BAD_INPUT);
     }
     if let Err(e) = prepare_out_dir(out) {
-        eprintln!("ctrvs: --out {e}");
+        crate::stdio::errln!("ctrvs: --out {e}");
         return ExitCode::from(EXIT_BAD_INPUT);
     }
     let image = (
@@ -69,7 +69,7 @@ pub fn run(config: &Config, path: &Path, out: &Path) -> ExitCode {
         f64::from(config.camera.height),
     );
     let mut files = 0;
-    crate::stdout::outln!(
+    crate::stdio::outln!(
         "{:<4} {:<7} {:>5} {:>9} {:>9} {:>9} {:>8}",
         "run",
         "law",
@@ -93,13 +93,13 @@ pub fn run(config: &Config, path: &Path, out: &Path) -> ExitCode {
         ) {
             Ok(n) => files += n,
             Err(e) => {
-                eprintln!("ctrvs: plotting run {}: {e:#}", i + 1);
+                crate::stdio::errln!("ctrvs: plotting run {}: {e:#}", i + 1);
                 return ExitCode::FAILURE;
             }
         }
         let (avg, max) = cond_stats(&s.rows);
         let last = s.rows.last().map_or(f64::NAN, |r| r.error_px);
-        crate::stdout::outln!(
+        crate::stdio::outln!(
             "{:<4} {:<7} {:>5} {:>9.2} {:>9.2} {:>9.2} {:>8.3}",
             i + 1,
             s.law,
@@ -110,10 +110,10 @@ pub fn run(config: &Config, path: &Path, out: &Path) -> ExitCode {
             trajectory_quality(&s.rows)
         );
     }
-    crate::stdout::outln!("events:");
+    crate::stdio::outln!("events:");
     for (t, mode, text) in &run.events {
-        crate::stdout::outln!("  {t:>9.3}s {mode:<8} {text}");
+        crate::stdio::outln!("  {t:>9.3}s {mode:<8} {text}");
     }
-    crate::stdout::outln!("wrote {files} files to {}", out.display());
+    crate::stdio::outln!("wrote {files} files to {}", out.display());
     ExitCode::SUCCESS
 }

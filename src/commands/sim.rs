@@ -70,13 +70,13 @@ pub fn run(config: &Config, args: &SimArgs) -> ExitCode {
     if let Some(dir) = &args.out
         && let Err(e) = prepare_out_dir(dir)
     {
-        eprintln!("ctrvs sim: --out {e}");
+        crate::stdio::errln!("ctrvs sim: --out {e}");
         return ExitCode::from(EXIT_BAD_INPUT);
     }
     match run_inner(config, args) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("ctrvs sim: {e:#}");
+            crate::stdio::errln!("ctrvs sim: {e:#}");
             ExitCode::FAILURE
         }
     }
@@ -132,24 +132,24 @@ fn run_inner(config: &Config, args: &SimArgs) -> anyhow::Result<()> {
             spec: spec.clone(),
             reports,
         };
-        crate::stdout::out!("{}", sweep::table(&sw));
+        crate::stdio::out!("{}", sweep::table(&sw));
         if let Some(dir) = &args.out {
             crate::outfile::write_output(&dir.join("sweep.csv"), sweep::csv(&sw).as_bytes())?;
             let plots = crate::report::sweep_plots(dir, &sw)?;
-            crate::stdout::outln!("\nwrote sweep.csv and {plots} plots to {}", dir.display());
+            crate::stdio::outln!("\nwrote sweep.csv and {plots} plots to {}", dir.display());
         }
         if args.json {
-            crate::stdout::outln!("{}", sweep::json_summary(&sw));
+            crate::stdio::outln!("{}", sweep::json_summary(&sw));
         }
         return Ok(());
     }
     let report = run_study(config, &opts, &|| bar.inc(1))?;
     bar.finish_and_clear();
-    crate::stdout::out!("{}", output::table(&report));
+    crate::stdio::out!("{}", output::table(&report));
     if let Some(dir) = &args.out {
         output::write_csvs(dir, &report)?;
         let plots = crate::report::study_plots(dir, &report)?;
-        crate::stdout::outln!(
+        crate::stdio::outln!(
             "\nwrote {} run CSVs, summary.csv and {} plots to {}",
             report.runs.len(),
             plots,
@@ -157,7 +157,7 @@ fn run_inner(config: &Config, args: &SimArgs) -> anyhow::Result<()> {
         );
     }
     if args.json {
-        crate::stdout::outln!("{}", output::json_summary(&report));
+        crate::stdio::outln!("{}", output::json_summary(&report));
     }
     Ok(())
 }

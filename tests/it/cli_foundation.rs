@@ -188,3 +188,22 @@ fn a_report_that_cannot_be_written_is_one_line_and_exit_1() {
         assert!(lines[0].contains("No space left on device"), "{err}");
     }
 }
+
+/// An error line to a stderr that cannot take it (a full disk; after a
+/// hang-up, a dead pty): the command still ends with its own exit code,
+/// not a panic's 101.
+#[cfg(target_os = "linux")]
+#[test]
+fn an_error_line_to_an_unwritable_stderr_keeps_the_exit_code() {
+    let full = std::fs::OpenOptions::new()
+        .write(true)
+        .open("/dev/full")
+        .expect("/dev/full");
+    let status = std::process::Command::new(env!("CARGO_BIN_EXE_ctrvs"))
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .args(["detect", "--eval", "/nonexistent"])
+        .stderr(full)
+        .status()
+        .expect("run");
+    assert_eq!(status.code(), Some(2));
+}

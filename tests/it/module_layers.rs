@@ -14,7 +14,7 @@ const LAYERS: &[&[&str]] = &[
     &["servo", "vision", "hw", "record", "keymap"],
     &["sim"],
     &["config"],
-    &["units", "locks", "textfile", "trace", "outfile", "stdout"],
+    &["units", "locks", "textfile", "trace", "outfile", "stdio"],
 ];
 
 fn layer_of(room: &str) -> Option<usize> {
