@@ -156,7 +156,7 @@ fn run_with_stdout(args: &[&str], stdout: std::process::Stdio) -> std::process::
 /// `ctrvs sim ... | head -1` with the reader gone before the report: the
 /// command ends as it would have, exit 0, nothing on stderr.
 #[test]
-fn a_report_to_a_closed_pipe_ends_quietly_without_a_panic() {
+fn invariant_4_a_report_to_a_closed_pipe_ends_quietly_without_a_panic() {
     for args in REPORTING {
         let (reader, writer) = std::io::pipe().expect("pipe");
         drop(reader);
@@ -170,7 +170,7 @@ fn a_report_to_a_closed_pipe_ends_quietly_without_a_panic() {
 /// A report to a full disk: one line on stderr, exit 1, no panic.
 #[cfg(target_os = "linux")]
 #[test]
-fn a_report_that_cannot_be_written_is_one_line_and_exit_1() {
+fn invariant_4_a_report_that_cannot_be_written_is_one_line_and_exit_1() {
     for args in REPORTING {
         let full = std::fs::OpenOptions::new()
             .write(true)
@@ -194,7 +194,7 @@ fn a_report_that_cannot_be_written_is_one_line_and_exit_1() {
 /// not a panic's 101.
 #[cfg(target_os = "linux")]
 #[test]
-fn an_error_line_to_an_unwritable_stderr_keeps_the_exit_code() {
+fn invariant_4_an_error_line_to_an_unwritable_stderr_keeps_the_exit_code() {
     let full = std::fs::OpenOptions::new()
         .write(true)
         .open("/dev/full")
