@@ -1,7 +1,6 @@
 //! `ctrvs keys [--json]`: print the effective key bindings (the default
 //! keymap with `[console] keymap` merged over it).
 
-use std::io::Write;
 use std::path::Path;
 use std::process::ExitCode;
 
@@ -27,34 +26,19 @@ pub fn run(config: &Config, json: bool) -> ExitCode {
         }
     };
     let bindings = keymap.bindings();
-    // Write errors (a closed pipe, `ctrvs keys | head`) end the listing quietly.
-    let mut out = std::io::stdout().lock();
+    // A closed pipe (`ctrvs keys | head`) ends the listing quietly.
     if json {
         match serde_json::to_string_pretty(&bindings) {
-            Ok(text) => {
-                let _ = writeln!(out, "{text}");
-            }
+            Ok(text) => crate::stdio::outln!("{text}"),
             Err(e) => {
                 crate::stdio::errln!("ctrvs: {e}");
                 return ExitCode::FAILURE;
             }
         }
     } else {
-        let _ = writeln!(
-            out,
-            "{:<9} {:<10} {:<18} description",
-            "mode", "key", "action"
-        );
+        crate::stdio::outln!("{:<9} {:<10} {:<18} description", "mode", "key", "action");
         for b in bindings {
-            if writeln!(
-                out,
-                "{:<9} {:<10} {:<18} {}",
-                b.scope, b.key, b.action, b.desc
-            )
-            .is_err()
-            {
-                break;
-            }
+            crate::stdio::outln!("{:<9} {:<10} {:<18} {}", b.scope, b.key, b.action, b.desc);
         }
     }
     ExitCode::SUCCESS

@@ -128,9 +128,11 @@ fn bad_arguments_fail_with_exit_2() {
 }
 
 /// The reports of commands that print one (`print!` used to panic on
-/// these): the config template, check-config, a study, an evaluation.
-const REPORTING: [&[&str]; 4] = [
+/// these): the config template, check-config, a study, an evaluation, the
+/// key bindings.
+const REPORTING: [&[&str]; 5] = [
     &["--print-config-template"],
+    &["keys"],
     &["check-config", "config/default.toml"],
     &[
         "sim",
