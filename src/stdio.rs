@@ -4,11 +4,12 @@
 //! (`ctrvs sim | head -1`, a pipe closed before the output is read), the
 //! output is a full disk (`> /dev/full`), or the terminal hung up. The
 //! commands' reports go through `stdio::out!` and `stdio::outln!`, their
-//! error lines through `stdio::errln!`, instead. A reader that went away has what it wanted, so the
-//! rest of the output is dropped silently and the command ends as it would
-//! have (its files written, its motors stopped). Any other write error is
-//! said once on standard error, the rest of the output is dropped, and
-//! [`failed`] tells `main` to exit with a failure.
+//! error lines through `stdio::errln!`, instead. A reader that went away
+//! has what it wanted, so the rest of the output is dropped silently and
+//! the command ends as it would have (its files written, its motors
+//! stopped). Any other write error is said once on standard error, the
+//! rest of the output is dropped, and [`failed`] tells `main` to exit with
+//! a failure.
 
 use std::io::{ErrorKind, Write};
 use std::sync::atomic::{AtomicBool, Ordering};
