@@ -44,6 +44,13 @@ pub fn error_line(args: std::fmt::Arguments) {
     let _ = writeln!(std::io::stderr(), "{args}");
 }
 
+/// Whether standard output has stopped taking writes (its reader went
+/// away, or a write failed): a command producing output as it goes may
+/// stop there.
+pub fn dropped() -> bool {
+    DROPPED.load(Ordering::Relaxed)
+}
+
 /// Whether a write to standard output failed other than by a closed pipe.
 pub fn failed() -> bool {
     FAILED.load(Ordering::Relaxed)

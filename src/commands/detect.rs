@@ -2,7 +2,6 @@
 //! JSON line per frame), or evaluate detectors on a labelled set (Table 1).
 
 use std::collections::HashSet;
-use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Instant;
@@ -62,9 +61,6 @@ pub fn run(config: &Config, args: &DetectArgs) -> ExitCode {
     };
     match result {
         Ok(code) => code,
-        // The reader went away (`ctrvs detect DIR | head`): it has what it
-        // wanted, so stop quietly as other command-line tools do.
-        Err(e) if is_broken_pipe(&e) => ExitCode::SUCCESS,
         Err(e) => {
             crate::stdio::errln!("ctrvs detect: {e:#}");
             if e.downcast_ref::<BadInput>().is_some() {
@@ -74,14 +70,6 @@ pub fn run(config: &Config, args: &DetectArgs) -> ExitCode {
             }
         }
     }
-}
-
-/// Whether `e` is a write to a pipe whose reader has closed it.
-fn is_broken_pipe(e: &anyhow::Error) -> bool {
-    e.chain().any(|c| {
-        c.downcast_ref::<std::io::Error>()
-            .is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe)
-    })
 }
 
 /// An error in the command line or its files (exit code 2).
@@ -389,9 +377,8 @@ impl Failures {
 }
 
 /// State of one `ctrvs detect PATH...` run.
-struct FrameRun<'a, W: Write> {
+struct FrameRun<'a> {
     args: &'a DetectArgs,
-    out: W,
     names: OverlayNames,
     failures: Failures,
     total: usize,
@@ -409,7 +396,6 @@ fn run_frames(config: &Config, args: &DetectArgs) -> Result<ExitCode> {
     }
     let mut run = FrameRun {
         args,
-        out: std::io::stdout().lock(),
         names: OverlayNames::default(),
         failures: Failures::default(),
         total: 0,
@@ -417,6 +403,11 @@ fn run_frames(config: &Config, args: &DetectArgs) -> Result<ExitCode> {
     // Independent images are searched in full; videos use the tracked mode.
     let mut still = vision::detector_for(method, &config.detector, false);
     for input in inputs {
+        // The reader went away (`ctrvs detect DIR | head`): it has what it
+        // wanted, so the run ends quietly.
+        if crate::stdio::dropped() {
+            break;
+        }
         match input {
             Input::Image(path) => run.image(still.as_mut(), &path)?,
             Input::Video(path) => {
@@ -432,7 +423,7 @@ fn run_frames(config: &Config, args: &DetectArgs) -> Result<ExitCode> {
     Ok(ExitCode::from(EXIT_BAD_INPUT))
 }
 
-impl<W: Write> FrameRun<'_, W> {
+impl FrameRun<'_> {
     /// One image file: a file that cannot be read is a failure of this
     /// frame, and the run goes on with the next.
     fn image(&mut self, det: &mut dyn Detector, path: &Path) -> Result<()> {
@@ -462,7 +453,7 @@ impl<W: Write> FrameRun<'_, W> {
         let file = path
             .file_name()
             .map_or("video".into(), |s| s.to_string_lossy());
-        loop {
+        while !crate::stdio::dropped() {
             let frame = match camera.grab() {
                 Ok(Some(f)) => f,
                 Ok(None) => continue,
@@ -474,6 +465,7 @@ impl<W: Write> FrameRun<'_, W> {
             let overlay = format!("{file}_{:06}", frame.index);
             self.detect_one(det, &frame.image, id, &what, &overlay)?;
         }
+        Ok(())
     }
 
     /// Detects on one frame, prints its JSON line, writes its overlay.
@@ -502,7 +494,7 @@ impl<W: Write> FrameRun<'_, W> {
                 None => json!({"frame": id, "found": false, "u": null, "v": null, "ms": ms}),
             },
         };
-        writeln!(self.out, "{line}")?;
+        crate::stdio::outln!("{line}");
         if let Some(dir) = &self.args.overlay {
             let img = overlay::annotate(image, marker.as_ref(), None, det.name())?;
             write_png(&dir.join(self.names.claim(overlay_name)), &img)?;
@@ -515,7 +507,7 @@ impl<W: Write> FrameRun<'_, W> {
         let why = one_line(why);
         self.total += 1;
         self.failures.add(what, &why);
-        writeln!(self.out, "{}", json!({"frame": id, "error": why}))?;
+        crate::stdio::outln!("{}", json!({"frame": id, "error": why}));
         Ok(())
     }
 }
