@@ -240,18 +240,29 @@ fn jog(config: &Config, joint: &str, delta: f64) -> Outcome {
             format!("{joint} target {shown:.3} is outside its limits {lo}..{hi}; nothing sent"),
         ));
     }
-    // One move per max step (the decorator clamps each), until done.
+    // One move per max step (the decorator clamps each), until what is left
+    // is below what the driver can send (GRBL: 0.0001 units per line).
     let mut remaining = map.motor_delta(&d_joint);
+    let resolution = m.resolution_rad();
+    let sendable = |left: &JointVector| {
+        left.iter()
+            .zip(resolution.iter())
+            .any(|(l, r)| l.abs() > (r / 2.0).max(1e-6))
+    };
     let mut last = start;
-    while remaining.norm() > 1e-6 {
+    let mut moved = false;
+    // Until something moved, any request must go out or be reported unsent.
+    while sendable(&remaining) || (!moved && remaining.norm() > 0.0) {
         let (commanded, s) = crate::hw::move_and_wait(&mut *m, &remaining, poll_every, timeout)
             .map_err(motors_err)?;
         last = s;
         if commanded.norm() < 1e-9 {
             // The target is within the limits, so a step that moves nothing
-            // is the driver refusing to move: never report it as done.
+            // is the driver refusing to move (or a jog below its resolution):
+            // never report it as done.
             return Err((EXIT_MOTORS, nothing_sent(config, index, &*m, &remaining)));
         }
+        moved = true;
         remaining -= commanded;
         if INTERRUPTED.load(Ordering::SeqCst) {
             break;
@@ -264,19 +275,41 @@ fn jog(config: &Config, joint: &str, delta: f64) -> Outcome {
     Ok(())
 }
 
-/// Why a jog ended with motion left to do: the driver sent nothing.
+/// Why a jog ended with motion left to do: the driver sent nothing, either
+/// because what is left is below what it can carry or because it refused.
 fn nothing_sent(config: &Config, index: usize, m: &dyn Motors, remaining: &JointVector) -> String {
     let joint = JOINT_NAMES[index];
-    let left = config.joint_map().joint_delta(remaining);
-    let (left, unit) = if index == 2 {
-        (left[2].to_degrees(), "deg")
+    let map = config.joint_map();
+    let in_display_unit = |motor: &JointVector| {
+        let joint_value = map.joint_delta(motor)[index];
+        if index == 2 {
+            joint_value.to_degrees()
+        } else {
+            joint_value
+        }
+    };
+    let unit = if index == 2 { "deg" } else { "mm" };
+    let left = in_display_unit(remaining);
+    let smallest = in_display_unit(&m.resolution_rad());
+    let why = if left.abs() < smallest / 2.0 {
+        format!(
+            "below the controller's resolution of {} {unit} per move",
+            significant(smallest)
+        )
     } else {
-        (left[index], "mm")
+        "the controller took no motion (is its feed rate zero?)".to_string()
     };
     format!(
-        "{} sent no motion for {joint} ({left:.4} {unit} still to go): the move is below the controller's resolution or its feed rate is zero",
-        m.describe()
+        "{} sent no motion for {joint} ({} {unit} still to go): {why}",
+        m.describe(),
+        significant(left)
     )
+}
+
+/// `v` to three significant digits, so that 0.00001 does not print as 0.0000.
+fn significant(v: f64) -> String {
+    let rounded: f64 = format!("{v:.2e}").parse().unwrap_or(v);
+    format!("{rounded}")
 }
 
 fn stop(config: &Config) -> Outcome {

@@ -89,6 +89,13 @@ pub trait Motors: Send {
         Ok(())
     }
 
+    /// The smallest increment per motor (motor rad) a move can carry; a
+    /// remainder under half of it cannot be sent, so a move that left only
+    /// that is done. Zero for a driver that takes any increment as it is.
+    fn resolution_rad(&self) -> JointVector {
+        JointVector::zeros()
+    }
+
     /// The controller's last raw status line, when it has one.
     fn raw_status(&self) -> Option<String> {
         None
@@ -151,6 +158,9 @@ impl<D: MotorsDecorator> Motors for D {
     }
     fn reconnect(&mut self) -> Result<(), MotorError> {
         self.inner_mut().reconnect()
+    }
+    fn resolution_rad(&self) -> JointVector {
+        self.inner().resolution_rad()
     }
     fn raw_status(&self) -> Option<String> {
         self.inner().raw_status()

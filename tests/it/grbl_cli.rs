@@ -259,6 +259,41 @@ fn hw_jog_that_sends_nothing_exits_1() {
     assert_eq!(jogs_seen(&fake), 0);
 }
 
+/// Found on grbl-sim (2026-12-24): a jog line carries 4 decimals, so a jog
+/// of 0.33333 mm, or of 5 deg with Z in radians (0.0873 of 0.087266 rad),
+/// moved the joint and then exited 1 saying it "sent no motion" for the
+/// remainder no line can carry. Such a jog is done: one line, exit 0.
+#[test]
+fn hw_jog_ends_when_what_is_left_is_below_the_line_resolution() {
+    for (z_units_per_rad, z_steps, joint, delta, line) in [
+        ("57.29577951308232", 8.889, "q1", "0.33333", "X0.3333"),
+        ("1.0", 509.3, "q3", "-5", "Z-0.0873"),
+    ] {
+        let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+        let knobs = Knobs {
+            steps: [400.0, 400.0, z_steps],
+            ..Knobs::default()
+        };
+        let (fake, config) = fake_bench(knobs, dir.path());
+        let toml = std::fs::read_to_string(&config).unwrap_or_default();
+        let toml = toml
+            .replace("57.29577951308232", z_units_per_rad)
+            .replace("8.889]", &format!("{z_steps}]"));
+        std::fs::write(&config, toml).unwrap_or_else(|e| panic!("{e}"));
+        let o = ctrvs(&config, &["jog", joint, delta]);
+        let t = text(&o);
+        assert!(o.status.success(), "{joint} {delta}: {t}");
+        let jogs: Vec<String> = fake
+            .seen()
+            .lines
+            .into_iter()
+            .filter(|l| l.starts_with("$J="))
+            .collect();
+        assert_eq!(jogs.len(), 1, "{jogs:?}");
+        assert!(jogs[0].contains(line), "{jogs:?}");
+    }
+}
+
 #[test]
 fn hw_commands_fail_readably_when_the_port_is_missing() {
     let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));

@@ -16,7 +16,7 @@ use std::time::{Duration, Instant};
 use serialport::SerialPort;
 
 use self::link::{Link, LinkError, LinkOptions, StopHandle, StopKind};
-use self::protocol::{GrblState, StatusReport, jog_axes, jog_line, realtime};
+use self::protocol::{GrblState, JOG_RESOLUTION, StatusReport, jog_axes, jog_line, realtime};
 use super::motors::{Homing, MotorError, MotorState, MotorStatus, Motors, Stopper};
 use crate::config::{Config, GrblConfig};
 use crate::locks::lock;
@@ -414,6 +414,10 @@ impl Motors for GrblMotors {
 
     fn stop(&mut self) -> Result<(), MotorError> {
         Ok(self.link.stop_auto()?)
+    }
+
+    fn resolution_rad(&self) -> JointVector {
+        self.motor_from_grbl([JOG_RESOLUTION; 3]).abs()
     }
 
     fn describe(&self) -> String {

@@ -322,9 +322,13 @@ pub fn describe_alarm(code: u8) -> String {
     format!("ALARM:{code} ({})", alarm_meaning(code))
 }
 
+/// The smallest increment a jog line carries, in GRBL units: [`jog_line`]
+/// writes 4 decimals, so a remainder under half of this cannot be sent.
+pub const JOG_RESOLUTION: f64 = 1e-4;
+
 /// Formats a relative jog in GRBL units (X mm, Y mm, Z the q3 unit) at feed
-/// `feed` units/min. Zero axes are left out; `None` if nothing would move
-/// or a value is not finite.
+/// `feed` units/min, to [`JOG_RESOLUTION`]. Zero axes are left out; `None`
+/// if nothing would move or a value is not finite.
 pub fn jog_line(delta: [f64; 3], feed: f64) -> Option<String> {
     if !feed.is_finite() || feed <= 0.0 || delta.iter().any(|v| !v.is_finite()) {
         return None;
