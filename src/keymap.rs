@@ -597,6 +597,16 @@ impl Keymap {
             .map(|(a, _)| *a)
     }
 
+    /// The modes whose own scope binds `key`, with what it does in each: a
+    /// key pressed in a mode that has no use for it can say where it works.
+    pub fn modes_binding(&self, key: &Key) -> Vec<(Scope, &str)> {
+        self.map
+            .iter()
+            .filter(|((scope, k), _)| k == key && *scope != Scope::Global)
+            .map(|((scope, _), (_, desc))| (*scope, desc.as_str()))
+            .collect()
+    }
+
     /// The first key that triggers `action` in `scope` (for hints).
     pub fn key_for(&self, scope: Scope, action: Action) -> Option<Key> {
         let find = |s: Scope| {

@@ -178,9 +178,35 @@ impl Console {
                 self.apply(Input::Runtime(RuntimeEvent::Log(line)));
             }
             Some(a) => self.apply(Input::Action(a)),
-            None => {}
+            None => {
+                if let Some(line) = self.wrong_mode_hint(&key) {
+                    self.apply(Input::Runtime(RuntimeEvent::Log(line)));
+                }
+            }
         }
         None
+    }
+
+    /// For a key that other modes bind but this one does not: where it
+    /// works, so that it never does nothing unseen (e.g. `i` while jogging).
+    /// Not while a question waits for its answer (the popup says which keys
+    /// answer), and not again for the same key in a row, so that a burst of
+    /// keys cannot push the lines that matter out of the event log.
+    fn wrong_mode_hint(&self, key: &Key) -> Option<String> {
+        let elsewhere = self.keymap.modes_binding(key);
+        if elsewhere.is_empty() || self.app.question.is_some() {
+            return None;
+        }
+        let places: Vec<String> = elsewhere
+            .iter()
+            .map(|(scope, desc)| format!("{} ({desc})", scope.name().to_uppercase()))
+            .collect();
+        let line = format!(
+            "{key} does nothing in {}; it works in {}",
+            self.app.mode.word(),
+            places.join(", ")
+        );
+        (self.app.log.back() != Some(&line)).then_some(line)
     }
 
     /// Whether a confirmation now would answer a question that appeared

@@ -663,3 +663,26 @@ async fn invariant_7_stop_reaches_the_motors_while_the_motor_thread_is_blocked()
         build_kind()
     );
 }
+
+/// A key that only other modes bind says where it works instead of doing
+/// nothing unseen (found on grbl-sim, 2026-12-24: `i` while jogging).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_key_bound_only_in_other_modes_says_where_it_works() {
+    let config = fast_config();
+    let mut s = start(&config);
+    s.arm();
+    assert!(s.wait_mode(Mode::Idle).await, "no IDLE after arming");
+    s.press("2");
+    assert!(s.wait_mode(Mode::Jog).await, "no JOG after a jog key");
+    s.press("i");
+    s.press("i"); // said once: a burst of keys must not flood the log
+    let (_, console, ..) = s.quit().await;
+    let log: Vec<&String> = console.app.log.iter().collect();
+    let said = "i does nothing in JOG; it works in IDLE (initialise the Jacobian), \
+                DONE (initialise the Jacobian again), FAILED (initialise the Jacobian again)";
+    assert_eq!(log.iter().filter(|l| **l == said).count(), 1, "{log:?}");
+    assert!(
+        !log.iter().any(|l| l.contains("initialising the Jacobian")),
+        "{log:?}"
+    );
+}
