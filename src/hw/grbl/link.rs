@@ -544,7 +544,7 @@ fn reader_loop(shared: &Shared, reader: &mut dyn SerialPort, options: &LinkOptio
             Err(e) => {
                 let mut s = lock(&shared.state);
                 s.latch(format!(
-                    "read from {} failed: {e} (device unplugged?)",
+                    "read from {} failed: {e} (device unplugged? ctrvs does not reopen the port by itself: check it, then start ctrvs again)",
                     shared.port_name
                 ));
                 drop(s);
