@@ -94,6 +94,83 @@ fn real_controller_jog_and_stop() {
     move_and_wait(&mut m, &-back, poll, timeout).unwrap_or_else(|e| panic!("{e}"));
 }
 
+/// `ctrvs hw jog` as an operator types it, by degrees and by fractions of a
+/// millimetre that no jog line carries exactly (4 decimals): each must end
+/// with exit 0 at its target. Until 2026-12-24 `hw jog q3 -5` with Z in
+/// radians (grbl-sim.toml) moved the joint, then exited 1 "sent no motion".
+#[test]
+#[ignore = "needs grbl-sim or a GRBL 1.1 controller: set CTRVS_GRBL_SIM or CTRVS_GRBL_PORT, run with --ignored"]
+fn real_controller_hw_jog_cli_ends_at_its_target() {
+    let ctl = Controller::get("hw_jog_cli", false);
+    let source = if ctl.pid_file.is_some() {
+        "config/grbl-sim.toml".to_string()
+    } else {
+        std::env::var("CTRVS_GRBL_CONFIG").unwrap_or_else(|_| "config/grbl-bench.toml".into())
+    };
+    let text = std::fs::read_to_string(&source).unwrap_or_else(|e| panic!("{source}: {e}"));
+    let on_port: Vec<String> = text
+        .lines()
+        .map(|l| {
+            if l.starts_with("port = ") {
+                format!("port = {:?}", ctl.port)
+            } else {
+                l.to_string()
+            }
+        })
+        .collect();
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let config = dir.path().join("controller.toml");
+    std::fs::write(&config, on_port.join("\n")).unwrap_or_else(|e| panic!("{e}"));
+    let hw = |args: &[&str]| {
+        let o = std::process::Command::new(env!("CARGO_BIN_EXE_ctrvs"))
+            .arg("--config")
+            .arg(&config)
+            .arg("hw")
+            .args(args)
+            .output()
+            .unwrap_or_else(|e| panic!("{e}"));
+        let said = format!(
+            "{}{}",
+            String::from_utf8_lossy(&o.stdout),
+            String::from_utf8_lossy(&o.stderr)
+        );
+        assert!(o.status.success(), "hw {args:?}: {said}");
+        said
+    };
+    let q = || -> Vec<f64> {
+        let said = hw(&["status", "--json"]);
+        let json = said
+            .lines()
+            .find(|l| l.starts_with('{'))
+            .unwrap_or_default();
+        let v: serde_json::Value =
+            serde_json::from_str(json).unwrap_or_else(|e| panic!("{e}: {said}"));
+        (0..3)
+            .map(|i| v["q"][i].as_f64().unwrap_or(f64::NAN))
+            .collect()
+    };
+    let start = q();
+    for (joint, index, delta, within) in [
+        ("q3", 2, -5.0, 0.3), // grbl-sim: 250 steps per rad = 0.23 deg per step
+        ("q3", 2, 5.0, 0.3),
+        ("q1", 0, 0.33333, 0.005),
+        ("q1", 0, -0.33333, 0.005),
+    ] {
+        let before = q();
+        hw(&["jog", joint, &delta.to_string()]);
+        let after = q();
+        let moved = after[index] - before[index];
+        assert!(
+            (moved - delta).abs() <= within,
+            "{joint} {delta}: moved {moved} ({before:?} -> {after:?})"
+        );
+    }
+    let end = q();
+    for i in 0..3 {
+        assert!((end[i] - start[i]).abs() <= 0.3, "{start:?} -> {end:?}");
+    }
+}
+
 // ---- hardware in the loop against grbl-sim ---------------------------------
 
 use std::path::PathBuf;
