@@ -200,6 +200,16 @@ impl FakeGrbl {
         lock(&self.seen).clone()
     }
 
+    /// The jog lines (`$J=...`) received so far, in order.
+    pub fn jog_lines(&self) -> Vec<String> {
+        lock(&self.seen)
+            .lines
+            .iter()
+            .filter(|l| l.starts_with("$J="))
+            .cloned()
+            .collect()
+    }
+
     /// Real-time bytes received so far (cheap, for tight loops).
     pub fn realtime_len(&self) -> usize {
         lock(&self.seen).realtime.len()

@@ -83,21 +83,11 @@ fn hw_status_jog_stop_unlock_drive_the_fake_controller_by_path() {
     assert!(o.status.success(), "{}", text(&o));
     assert!(text(&o).contains("q3 -10.00 deg"), "{}", text(&o));
 
-    let jogs_before = fake
-        .seen()
-        .lines
-        .iter()
-        .filter(|l| l.starts_with("$J="))
-        .count();
+    let jogs_before = fake.jog_lines().len();
     let o = ctrvs(&config, &["jog", "q1", "500"]);
     assert_eq!(o.status.code(), Some(2), "{}", text(&o));
     assert!(text(&o).contains("outside its limits"), "{}", text(&o));
-    let jogs_after = fake
-        .seen()
-        .lines
-        .iter()
-        .filter(|l| l.starts_with("$J="))
-        .count();
+    let jogs_after = fake.jog_lines().len();
     assert_eq!(jogs_before, jogs_after, "a refused jog must send nothing");
 
     // A real controller answers the last polls of the session before within
@@ -203,14 +193,6 @@ fn fake_bench(knobs: Knobs, dir: &Path) -> (FakeGrbl, std::path::PathBuf) {
     (fake, config)
 }
 
-fn jogs_seen(fake: &FakeGrbl) -> usize {
-    fake.seen()
-        .lines
-        .iter()
-        .filter(|l| l.starts_with("$J="))
-        .count()
-}
-
 /// Issue #9 row 7: a controller reporting `$110=0`, `$111=-5` or `nan`
 /// used to make `hw jog` send nothing and exit 0; now the connect fails
 /// with one line naming the setting, exit 1.
@@ -236,7 +218,7 @@ fn hw_jog_refuses_a_controller_whose_settings_forbid_motion() {
             "{raw}: {t}"
         );
         assert_eq!(t.lines().count(), 1, "{raw}: one readable line: {t}");
-        assert_eq!(jogs_seen(&fake), 0, "{raw}");
+        assert_eq!(fake.jog_lines().len(), 0, "{raw}");
     }
 }
 
@@ -256,7 +238,7 @@ fn hw_jog_that_sends_nothing_exits_1() {
     // Connect notes (build info) come first; the reason is the last line.
     let last = t.lines().last().unwrap_or_default();
     assert!(last.contains("sent no motion for q1"), "{t}");
-    assert_eq!(jogs_seen(&fake), 0);
+    assert_eq!(fake.jog_lines().len(), 0);
 }
 
 /// Found on grbl-sim (2026-12-24): a jog line carries 4 decimals, so a jog
@@ -283,12 +265,7 @@ fn hw_jog_ends_when_what_is_left_is_below_the_line_resolution() {
         let o = ctrvs(&config, &["jog", joint, delta]);
         let t = text(&o);
         assert!(o.status.success(), "{joint} {delta}: {t}");
-        let jogs: Vec<String> = fake
-            .seen()
-            .lines
-            .into_iter()
-            .filter(|l| l.starts_with("$J="))
-            .collect();
+        let jogs = fake.jog_lines();
         assert_eq!(jogs.len(), 1, "{jogs:?}");
         assert!(jogs[0].contains(line), "{jogs:?}");
     }
@@ -342,7 +319,7 @@ fn ctrl_c_during_hw_jog_sends_stop() {
         .spawn()
         .unwrap_or_else(|e| panic!("{e}"));
     let end = std::time::Instant::now() + std::time::Duration::from_secs(10);
-    while !fake.seen().lines.iter().any(|l| l.starts_with("$J=")) {
+    while fake.jog_lines().is_empty() {
         assert!(std::time::Instant::now() < end, "the jog never started");
         std::thread::sleep(std::time::Duration::from_millis(10));
     }

@@ -82,12 +82,7 @@ fn jog_completes_and_position_matches() {
     assert!((commanded - dq).norm() < 1e-3, "{commanded} vs {dq}");
     // The fake reports MPos with 3 decimals: 1 um -> ~8e-4 motor rad on q1/q2.
     assert!((at - dq).norm() < 2e-3, "{at} vs {dq}");
-    let jogs: Vec<String> = fake
-        .seen()
-        .lines
-        .into_iter()
-        .filter(|l| l.starts_with("$J="))
-        .collect();
+    let jogs = fake.jog_lines();
     assert_eq!(jogs.len(), 1, "{jogs:?}");
     assert!(jogs[0].starts_with("$J=G91 G21 X"), "{jogs:?}");
 }
@@ -371,7 +366,7 @@ fn the_stopper_ends_a_move_from_another_thread_while_the_owner_waits() {
     });
     // Wait until the jog is under way, then stop it from this thread.
     let end = Instant::now() + Duration::from_secs(3);
-    while !fake.seen().lines.iter().any(|l| l.starts_with("$J=")) && Instant::now() < end {
+    while fake.jog_lines().is_empty() && Instant::now() < end {
         std::thread::sleep(Duration::from_millis(5));
     }
     std::thread::sleep(Duration::from_millis(200));
@@ -465,12 +460,7 @@ fn jog_feed_follows_the_step_duration_capped_by_the_lower_max_rate() {
     });
     m.start_move(&JointVector::new(1.0, 0.0, 0.0))
         .unwrap_or_else(|e| panic!("{e}"));
-    let jogs: Vec<String> = fake
-        .seen()
-        .lines
-        .into_iter()
-        .filter(|l| l.starts_with("$J="))
-        .collect();
+    let jogs = fake.jog_lines();
     assert_eq!(jogs.len(), 2, "{jogs:?}");
     assert!(jogs[0].ends_with(" F763.9"), "{jogs:?}");
     assert!(jogs[1].ends_with(" F30.0"), "{jogs:?}");
