@@ -73,7 +73,16 @@ pub fn run(config: &Config, args: &SimArgs) -> ExitCode {
         crate::stdio::errln!("ctrvs sim: --out {e}");
         return ExitCode::from(EXIT_BAD_INPUT);
     }
-    match run_inner(config, args) {
+    // A sweep's configs are all built (and validated) before any study
+    // runs; a value out of its key's range is bad input, like a bad flag.
+    let configs = match sweep_configs(config, args) {
+        Ok(c) => c,
+        Err(e) => {
+            crate::stdio::errln!("ctrvs sim: --sweep {e}");
+            return ExitCode::from(EXIT_BAD_INPUT);
+        }
+    };
+    match run_inner(config, args, &configs) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             crate::stdio::errln!("ctrvs sim: {e:#}");
@@ -82,7 +91,20 @@ pub fn run(config: &Config, args: &SimArgs) -> ExitCode {
     }
 }
 
-fn run_inner(config: &Config, args: &SimArgs) -> anyhow::Result<()> {
+/// The config of each swept value, or the one config without `--sweep`.
+fn sweep_configs(config: &Config, args: &SimArgs) -> Result<Vec<(f64, Config)>, String> {
+    match &args.sweep {
+        Some(spec) => spec
+            .values
+            .iter()
+            .map(|&v| with_value(config, spec, v).map(|c| (v, c)))
+            .collect(),
+        None => Ok(vec![(f64::NAN, config.clone())]),
+    }
+}
+
+/// `configs` are [`sweep_configs`]; without `--sweep` the study runs on `config`.
+fn run_inner(config: &Config, args: &SimArgs, configs: &[(f64, Config)]) -> anyhow::Result<()> {
     let mut laws = Vec::new();
     for l in &args.laws {
         if !laws.contains(l) {
@@ -95,16 +117,6 @@ fn run_inner(config: &Config, args: &SimArgs) -> anyhow::Result<()> {
         seed: args.seed,
         laws,
         geometry_only: args.geometry_only,
-    };
-    // A sweep's configs are all built (and validated) before any study runs.
-    let configs: Vec<(f64, Config)> = match &args.sweep {
-        Some(spec) => spec
-            .values
-            .iter()
-            .map(|&v| with_value(config, spec, v).map(|c| (v, c)))
-            .collect::<Result<_, String>>()
-            .map_err(|e| anyhow::anyhow!("--sweep {e}"))?,
-        None => vec![(f64::NAN, config.clone())],
     };
     let total = configs
         .iter()
@@ -124,7 +136,7 @@ fn run_inner(config: &Config, args: &SimArgs) -> anyhow::Result<()> {
     };
     if let Some(spec) = &args.sweep {
         let mut reports = Vec::new();
-        for (v, c) in &configs {
+        for (v, c) in configs {
             reports.push((*v, run_study(c, &opts, &|| bar.inc(1))?));
         }
         bar.finish_and_clear();

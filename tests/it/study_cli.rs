@@ -143,7 +143,8 @@ fn bad_arguments_fail_with_one_line() {
         ),
     ] {
         let out = ctrvs(&args);
-        assert!(!out.status.success(), "{args:?} should fail");
+        // Bad input, flags and swept values alike: exit 2, as elsewhere.
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
         let stderr = String::from_utf8_lossy(&out.stderr);
         assert!(stderr.contains(needle), "{args:?}: {stderr}");
         assert!(
