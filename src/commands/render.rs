@@ -11,11 +11,19 @@ use opencv::imgcodecs;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
+use super::EXIT_BAD_INPUT;
 use crate::config::Config;
+use crate::outfile::prepare_out_dir;
 use crate::sim::scenes::random_view;
 use crate::sim::{RenderStyle, Renderer};
 
+/// Renders the frames; an unusable `--out` is refused (exit 2) before the
+/// first frame, as `sim`, `report` and `detect --overlay` refuse theirs.
 pub fn run(config: &Config, out: &Path, n: u64, seed: u64) -> ExitCode {
+    if let Err(e) = prepare_out_dir(out) {
+        crate::stdio::errln!("ctrvs render: --out {e}");
+        return ExitCode::from(EXIT_BAD_INPUT);
+    }
     match write_frames(config, out, n, seed) {
         Ok(()) => {
             crate::stdio::outln!("wrote {n} frames and labels.csv to {}", out.display());

@@ -125,6 +125,15 @@ fn bad_arguments_fail_with_exit_2() {
     ]);
     assert_eq!(out.status.code(), Some(2));
     assert!(text(&out.stderr).contains("camera.fy: must be between 1 and 100000"));
+    // An --out that cannot be a folder: refused like sim's and report's.
+    let file = tempfile::NamedTempFile::new().unwrap_or_else(|e| panic!("{e}"));
+    let out = ctrvs(&["render", "--out", &file.path().to_string_lossy()]);
+    assert_eq!(out.status.code(), Some(2), "{}", text(&out.stderr));
+    assert!(
+        text(&out.stderr).contains("not a folder"),
+        "{}",
+        text(&out.stderr)
+    );
 }
 
 /// The reports of commands that print one (`print!` used to panic on
