@@ -1,5 +1,6 @@
 //! Reading a config file and turning every failure into one line:
-//! `PATH:LINE: key: reason`.
+//! `PATH:LINE: key: reason`, or `PATH: reason` when the file itself could
+//! not be read.
 
 use std::fmt;
 use std::path::{Path, PathBuf};
@@ -21,6 +22,10 @@ pub struct ConfigError {
 
 impl fmt::Display for ConfigError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        if self.line == 0 {
+            // No line and no key to name: the file could not be read.
+            return write!(f, "{}: {}", self.path.display(), self.reason);
+        }
         write!(
             f,
             "{}:{}: {}: {}",

@@ -124,9 +124,9 @@ fn hw_home_timeout_is_bounded_by_its_parser() {
 #[test]
 fn device_files_as_configs_are_refused_in_one_line() {
     let o = ctrvs(&["check-config", "/dev/zero"]);
-    refused(&o, "/dev/zero:0: file: not a regular file");
+    refused(&o, "/dev/zero: not a regular file");
     let o = ctrvs(&["--config", "/dev/urandom", "keys"]);
-    refused(&o, "/dev/urandom:0: file: not a regular file");
+    refused(&o, "/dev/urandom: not a regular file");
 }
 
 /// A config whose keymap is missing or has no STOP passed check-config,

@@ -84,5 +84,5 @@ fn missing_file_is_a_one_line_error() {
         .err()
         .map(|e| e.to_string())
         .unwrap_or_default();
-    assert!(err.starts_with("no/such/file.toml:0: file: "), "{err}");
+    assert!(err.starts_with("no/such/file.toml: cannot read: "), "{err}");
 }
