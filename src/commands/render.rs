@@ -60,10 +60,10 @@ pub fn write_frames(config: &Config, out: &Path, n: u64, seed: u64) -> Result<()
         let path = out.join(&name);
         let written = imgcodecs::imwrite(&path, &image, &Vector::new())?;
         anyhow::ensure!(written, "OpenCV could not write {}", path.display());
-        if truth.visible {
-            writeln!(labels, "{name},{:.3},{:.3}", truth.u, truth.v)?;
-        } else {
-            writeln!(labels, "{name},,")?;
+        // Labelled where the spot shows, also when the frame edge cuts it.
+        match truth.visible_centroid(config.camera.width, config.camera.height) {
+            Some((u, v)) => writeln!(labels, "{name},{u:.3},{v:.3}")?,
+            None => writeln!(labels, "{name},,")?,
         }
     }
     labels.flush()?;

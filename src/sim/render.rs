@@ -30,6 +30,51 @@ pub struct GroundTruth {
     pub radius_px: f64,
 }
 
+/// Fewer in-frame pixels of a spot's half-alpha disc than this, and the
+/// frame shows no spot a detector could place (a sliver at the edge).
+const MIN_VISIBLE_PX: usize = 4;
+
+impl GroundTruth {
+    /// Where the spot shows in a `width` x `height` frame: the centroid of
+    /// its half-alpha disc (radius `radius_px`, see `paint_spot`) clipped to
+    /// the frame, or `None` when fewer than [`MIN_VISIBLE_PX`] of its pixels
+    /// are in the frame. This is what a detector can measure, and what a
+    /// label says: a spot cut by the frame edge is labelled at its visible
+    /// part, as `scripts/build_real_corpus.py` labels its edge spots, even
+    /// when its centre is just off the image.
+    pub fn visible_centroid(&self, width: u32, height: u32) -> Option<(f64, f64)> {
+        let r = self.radius_px;
+        if !(self.u.is_finite() && self.v.is_finite() && r > 0.0) {
+            return None;
+        }
+        let (w, h) = (f64::from(width), f64::from(height));
+        if self.u - r >= 0.0 && self.v - r >= 0.0 && self.u + r <= w - 1.0 && self.v + r <= h - 1.0
+        {
+            // Whole in the frame: its centre, not the pixel lattice's estimate.
+            return Some((self.u, self.v));
+        }
+        let x0 = (self.u - r).floor().max(0.0);
+        let y0 = (self.v - r).floor().max(0.0);
+        let x1 = (self.u + r).ceil().min(w - 1.0);
+        let y1 = (self.v + r).ceil().min(h - 1.0);
+        let (mut n, mut sum_x, mut sum_y) = (0usize, 0.0, 0.0);
+        let mut y = y0;
+        while y <= y1 {
+            let mut x = x0;
+            while x <= x1 {
+                if (x - self.u).hypot(y - self.v) <= r {
+                    n += 1;
+                    sum_x += x;
+                    sum_y += y;
+                }
+                x += 1.0;
+            }
+            y += 1.0;
+        }
+        (n >= MIN_VISIBLE_PX).then(|| (sum_x / n as f64, sum_y / n as f64))
+    }
+}
+
 /// Knobs of the scene; the defaults are a plausible endoscope view and the
 /// detector evaluation turns them up for hard cases.
 #[derive(Debug, Clone, PartialEq)]
@@ -390,5 +435,63 @@ impl SplitMix {
     fn gaussian(&mut self) -> f64 {
         let s: f64 = (0..4).map(|_| self.unit()).sum();
         (s - 2.0) * (3.0_f64).sqrt()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::GroundTruth;
+
+    fn truth(u: f64, v: f64, radius_px: f64) -> GroundTruth {
+        GroundTruth {
+            u,
+            v,
+            visible: false,
+            radius_px,
+        }
+    }
+
+    #[test]
+    fn a_spot_inside_the_frame_shows_at_its_centre() {
+        let (u, v) = truth(100.0, 50.0, 6.0)
+            .visible_centroid(720, 576)
+            .unwrap_or_default();
+        assert!(
+            (u - 100.0).abs() < 1e-9 && (v - 50.0).abs() < 1e-9,
+            "{u} {v}"
+        );
+    }
+
+    #[test]
+    fn a_spot_cut_by_the_edge_shows_at_its_visible_part() {
+        // Centre 2 px below the last row: the cap above it is in the frame.
+        let (u, v) = truth(300.0, 577.0, 10.0)
+            .visible_centroid(720, 576)
+            .unwrap_or_default();
+        assert!((u - 300.0).abs() < 1e-9, "{u}");
+        assert!(v < 575.0 && v > 567.0, "{v}");
+        // Off the left edge by half its radius.
+        let (u, _) = truth(-5.0, 200.0, 10.0)
+            .visible_centroid(720, 576)
+            .unwrap_or_default();
+        assert!(u > 0.0 && u < 3.0, "{u}");
+    }
+
+    #[test]
+    fn a_sliver_or_a_spot_out_of_the_frame_shows_nowhere() {
+        assert_eq!(truth(300.0, 586.0, 10.0).visible_centroid(720, 576), None);
+        assert_eq!(truth(300.0, 585.5, 10.0).visible_centroid(720, 576), None);
+        // 3 pixels of the last row are within the radius: a sliver; 9: a spot.
+        assert_eq!(truth(300.0, 584.9, 10.0).visible_centroid(720, 576), None);
+        assert!(
+            truth(300.0, 584.0, 10.0)
+                .visible_centroid(720, 576)
+                .is_some()
+        );
+        assert_eq!(truth(-50.0, 100.0, 10.0).visible_centroid(720, 576), None);
+        assert_eq!(
+            truth(f64::NAN, f64::NAN, 10.0).visible_centroid(720, 576),
+            None
+        );
     }
 }
