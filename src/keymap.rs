@@ -91,6 +91,22 @@ impl Action {
         Action::Quit,
     ];
 
+    /// Whether the action can start motion: a jog, the initialisation's
+    /// jogs, or servoing (`servo_toggle` starts it from IDLE and DONE).
+    pub fn can_move(self) -> bool {
+        matches!(
+            self,
+            Action::JogQ1Plus
+                | Action::JogQ1Minus
+                | Action::JogQ2Plus
+                | Action::JogQ2Minus
+                | Action::JogQ3Plus
+                | Action::JogQ3Minus
+                | Action::InitJacobian
+                | Action::ServoToggle
+        )
+    }
+
     /// The name used in keymap files.
     pub fn name(self) -> String {
         serde_json::to_value(self)
@@ -449,7 +465,33 @@ pub enum KeymapError {
         source_name: String,
         scope: &'static str,
     },
+    #[error(
+        "{source_name}: key {key:?} does \"{}\" in [{from}] and \"{}\" in [{to}], the mode it leads to: pressed twice or held, it would move a motor unasked; bind one of them to another key",
+        .first.name(),
+        .then.name()
+    )]
+    MovesAfterModeChange {
+        source_name: String,
+        key: String,
+        first: Action,
+        from: &'static str,
+        then: Action,
+        to: &'static str,
+    },
 }
+
+/// The keys that change the console's mode without moving anything, as
+/// `tui::app::App` makes them: (the scope the key is pressed in, its action,
+/// the scope it leads to). Such a key must not move a motor in the scope it
+/// leads to: pressed twice, or held until the terminal repeats it, it would
+/// (`a` arming and then jogging q1 in IDLE, as the vim keymap once bound
+/// it). `tui::app`'s tests check this table against the app.
+pub const QUIET_MODE_CHANGES: [(Scope, Action, Scope); 4] = [
+    (Scope::Disarmed, Action::Arm, Scope::Idle),
+    (Scope::Jog, Action::Cancel, Scope::Idle),
+    (Scope::Done, Action::Cancel, Scope::Idle),
+    (Scope::Failed, Action::Cancel, Scope::Idle),
+];
 
 /// One entry as written in a keymap file.
 #[derive(Debug, Clone, Deserialize)]
@@ -568,7 +610,35 @@ impl Keymap {
                 scope: scope.name(),
             });
         }
+        keymap.check_quiet_mode_changes(&last_name)?;
         Ok(keymap)
+    }
+
+    /// Refuses a key of a [`QUIET_MODE_CHANGES`] entry that can move a motor
+    /// in the scope the change leads to.
+    fn check_quiet_mode_changes(&self, source_name: &str) -> Result<(), KeymapError> {
+        for (from, action, to) in QUIET_MODE_CHANGES {
+            for (_, key) in self
+                .map
+                .keys()
+                .filter(|(s, _)| *s == from || *s == Scope::Global)
+            {
+                if self.lookup(from, key) != Some(action) {
+                    continue;
+                }
+                if let Some(then) = self.lookup(to, key).filter(|a| a.can_move()) {
+                    return Err(KeymapError::MovesAfterModeChange {
+                        source_name: source_name.to_string(),
+                        key: key.to_string(),
+                        first: action,
+                        from: from.name(),
+                        then,
+                        to: to.name(),
+                    });
+                }
+            }
+        }
+        Ok(())
     }
 
     /// Keys bound to STOP (global scope only, by construction).

@@ -45,7 +45,8 @@ fn vim_keymap_merges_over_the_default() {
         None,
         "unbound with action none"
     );
-    assert_eq!(km.lookup(Scope::Idle, &k("A")), Some(Action::JogQ1Plus));
+    assert_eq!(km.lookup(Scope::Idle, &k("X")), Some(Action::JogQ1Plus));
+    assert_eq!(km.lookup(Scope::Idle, &k("a")), None, "a arms: see below");
     assert!(km.is_stop(&k("ctrl+s")));
     // Defaults not overridden survive the merge.
     assert_eq!(km.lookup(Scope::Disarmed, &k("a")), Some(Action::Arm));
@@ -147,4 +148,47 @@ fn invariant_6_oversized_and_device_keymaps_are_refused_in_one_line() {
             "{msg}"
         );
     }
+}
+
+/// Safety invariant 1: the key that arms must not move a motor in IDLE, nor
+/// may the key that leaves JOG, DONE or FAILED: a double press or a held
+/// key would move right after. The vim keymap bound `a` (arm) to jog q1 in
+/// IDLE until 2026-12-24; `a a` in DISARMED armed and jogged q1 by
+/// -0.25 mm (seen in tmux). Refused at load, for every such pair.
+#[test]
+fn invariant_1_a_key_that_arms_or_leaves_a_mode_never_moves_in_the_next() {
+    for (from, action, to) in ctrvs::keymap::QUIET_MODE_CHANGES {
+        let key = Keymap::default_keymap()
+            .expect("default")
+            .key_for(from, action)
+            .expect("a default key");
+        for moving in [Action::JogQ2Plus, Action::InitJacobian, Action::ServoToggle] {
+            let user = format!(
+                "{} = [{{ key = \"{key}\", action = \"{}\" }}]",
+                to.name(),
+                moving.name()
+            );
+            let err = Keymap::from_layers(&[
+                ("keymaps/default.toml", ctrvs::keymap::DEFAULT_KEYMAP),
+                ("user.toml", &user),
+            ])
+            .err()
+            .map(|e| e.to_string())
+            .unwrap_or_default();
+            assert!(
+                err.contains("it would move a motor unasked") && !err.contains('\n'),
+                "{user}: {err:?}"
+            );
+        }
+    }
+    // The same key in a mode it does not lead to is fine (arm in DISARMED,
+    // jog in JOG: JOG is entered by a jog, not by arming).
+    Keymap::from_layers(&[
+        ("keymaps/default.toml", ctrvs::keymap::DEFAULT_KEYMAP),
+        (
+            "user.toml",
+            "jog = [{ key = \"a\", action = \"jog_q1_plus\" }]",
+        ),
+    ])
+    .expect("a jogs only in JOG");
 }

@@ -333,3 +333,45 @@ fn messages_name_the_keys_of_the_live_keymap() {
     ]).expect("custom"));
     assert_eq!(keys.reset, "x");
 }
+
+/// The keymap loader refuses a key of `QUIET_MODE_CHANGES` that moves in
+/// the mode the change leads to (safety invariant 1); the table must be the
+/// app's own: each entry changes the mode as it says without moving, and
+/// every key that takes the app, without moving, into a mode where motion
+/// can be asked is in it.
+#[test]
+fn invariant_1_the_quiet_mode_changes_are_the_apps() {
+    use ctrvs::keymap::{QUIET_MODE_CHANGES, Scope};
+    let mode_of = |scope: Scope| Mode::ALL.into_iter().find(|m| m.scope() == scope);
+    let moves = |cmds: &[Command]| {
+        cmds.iter().any(|c| {
+            matches!(
+                c,
+                Command::Jog(_) | Command::InitJacobian | Command::ServoStart(_)
+            )
+        })
+    };
+    for (from, action, to) in QUIET_MODE_CHANGES {
+        let mut a = app_in(mode_of(from).expect("a mode"));
+        let cmds = act(&mut a, action);
+        assert_eq!(Some(a.mode), mode_of(to), "{from:?} {action:?}");
+        assert!(!moves(&cmds), "{from:?} {action:?}: {cmds:?}");
+    }
+    for mode in Mode::ALL {
+        for action in Action::ALL {
+            if action.can_move() || action == Action::Stop {
+                continue;
+            }
+            let mut a = app_in(mode);
+            let cmds = act(&mut a, action);
+            if a.mode == mode || !a.mode.armed() || moves(&cmds) {
+                continue;
+            }
+            assert!(
+                QUIET_MODE_CHANGES.contains(&(mode.scope(), action, a.mode.scope())),
+                "{mode:?} --{action:?}--> {:?} is not in QUIET_MODE_CHANGES",
+                a.mode
+            );
+        }
+    }
+}
