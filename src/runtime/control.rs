@@ -8,7 +8,7 @@
 //! to the motor task, which refuses them unless armed and not stopped.
 
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::mpsc::{Receiver, RecvTimeoutError, SyncSender, sync_channel};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
@@ -37,6 +37,39 @@ fn jog_repeated_text(joint: usize, factor: f64) -> String {
         "{}'s jog left the marker still (held by friction?): jogging it again at {factor}x",
         crate::units::JOINT_NAMES[joint]
     )
+}
+
+/// At most this many jogs are sent to the control task and not finished:
+/// one moving and one waiting. A held jog key repeats faster than a jog
+/// moves, so without a bound its repeats queued up (16 commands) and the
+/// robot went on jogging for seconds after the key was let go (10 coarse
+/// jogs for 20 presses on the mock; on grbl-sim about a second each). With
+/// it, a held key still jogs without a gap, and motion ends within one jog
+/// of the last press; the repeats in between are dropped.
+pub const MAX_JOGS_IN_FLIGHT: usize = 2;
+
+/// The count of jogs in flight, shared by the runtime (which sends them)
+/// and the control task (which finishes them).
+#[derive(Debug, Clone, Default)]
+pub struct JogsInFlight(Arc<AtomicUsize>);
+
+impl JogsInFlight {
+    /// Counts one more jog in, unless [`MAX_JOGS_IN_FLIGHT`] are already in
+    /// flight: then false, and the jog must not be sent.
+    pub fn try_enter(&self) -> bool {
+        self.0
+            .fetch_update(Ordering::SeqCst, Ordering::SeqCst, |n| {
+                (n < MAX_JOGS_IN_FLIGHT).then_some(n + 1)
+            })
+            .is_ok()
+    }
+
+    /// One jog finished, failed, or was never sent.
+    pub fn leave(&self) {
+        let _ = self
+            .0
+            .fetch_update(Ordering::SeqCst, Ordering::SeqCst, |n| n.checked_sub(1));
+    }
 }
 
 /// What the control task is asked to do.
@@ -78,6 +111,8 @@ pub struct ControlTask {
     pub events: EventSink,
     pub log: SharedLog,
     pub quit: Arc<AtomicBool>,
+    /// Counted in by the runtime as it sends a jog, out here as it ends.
+    pub jogs: JogsInFlight,
 }
 
 impl ControlTask {
@@ -138,6 +173,7 @@ impl ControlTask {
                     }
                     Err(e) => self.events.log(format!("jog: {e}")),
                 }
+                self.jogs.leave();
                 self.set_activity(Activity::Idle);
             }
             ControlCmd::Init => {

@@ -71,6 +71,7 @@ pub struct Runtime {
     quit: Arc<AtomicBool>,
     threads: Vec<JoinHandle<()>>,
     refused: AtomicU64,
+    jogs: control::JogsInFlight,
     kind: RigKind,
     frame_rate: RateWindow,
 }
@@ -97,6 +98,7 @@ impl Runtime {
         let (frame_tx, frame_rx) = sync_channel(1);
         let (move_tx, move_rx) = sync_channel(4);
         let (cmd_tx, cmd_rx) = sync_channel(16);
+        let jogs = control::JogsInFlight::default();
         let error_ring = Ring::new(HISTORY);
         let cond_ring = Ring::new(HISTORY);
         let stats = Arc::new(CaptureStats::default());
@@ -157,6 +159,7 @@ impl Runtime {
                 events: sink.clone(),
                 log: log.clone(),
                 quit: quit.clone(),
+                jogs: jogs.clone(),
             }
             .spawn(&workers)
             .context("starting the control thread")?,
@@ -197,6 +200,7 @@ impl Runtime {
             quit,
             threads,
             refused: AtomicU64::new(0),
+            jogs,
             kind: parts.kind,
             frame_rate: RateWindow::new(RATE_WINDOW),
         })
@@ -220,12 +224,27 @@ impl Runtime {
     }
 
     fn control(&self, cmd: ControlCmd) {
+        self.send_control(cmd);
+    }
+
+    /// Sends `cmd` to the control task; false when its queue refused it.
+    fn send_control(&self, cmd: ControlCmd) -> bool {
         match self.control_tx.try_send(cmd) {
-            Ok(()) => {}
+            Ok(()) => true,
             Err(TrySendError::Full(c)) | Err(TrySendError::Disconnected(c)) => {
                 self.refused.fetch_add(1, Ordering::Relaxed);
                 tracing::warn!("control queue refused {c:?}");
+                false
             }
+        }
+    }
+
+    /// A jog, unless [`control::MAX_JOGS_IN_FLIGHT`] are already on their
+    /// way: a held key's repeats must not pile up motion for after it is
+    /// let go.
+    fn jog(&self, dq: crate::units::JointVector) {
+        if self.jogs.try_enter() && !self.send_control(ControlCmd::Jog(dq)) {
+            self.jogs.leave();
         }
     }
 
@@ -245,7 +264,7 @@ impl Runtime {
                 self.latch.disarm();
                 self.log.event("DISARMED", "disarmed");
             }
-            Command::Jog(dq) => self.control(ControlCmd::Jog(*dq)),
+            Command::Jog(dq) => self.jog(*dq),
             Command::InitJacobian => self.control(ControlCmd::Init),
             Command::ServoStart(l) => self.control(ControlCmd::ServoStart(*l)),
             Command::ServoPause => self.control(ControlCmd::Pause),

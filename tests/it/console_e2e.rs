@@ -318,8 +318,14 @@ async fn init_with_several_frames_per_pose_finishes_in_the_console() {
 async fn invariant_2_stop_during_jog_reaches_the_motors_and_the_latch_holds() {
     let s = start(&fast_config());
     s.arm();
-    for _ in 0..10 {
+    // Jogging as a held key does (at most two jogs are in flight, so the
+    // presses are spaced), until the motors have moved five times.
+    for _ in 0..200 {
         s.press("2");
+        tokio::time::sleep(Duration::from_millis(20)).await;
+        if s.rig.events().len() >= 5 {
+            break;
+        }
     }
     assert!(s.wait_log(|_| s.rig.events().len() >= 5).await);
     let sent = s.press("space");
@@ -685,4 +691,53 @@ async fn a_key_bound_only_in_other_modes_says_where_it_works() {
         !log.iter().any(|l| l.contains("initialising the Jacobian")),
         "{log:?}"
     );
+}
+
+/// Safety invariant 1: a held jog key must not pile up motion for after it
+/// is let go. A terminal repeats a held key faster than a jog moves; the
+/// repeats used to queue (up to 16 commands) and the robot went on jogging
+/// for seconds after the last press. Now at most
+/// `runtime::control::MAX_JOGS_IN_FLIGHT` (2) jogs are on their way: with
+/// every motor call taking 150 ms, 12 quick presses make at most 2 moves
+/// (5 within 5 s, and more after, without the bound).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn invariant_1_a_burst_of_jog_keys_moves_at_most_the_jogs_in_flight() {
+    let mut config = fast_config();
+    // Slow motor calls must not read as a silent link (that STOP is not
+    // what this test is about).
+    config.safety.link_timeout_ms = 10_000;
+    let mut s = start(&config);
+    s.arm();
+    assert!(s.wait_mode(Mode::Idle).await);
+    s.rig.faults().link_delay = Duration::from_millis(150);
+    let since = Instant::now();
+    for _ in 0..12 {
+        s.press("2");
+    }
+    // Long enough for 12 queued jogs to have started (each >= 300 ms).
+    tokio::time::sleep(Duration::from_secs(5)).await;
+    let moves = s
+        .rig
+        .events()
+        .iter()
+        .filter(|e| e.at >= since && matches!(e.kind, MotorEventKind::Move(_)))
+        .count();
+    println!("burst: {moves} moves");
+    // One moving and one waiting, whatever the constant says.
+    assert!((1..=2).contains(&moves), "{moves} moves for 12 presses");
+    s.rig.faults().link_delay = Duration::ZERO;
+    // The count comes back down: jogging works again afterwards.
+    s.press("2");
+    assert!(
+        s.wait_log(|_| s
+            .rig
+            .events()
+            .iter()
+            .filter(|e| e.at >= since && matches!(e.kind, MotorEventKind::Move(_)))
+            .count()
+            > moves)
+            .await,
+        "a jog after the burst"
+    );
+    let _ = s.quit().await;
 }
