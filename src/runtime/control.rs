@@ -7,9 +7,9 @@
 //! It never talks to the motors directly and never reads the plant: moves go
 //! to the motor task, which refuses them unless armed and not stopped.
 
-use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::mpsc::{Receiver, RecvTimeoutError, SyncSender, sync_channel};
+use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
@@ -30,6 +30,7 @@ use super::safety::StopLatch;
 use super::telemetry::{Activity, ControlTelemetry, MotorTelemetry, Observation, Ring};
 use super::workers::Workers;
 use super::{EventSink, SharedLog};
+use crate::locks::lock;
 
 /// Said when jo-robust's re-measurement makes a jog again longer.
 fn jog_repeated_text(joint: usize, factor: f64) -> String {
@@ -72,6 +73,38 @@ impl JogsInFlight {
     }
 }
 
+/// A value of which the control task needs only the latest (the target, the
+/// law): a held key's repeats update it in place instead of queueing one
+/// command each, so they cannot fill the queue that carries pause and the
+/// other commands (a full queue trips the STOP, see `Runtime`).
+#[derive(Debug)]
+pub struct Latest<T>(Arc<Mutex<Option<T>>>);
+
+impl<T> Default for Latest<T> {
+    fn default() -> Self {
+        Self(Arc::new(Mutex::new(None)))
+    }
+}
+
+impl<T> Clone for Latest<T> {
+    fn clone(&self) -> Self {
+        Self(Arc::clone(&self.0))
+    }
+}
+
+impl<T> Latest<T> {
+    /// Stores `value`; true when none was waiting, so that a command must
+    /// go out for the control task to fetch it.
+    pub fn offer(&self, value: T) -> bool {
+        lock(&self.0).replace(value).is_none()
+    }
+
+    /// The waiting value, taken out.
+    pub fn take(&self) -> Option<T> {
+        lock(&self.0).take()
+    }
+}
+
 /// What the control task is asked to do.
 #[derive(Debug, Clone, PartialEq)]
 pub enum ControlCmd {
@@ -79,8 +112,10 @@ pub enum ControlCmd {
     Init,
     ServoStart(LawName),
     Pause,
-    SetLaw(LawName),
-    SetTarget([f64; 2]),
+    /// A new law waits in [`ControlTask::law`].
+    LawChanged,
+    /// A new target waits in [`ControlTask::target`].
+    TargetChanged,
 }
 
 enum Job {
@@ -113,6 +148,9 @@ pub struct ControlTask {
     pub quit: Arc<AtomicBool>,
     /// Counted in by the runtime as it sends a jog, out here as it ends.
     pub jogs: JogsInFlight,
+    /// The operator's latest law and target (pixels), set by the runtime.
+    pub law: Latest<LawName>,
+    pub target: Latest<[f64; 2]>,
 }
 
 impl ControlTask {
@@ -219,7 +257,8 @@ impl ControlTask {
                 self.log.event("IDLE", "servo paused");
                 self.set_activity(Activity::Idle);
             }
-            ControlCmd::SetLaw(law) => {
+            ControlCmd::LawChanged => {
+                let Some(law) = self.law.take() else { return };
                 st.law = law;
                 let (target, noise) = (st.target, st.displacement_noise_px2);
                 if let Job::Servo { servo, .. } = &mut st.job {
@@ -228,7 +267,10 @@ impl ControlTask {
                 self.telemetry
                     .send_modify(|t| t.law = law.key().to_string());
             }
-            ControlCmd::SetTarget([u, v]) => {
+            ControlCmd::TargetChanged => {
+                let Some([u, v]) = self.target.take() else {
+                    return;
+                };
                 st.target = Pixel::new(u, v);
                 if let Job::Servo { servo, .. } = &mut st.job {
                     servo.set_target(st.target);
@@ -495,5 +537,36 @@ fn rate(times: &[Instant]) -> f64 {
             }
         }
         _ => 0.0,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{JogsInFlight, Latest, MAX_JOGS_IN_FLIGHT};
+
+    #[test]
+    fn jogs_in_flight_are_bounded_and_counted_back_out() {
+        let jogs = JogsInFlight::default();
+        for _ in 0..MAX_JOGS_IN_FLIGHT {
+            assert!(jogs.try_enter());
+        }
+        assert!(!jogs.try_enter(), "one more than the bound");
+        jogs.leave();
+        assert!(jogs.try_enter(), "a finished jog makes room");
+        for _ in 0..MAX_JOGS_IN_FLIGHT + 3 {
+            jogs.leave(); // more leaves than entries never wrap around
+        }
+        assert!(jogs.try_enter());
+    }
+
+    #[test]
+    fn latest_keeps_the_last_offer_and_asks_for_one_command() {
+        let slot = Latest::default();
+        assert!(slot.offer(1), "the first value needs a command");
+        assert!(!slot.offer(2), "later ones ride on it");
+        assert!(!slot.offer(3));
+        assert_eq!(slot.take(), Some(3));
+        assert_eq!(slot.take(), None);
+        assert!(slot.offer(4), "taken: the next value needs a command again");
     }
 }

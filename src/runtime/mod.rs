@@ -72,6 +72,8 @@ pub struct Runtime {
     threads: Vec<JoinHandle<()>>,
     refused: AtomicU64,
     jogs: control::JogsInFlight,
+    law: control::Latest<crate::config::LawName>,
+    target: control::Latest<[f64; 2]>,
     kind: RigKind,
     frame_rate: RateWindow,
 }
@@ -99,6 +101,7 @@ impl Runtime {
         let (move_tx, move_rx) = sync_channel(4);
         let (cmd_tx, cmd_rx) = sync_channel(16);
         let jogs = control::JogsInFlight::default();
+        let (law, target) = (control::Latest::default(), control::Latest::default());
         let error_ring = Ring::new(HISTORY);
         let cond_ring = Ring::new(HISTORY);
         let stats = Arc::new(CaptureStats::default());
@@ -160,6 +163,8 @@ impl Runtime {
                 log: log.clone(),
                 quit: quit.clone(),
                 jogs: jogs.clone(),
+                law: law.clone(),
+                target: target.clone(),
             }
             .spawn(&workers)
             .context("starting the control thread")?,
@@ -201,6 +206,8 @@ impl Runtime {
             threads,
             refused: AtomicU64::new(0),
             jogs,
+            law,
+            target,
             kind: parts.kind,
             frame_rate: RateWindow::new(RATE_WINDOW),
         })
@@ -228,14 +235,28 @@ impl Runtime {
     }
 
     /// Sends `cmd` to the control task; false when its queue refused it.
+    /// A refused command (a pause, a new target) would leave the robot
+    /// doing what the console no longer shows, so it trips the STOP. Jogs
+    /// and the latest target and law are bounded before they get here, so
+    /// a held key cannot fill the queue.
     fn send_control(&self, cmd: ControlCmd) -> bool {
         match self.control_tx.try_send(cmd) {
             Ok(()) => true,
             Err(TrySendError::Full(c)) | Err(TrySendError::Disconnected(c)) => {
                 self.refused.fetch_add(1, Ordering::Relaxed);
                 tracing::warn!("control queue refused {c:?}");
+                self.latch
+                    .trip(&format!("control queue full: {c:?} could not be delivered"));
                 false
             }
+        }
+    }
+
+    /// Leaves `value` for the control task, sending it word only when no
+    /// earlier value is still waiting there (a held key updates it in place).
+    fn send_latest<T>(&self, slot: &control::Latest<T>, value: T, cmd: ControlCmd) {
+        if slot.offer(value) && !self.send_control(cmd) {
+            slot.take();
         }
     }
 
@@ -268,8 +289,10 @@ impl Runtime {
             Command::InitJacobian => self.control(ControlCmd::Init),
             Command::ServoStart(l) => self.control(ControlCmd::ServoStart(*l)),
             Command::ServoPause => self.control(ControlCmd::Pause),
-            Command::SetLaw(l) => self.control(ControlCmd::SetLaw(*l)),
-            Command::SetTarget(t) => self.control(ControlCmd::SetTarget(*t)),
+            Command::SetLaw(l) => self.send_latest(&self.law, *l, ControlCmd::LawChanged),
+            Command::SetTarget(t) => {
+                self.send_latest(&self.target, *t, ControlCmd::TargetChanged);
+            }
             Command::Record(on) => {
                 self.log.set_enabled(*on);
                 self.log

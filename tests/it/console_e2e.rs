@@ -741,3 +741,56 @@ async fn invariant_1_a_burst_of_jog_keys_moves_at_most_the_jogs_in_flight() {
     );
     let _ = s.quit().await;
 }
+
+/// A held arrow key while servoing on a slow link must not fill the
+/// control queue: its repeats used to queue one command each (16 at most),
+/// and the pause after them was refused, so the robot went on servoing
+/// while the console showed IDLE (this test failed that way: "the runtime
+/// never paused"). Now the target waits in place (only the latest counts),
+/// the pause gets through, and a command the queue still refused would
+/// trip the STOP.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn invariant_1_a_pause_after_a_held_arrow_key_stops_the_servo() {
+    let mut config = fast_config();
+    config.servo.eta_px = 2.0; // a slow approach: still servoing below
+    config.safety.link_timeout_ms = 10_000;
+    let mut s = start(&config);
+    s.arm_and_initialise().await;
+    s.press("s");
+    assert!(
+        s.wait_log(|t| count(t, "\nstep,") >= 2).await,
+        "servo did not step"
+    );
+    // Slow motor calls, and time for the control task to be inside a
+    // servo step's move, waiting on them, when the keys come.
+    s.rig.faults().link_delay = Duration::from_millis(400);
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    for _ in 0..40 {
+        s.press("left");
+    }
+    s.press("s");
+    assert!(s.wait_mode(Mode::Idle).await, "the app paused");
+    assert!(
+        s.wait_log(|t| t.contains("servo paused")).await,
+        "the runtime never paused: {}",
+        s.log_text()
+    );
+    s.rig.faults().link_delay = Duration::ZERO;
+    tokio::time::sleep(Duration::from_secs(1)).await;
+    let log = s.log_text();
+    assert!(!log.contains("control queue full"), "{log}");
+    let after = log.split("servo paused").nth(1).unwrap_or_default();
+    assert!(count(after, "\nstep,") <= 1, "servo steps after the pause");
+    let (_, mut console, ..) = s.quit().await;
+    let snap = console.runtime.snapshot();
+    assert_eq!(
+        snap.refused_commands, 0,
+        "the control queue refused commands"
+    );
+    let target = snap.control.target;
+    let shown = console.app.target;
+    assert!(
+        target.is_some_and(|t| (t.x - shown[0]).abs() < 1e-9 && (t.y - shown[1]).abs() < 1e-9),
+        "runtime target {target:?}, console {shown:?}"
+    );
+}
