@@ -242,11 +242,18 @@ impl Runtime {
     fn send_control(&self, cmd: ControlCmd) -> bool {
         match self.control_tx.try_send(cmd) {
             Ok(()) => true,
-            Err(TrySendError::Full(c)) | Err(TrySendError::Disconnected(c)) => {
+            Err(e) => {
+                let why = match &e {
+                    TrySendError::Full(c) => {
+                        format!("control queue full: {c:?} could not be delivered")
+                    }
+                    TrySendError::Disconnected(c) => {
+                        format!("control task gone: {c:?} could not be delivered")
+                    }
+                };
                 self.refused.fetch_add(1, Ordering::Relaxed);
-                tracing::warn!("control queue refused {c:?}");
-                self.latch
-                    .trip(&format!("control queue full: {c:?} could not be delivered"));
+                tracing::warn!("{why}");
+                self.latch.trip(&why);
                 false
             }
         }
