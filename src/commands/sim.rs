@@ -82,7 +82,7 @@ pub fn run(config: &Config, args: &SimArgs) -> ExitCode {
             return ExitCode::from(EXIT_BAD_INPUT);
         }
     };
-    match run_inner(config, args, &configs) {
+    match run_inner(args, &configs) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             crate::stdio::errln!("ctrvs sim: {e:#}");
@@ -103,8 +103,9 @@ fn sweep_configs(config: &Config, args: &SimArgs) -> Result<Vec<(f64, Config)>, 
     }
 }
 
-/// `configs` are [`sweep_configs`]; without `--sweep` the study runs on `config`.
-fn run_inner(config: &Config, args: &SimArgs, configs: &[(f64, Config)]) -> anyhow::Result<()> {
+/// Runs the study on each of `configs` ([`sweep_configs`]: one per swept
+/// value, or the one config without `--sweep`).
+fn run_inner(args: &SimArgs, configs: &[(f64, Config)]) -> anyhow::Result<()> {
     let mut laws = Vec::new();
     for l in &args.laws {
         if !laws.contains(l) {
@@ -155,6 +156,9 @@ fn run_inner(config: &Config, args: &SimArgs, configs: &[(f64, Config)]) -> anyh
         }
         return Ok(());
     }
+    let [(_, config)] = configs else {
+        anyhow::bail!("without --sweep there is one config, not {}", configs.len());
+    };
     let report = run_study(config, &opts, &|| bar.inc(1))?;
     bar.finish_and_clear();
     crate::stdio::out!("{}", output::table(&report));

@@ -174,6 +174,14 @@ fn count(text: &str, needle: &str) -> usize {
     text.matches(needle).count()
 }
 
+/// Moves the mock motors got at or after `since`.
+fn moves_since(rig: &MockRig, since: Instant) -> usize {
+    rig.events()
+        .iter()
+        .filter(|e| e.at >= since && matches!(e.kind, MotorEventKind::Move(_)))
+        .count()
+}
+
 /// Moves after the first stop at or after `since`.
 fn moves_after_stop(rig: &MockRig, since: Instant) -> (Option<Instant>, usize) {
     let ev = rig.events();
@@ -716,12 +724,7 @@ async fn invariant_1_a_burst_of_jog_keys_moves_at_most_the_jogs_in_flight() {
     }
     // Long enough for 12 queued jogs to have started (each >= 300 ms).
     tokio::time::sleep(Duration::from_secs(5)).await;
-    let moves = s
-        .rig
-        .events()
-        .iter()
-        .filter(|e| e.at >= since && matches!(e.kind, MotorEventKind::Move(_)))
-        .count();
+    let moves = moves_since(&s.rig, since);
     println!("burst: {moves} moves");
     // One moving and one waiting, whatever the constant says.
     assert!((1..=2).contains(&moves), "{moves} moves for 12 presses");
@@ -729,14 +732,7 @@ async fn invariant_1_a_burst_of_jog_keys_moves_at_most_the_jogs_in_flight() {
     // The count comes back down: jogging works again afterwards.
     s.press("2");
     assert!(
-        s.wait_log(|_| s
-            .rig
-            .events()
-            .iter()
-            .filter(|e| e.at >= since && matches!(e.kind, MotorEventKind::Move(_)))
-            .count()
-            > moves)
-            .await,
+        s.wait_log(|_| moves_since(&s.rig, since) > moves).await,
         "a jog after the burst"
     );
     let _ = s.quit().await;
