@@ -45,6 +45,22 @@ impl Config {
     pub fn joint_map(&self) -> JointMap {
         self.motors.joint_map()
     }
+
+    /// Sets `motors.joint_at_zero` to the plant start (q3 in degrees).
+    ///
+    /// The mock motors read zero where the simulated plant starts, so with
+    /// the mock driver the two must agree. The loader calls this when a
+    /// file leaves `joint_at_zero` out, and a sweep of a `plant.start_*`
+    /// key keeps them together: a lab that models its own start need not
+    /// repeat it in `[motors]`, in other units.
+    pub fn zero_motors_at_plant_start(&mut self) {
+        let p = &self.plant;
+        self.motors.joint_at_zero = [
+            p.start_s1_mm,
+            p.start_s2_mm,
+            p.start_theta2_rad.to_degrees(),
+        ];
+    }
 }
 
 /// Where frames come from.

@@ -5,7 +5,7 @@
 use std::fmt;
 use std::path::{Path, PathBuf};
 
-use super::Config;
+use super::{Config, MotorDriver};
 use super::validate::validate;
 use crate::textfile::{CONFIG_MAX_BYTES, read_bounded};
 
@@ -68,7 +68,7 @@ pub fn error_at_key(path: &Path, key: &str, reason: impl Into<String>) -> Config
 
 /// Parses and validates config text; `path` is only used in messages.
 pub fn parse_config(text: &str, path: &Path) -> Result<Config, ConfigError> {
-    let config: Config = toml::from_str(text).map_err(|e| {
+    let mut config: Config = toml::from_str(text).map_err(|e| {
         let offset = e.span().map(|s| s.start).unwrap_or(0);
         let line = line_of_offset(text, offset);
         ConfigError {
@@ -84,6 +84,9 @@ pub fn parse_config(text: &str, path: &Path) -> Result<Config, ConfigError> {
         key: key.into(),
         reason: "must be a table ([section] with key = value lines), not an array".into(),
     })?;
+    if config.motors.driver == MotorDriver::Mock && !sets_key(text, "motors", "joint_at_zero") {
+        config.zero_motors_at_plant_start();
+    }
     validate(&config).map_err(|(key, reason)| ConfigError {
         path: path.to_path_buf(),
         line: line_of_key(text, &key),
@@ -127,6 +130,14 @@ fn sections_are_tables(text: &str) -> Result<(), &'static str> {
         Some(bad) => Err(bad),
         None => Ok(()),
     }
+}
+
+/// Whether the file sets `key` in `[table]` (text that already parsed).
+fn sets_key(text: &str, table: &str, key: &str) -> bool {
+    text.parse::<toml::Table>()
+        .ok()
+        .and_then(|root| root.get(table)?.get(key).cloned())
+        .is_some()
 }
 
 /// 1-based line number of a byte offset.

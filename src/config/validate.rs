@@ -33,6 +33,12 @@ fn show_bound(v: f64) -> String {
     show(format!("{v:.4e}").parse().unwrap_or(v))
 }
 
+/// Three joint values as a TOML array, each to 5 significant digits.
+fn show_joints(q: [f64; 3]) -> String {
+    let parts: Vec<String> = q.iter().map(|v| show_bound(*v)).collect();
+    format!("[{}]", parts.join(", "))
+}
+
 /// `v` must lie in `lo..=hi`; NaN never does.
 fn within(key: &str, v: f64, lo: f64, hi: f64) -> Check {
     if (lo..=hi).contains(&v) {
@@ -314,6 +320,24 @@ fn joint_limits(c: &Config) -> Check {
                 ),
             );
         }
+        let start_keys = ["plant.start_s1_mm", "plant.start_s2_mm", "plant.start_theta2_rad"];
+        let start = c.plant.start_joint()[i];
+        let start_in_limit_units = if i == 2 { start.to_degrees() } else { start };
+        if m.driver == MotorDriver::Mock
+            && !(m.q_min[i]..=m.q_max[i]).contains(&start_in_limit_units)
+        {
+            return fail(
+                start_keys[i],
+                format!(
+                    "q{} starts at {} {}, outside its limits {}..{} (motors.q_min, motors.q_max)",
+                    i + 1,
+                    show_bound(start_in_limit_units),
+                    if i == 2 { "degrees" } else { "mm" },
+                    show(m.q_min[i]),
+                    show(m.q_max[i])
+                ),
+            );
+        }
         if !(m.q_min[i]..=m.q_max[i]).contains(&m.joint_at_zero[i]) {
             return fail(
                 "motors.joint_at_zero",
@@ -360,9 +384,14 @@ fn motors(c: &Config) -> Check {
                 m.joint_at_zero[2].to_radians(),
             ];
             if (0..3).any(|i| (plant[i] - zero[i]).abs() > 1e-9) {
+                let degrees = [plant[0], plant[1], plant[2].to_degrees()];
                 return fail(
                     "motors.joint_at_zero",
-                    "the mock driver starts the plant at motor zero, so this must equal the plant start (start_s1_mm, start_s2_mm, start_theta2_rad in degrees)",
+                    format!(
+                        "is {} but the plant starts at {}: the mock motors read zero at the plant start, so set it to that (q3 in degrees) or leave it out to follow [plant]",
+                        show_joints(m.joint_at_zero),
+                        show_joints(degrees)
+                    ),
                 );
             }
         }

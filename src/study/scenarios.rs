@@ -16,7 +16,7 @@ pub fn set_start(config: &mut Config, q: [f64; 3]) {
     config.plant.start_s1_mm = q[0];
     config.plant.start_s2_mm = q[1];
     config.plant.start_theta2_rad = q[2];
-    config.motors.joint_at_zero = [q[0], q[1], q[2].to_degrees()];
+    config.zero_motors_at_plant_start();
 }
 
 /// Noise study: the base config with detection noise U(+-noise_px).

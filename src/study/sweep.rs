@@ -14,7 +14,7 @@ use toml::Value as Toml;
 
 use super::output::{finite_or_dash, outcomes_text};
 use super::{LawSummary, StudyReport};
-use crate::config::Config;
+use crate::config::{Config, MotorDriver};
 use crate::config::validate::validate;
 
 /// A parsed `--sweep KEY=V1,V2,...`.
@@ -112,7 +112,10 @@ pub fn with_value(base: &Config, spec: &SweepSpec, value: f64) -> Result<Config,
         (_, Some(_)) => return Err(format!("{}: not an array", spec.key)),
         (slot, None) => set(slot)?,
     }
-    let config: Config = doc.try_into().map_err(|e| format!("{}: {e}", spec.key))?;
+    let mut config: Config = doc.try_into().map_err(|e| format!("{}: {e}", spec.key))?;
+    if config.motors.driver == MotorDriver::Mock && spec.key.starts_with("plant.start_") {
+        config.zero_motors_at_plant_start();
+    }
     validate(&config)
         .map_err(|(key, why)| format!("{} = {}: {key}: {why}", spec.key, value_text(value)))?;
     Ok(config)
@@ -260,6 +263,17 @@ mod tests {
             with_value(&base, &s, 50.0).map(|c| c.servo.max_steps),
             Ok(50)
         );
+    }
+
+    #[test]
+    fn a_sweep_of_the_mock_plant_start_moves_motor_zero_with_it() {
+        let s = parse_sweep("plant.start_s1_mm=45").unwrap_or_else(|e| panic!("{e}"));
+        let c = with_value(&Config::default(), &s, 45.0).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(c.plant.start_s1_mm, 45.0);
+        assert_eq!(c.motors.joint_at_zero[0], 45.0);
+        let s = parse_sweep("plant.start_theta2_rad=0.5").unwrap_or_else(|e| panic!("{e}"));
+        let c = with_value(&Config::default(), &s, 0.5).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(c.motors.joint_at_zero[2], 0.5_f64.to_degrees());
     }
 
     #[test]

@@ -86,3 +86,24 @@ fn missing_file_is_a_one_line_error() {
         .unwrap_or_default();
     assert!(err.starts_with("no/such/file.toml: cannot read: "), "{err}");
 }
+
+/// The mock motors read zero where the plant starts, so a mock config that
+/// models its own start need not repeat it in `[motors]` (in degrees).
+#[test]
+fn a_mock_config_without_joint_at_zero_zeroes_the_motors_at_its_plant_start() {
+    let text = "[plant]\nstart_s1_mm = 60.0\nstart_s2_mm = 40.0\nstart_theta2_rad = 0.5\n";
+    let c = parse_config(text, Path::new("own-start.toml")).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(c.motors.joint_at_zero, [60.0, 40.0, 0.5_f64.to_degrees()]);
+}
+
+/// On a real controller motor zero is where the machine was homed or
+/// switched on, which the plant cannot know: the key keeps its default.
+#[test]
+fn a_grbl_config_without_joint_at_zero_keeps_the_default_whatever_the_plant() {
+    let text = "[plant]\nstart_s1_mm = 60.0\n[motors]\ndriver = \"grbl\"\nport = \"/dev/ttyUSB0\"\n";
+    let c = parse_config(text, Path::new("bench.toml")).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(
+        c.motors.joint_at_zero,
+        Config::default().motors.joint_at_zero
+    );
+}
