@@ -5,8 +5,8 @@
 use std::fmt;
 use std::path::{Path, PathBuf};
 
-use super::{Config, MotorDriver};
 use super::validate::validate;
+use super::{Config, MotorDriver};
 use crate::textfile::{CONFIG_MAX_BYTES, read_bounded};
 
 /// A config that could not be used, located to a line and a key.

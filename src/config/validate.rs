@@ -320,7 +320,11 @@ fn joint_limits(c: &Config) -> Check {
                 ),
             );
         }
-        let start_keys = ["plant.start_s1_mm", "plant.start_s2_mm", "plant.start_theta2_rad"];
+        let start_keys = [
+            "plant.start_s1_mm",
+            "plant.start_s2_mm",
+            "plant.start_theta2_rad",
+        ];
         let start = c.plant.start_joint()[i];
         let start_in_limit_units = if i == 2 { start.to_degrees() } else { start };
         if m.driver == MotorDriver::Mock

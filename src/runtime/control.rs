@@ -26,7 +26,7 @@ use crate::trace::StepRecord;
 use crate::units::JointVector;
 
 use super::motors::{MoveCmd, MoveError, MoveResult};
-use super::safety::StopLatch;
+use super::safety::{StopEpoch, StopLatch};
 use super::telemetry::{Activity, ControlTelemetry, MotorTelemetry, Observation, Ring};
 use super::workers::Workers;
 use super::{EventSink, SharedLog};
@@ -108,9 +108,11 @@ impl<T> Latest<T> {
 /// What the control task is asked to do.
 #[derive(Debug, Clone, PartialEq)]
 pub enum ControlCmd {
-    Jog(JointVector),
-    Init,
-    ServoStart(LawName),
+    /// Each command that moves carries the epoch the operator asked in: a
+    /// STOP since refuses its motion ([`StopEpoch`]).
+    Jog(JointVector, StopEpoch),
+    Init(StopEpoch),
+    ServoStart(LawName, StopEpoch),
     Pause,
     /// A new law waits in [`ControlTask::law`].
     LawChanged,
@@ -124,13 +126,25 @@ enum Job {
         init: Box<JacobianInit>,
         applied: Option<JointVector>,
         since: Instant,
+        epoch: StopEpoch,
     },
     Servo {
         servo: Box<Servo>,
         applied: JointVector,
         since: Instant,
         rows: Vec<StepRecord>,
+        epoch: StopEpoch,
     },
+}
+
+impl Job {
+    /// The epoch a running job was asked for in (none when idle).
+    fn epoch(&self) -> Option<StopEpoch> {
+        match self {
+            Job::None => None,
+            Job::Init { epoch, .. } | Job::Servo { epoch, .. } => Some(*epoch),
+        }
+    }
 }
 
 pub struct ControlTask {
@@ -178,7 +192,9 @@ impl ControlTask {
             t.init_progress = (0, 6);
         });
         while !self.quit.load(Ordering::Relaxed) {
-            if self.latch.is_stopped() && !matches!(state.job, Job::None) {
+            // A STOP ends the job, even one cleared again before this look.
+            let stopped_since = |e| self.latch.is_stopped() || self.latch.epoch() != e;
+            if state.job.epoch().is_some_and(stopped_since) {
                 state.job = Job::None;
                 self.events.log("control: job aborted by STOP".into());
                 self.set_activity(Activity::Idle);
@@ -199,10 +215,10 @@ impl ControlTask {
 
     fn on_command(&self, st: &mut ControlState, cmd: ControlCmd) {
         match cmd {
-            ControlCmd::Jog(dq) => {
+            ControlCmd::Jog(dq, epoch) => {
                 st.job = Job::None;
                 self.set_activity(Activity::Jog);
-                match self.move_and_wait(&dq) {
+                match self.move_and_wait(&dq, epoch) {
                     Ok((applied, _)) => {
                         self.telemetry.send_modify(|t| t.last_dq = applied);
                         // The estimate no longer describes this configuration
@@ -214,16 +230,17 @@ impl ControlTask {
                 self.jogs.leave();
                 self.set_activity(Activity::Idle);
             }
-            ControlCmd::Init => {
+            ControlCmd::Init(epoch) => {
                 st.job = Job::Init {
                     init: Box::new(JacobianInit::new(&self.config.servo)),
                     applied: None,
                     since: Instant::now(),
+                    epoch,
                 };
                 self.log.event("INIT", "Jacobian initialisation started");
                 self.set_activity(Activity::Init);
             }
-            ControlCmd::ServoStart(law) => {
+            ControlCmd::ServoStart(law, epoch) => {
                 st.law = law;
                 let Some(j) = st.jacobian else {
                     self.events.send(RuntimeEvent::ServoFailed(
@@ -240,6 +257,7 @@ impl ControlTask {
                     applied: JointVector::zeros(),
                     since: Instant::now(),
                     rows: Vec::new(),
+                    epoch,
                 };
                 self.log
                     .event("SERVO", &format!("servo started: {}", law.key()));
@@ -293,6 +311,7 @@ impl ControlTask {
                 init,
                 applied,
                 since,
+                epoch,
             } => {
                 if init.wants_observation() {
                     let Some(obs) = self.fresh(*since) else {
@@ -312,7 +331,7 @@ impl ControlTask {
                     }
                 }
                 if let Some(dq) = init.next_move() {
-                    match self.move_and_wait(&dq) {
+                    match self.move_and_wait(&dq, *epoch) {
                         Ok((a, _)) => {
                             *applied = Some(a);
                             *since = Instant::now();
@@ -345,6 +364,7 @@ impl ControlTask {
                 applied,
                 since,
                 rows,
+                epoch,
             } => {
                 let Some(obs) = self.fresh(*since) else {
                     return;
@@ -369,7 +389,7 @@ impl ControlTask {
                 let mut dq_sent = JointVector::zeros();
                 let mut move_error = None;
                 if out.status == StepStatus::Moving && out.dq.norm() > 0.0 {
-                    match self.move_and_wait(&out.dq) {
+                    match self.move_and_wait(&out.dq, *epoch) {
                         Ok((a, _)) => {
                             *applied = a;
                             dq_sent = a;
@@ -483,10 +503,14 @@ impl ControlTask {
     }
 
     /// Sends one move to the motor task and waits for its reply.
-    fn move_and_wait(&self, dq: &JointVector) -> MoveResult {
+    fn move_and_wait(&self, dq: &JointVector, epoch: StopEpoch) -> MoveResult {
         let (tx, rx) = sync_channel(1);
         self.motor_tx
-            .try_send(MoveCmd { dq: *dq, reply: tx })
+            .try_send(MoveCmd {
+                dq: *dq,
+                epoch,
+                reply: tx,
+            })
             .map_err(|_| MoveError::QueueFull)?;
         // The motor task answers within its move timeout; saturating, so no
         // setting can panic the control thread.

@@ -271,7 +271,8 @@ impl Runtime {
     /// way: a held key's repeats must not pile up motion for after it is
     /// let go.
     fn jog(&self, dq: crate::units::JointVector) {
-        if self.jogs.try_enter() && !self.send_control(ControlCmd::Jog(dq)) {
+        let jog = ControlCmd::Jog(dq, self.latch.epoch());
+        if self.jogs.try_enter() && !self.send_control(jog) {
             self.jogs.leave();
         }
     }
@@ -293,8 +294,10 @@ impl Runtime {
                 self.log.event("DISARMED", "disarmed");
             }
             Command::Jog(dq) => self.jog(*dq),
-            Command::InitJacobian => self.control(ControlCmd::Init),
-            Command::ServoStart(l) => self.control(ControlCmd::ServoStart(*l)),
+            Command::InitJacobian => self.control(ControlCmd::Init(self.latch.epoch())),
+            Command::ServoStart(l) => {
+                self.control(ControlCmd::ServoStart(*l, self.latch.epoch()));
+            }
             Command::ServoPause => self.control(ControlCmd::Pause),
             Command::SetLaw(l) => self.send_latest(&self.law, *l, ControlCmd::LawChanged),
             Command::SetTarget(t) => {

@@ -22,7 +22,7 @@ use tokio::sync::watch;
 use crate::hw::{LimitedMotors, MotorError, MotorState, MotorStatus, Motors};
 use crate::units::JointVector;
 
-use super::safety::{StopLatch, StopRequest};
+use super::safety::{StopEpoch, StopLatch, StopRequest};
 use super::telemetry::MotorTelemetry;
 use super::workers::Workers;
 use super::{EventSink, SharedLog};
@@ -47,9 +47,9 @@ pub fn move_timeout(step_duration_s: f64) -> Duration {
 /// Why a move was not made or did not finish.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum MoveError {
-    #[error("move refused: not armed or STOP latched")]
+    #[error("move refused: not armed, or a STOP since it was asked for")]
     NotPermitted,
-    #[error("move refused: STOP latched")]
+    #[error("move refused: a STOP since it was asked for")]
     StopLatched,
     #[error("move refused: motor position unknown")]
     PositionUnknown,
@@ -75,6 +75,8 @@ pub type MoveResult = Result<(JointVector, JointVector), MoveError>;
 #[derive(Debug)]
 pub struct MoveCmd {
     pub dq: JointVector,
+    /// When the operator asked for it: a STOP since refuses it.
+    pub epoch: StopEpoch,
     pub reply: SyncSender<MoveResult>,
 }
 
@@ -107,7 +109,7 @@ impl MotorTask {
             // 2. One command, if any.
             match self.cmd_rx.recv_timeout(TURN) {
                 Ok(cmd) => {
-                    let result = self.do_move(&cmd.dq);
+                    let result = self.do_move(&cmd.dq, cmd.epoch);
                     let _ = cmd.reply.try_send(result);
                 }
                 Err(RecvTimeoutError::Timeout) => {}
@@ -196,8 +198,8 @@ impl MotorTask {
         }
     }
 
-    fn do_move(&mut self, dq: &JointVector) -> MoveResult {
-        if !self.latch.may_move() {
+    fn do_move(&mut self, dq: &JointVector, epoch: StopEpoch) -> MoveResult {
+        if !self.latch.may_move_for(epoch) {
             return Err(MoveError::NotPermitted);
         }
         let at = self
@@ -208,16 +210,17 @@ impl MotorTask {
         // The decorator refuses a step that would cross a joint limit.
         let sent = self
             .latch
-            .with_motion_permit(|| self.motors.start_move(dq))
+            .with_motion_permit(epoch, || self.motors.start_move(dq))
             .ok_or(MoveError::StopLatched)?;
         let applied = sent.map_err(|e| self.trip(e.into()))?;
-        if self.latch.is_stopped() {
+        if self.latch.epoch() != epoch {
             // A STOP came while the move was stuck leaving (the direct stop
-            // did not wait for it): end the move now.
+            // did not wait for it), even if it was cleared since: end the
+            // move now.
             let _ = self.motors.stop();
         }
         self.telemetry.send_modify(|t| t.moves += 1);
-        self.wait_until_done()?;
+        self.wait_until_done(epoch)?;
         let pos = self.telemetry.borrow().position_rad.unwrap_or(at + applied);
         Ok((applied, pos))
     }
@@ -233,14 +236,15 @@ impl MotorTask {
         self.motors.poll().map_err(|e| self.trip(e.into()))
     }
 
-    /// Polls until the controller reports the move finished. A STOP ends
-    /// the wait (the stop itself is handled on the next turn of the loop);
-    /// an alarm, a link fault or a move that takes too long trips the STOP.
-    fn wait_until_done(&mut self) -> Result<(), MoveError> {
+    /// Polls until the controller reports the move finished. A STOP since
+    /// `epoch` ends the wait, cleared or not (the stop itself is handled on
+    /// the next turn of the loop); an alarm, a link fault or a move that
+    /// takes too long trips the STOP.
+    fn wait_until_done(&mut self, epoch: StopEpoch) -> Result<(), MoveError> {
         // No deadline at all if the timeout reaches past the clock's range.
         let deadline = Instant::now().checked_add(self.move_timeout);
         loop {
-            if self.latch.is_stopped() {
+            if self.latch.is_stopped() || self.latch.epoch() != epoch {
                 return Err(MoveError::EndedByStop);
             }
             let status = self.poll_or_trip()?;

@@ -42,10 +42,18 @@ struct Inner {
     stopper: Mutex<Option<Stopper>>,
     /// Held while a move is checked against the latch and sent.
     motion_gate: Mutex<()>,
-    /// When the gate was last taken, µs after `epoch`; 0 while free.
+    /// When the gate was last taken, µs after `created`; 0 while free.
     gate_taken_us: AtomicU64,
-    epoch: Instant,
+    created: Instant,
 }
+
+/// Which STOP a motion was asked for after: the latch's trip count when the
+/// operator asked. Motion asked for before a STOP must never happen after
+/// it, not even once the STOP is cleared and the console armed again while
+/// that motion was still on its way (a slow link): every move carries the
+/// epoch it was asked in, and a trip since refuses or ends it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct StopEpoch(u64);
 
 /// The STOP latch, shared by every task. Cheap to clone.
 #[derive(Clone)]
@@ -67,7 +75,7 @@ impl StopLatch {
                 stopper: Mutex::new(None),
                 motion_gate: Mutex::new(()),
                 gate_taken_us: AtomicU64::new(0),
-                epoch: Instant::now(),
+                created: Instant::now(),
             }),
         };
         (latch, rx)
@@ -124,27 +132,39 @@ impl StopLatch {
         !self.is_stopped() && self.is_armed()
     }
 
-    /// Runs `send` (a move leaving the process) only if motion is allowed,
-    /// atomically with respect to the start of a trip: a trip either comes
-    /// before the check (the move is refused) or its stop follows the move.
-    pub fn with_motion_permit<R>(&self, send: impl FnOnce() -> R) -> Option<R> {
+    /// The epoch that motion asked for now belongs to.
+    pub fn epoch(&self) -> StopEpoch {
+        StopEpoch(self.trips())
+    }
+
+    /// Whether motion asked for in `epoch` may still happen: allowed now
+    /// ([`Self::may_move`]) and no STOP since it was asked for.
+    pub fn may_move_for(&self, epoch: StopEpoch) -> bool {
+        self.may_move() && self.epoch() == epoch
+    }
+
+    /// Runs `send` (a move asked for in `epoch`, leaving the process) only if
+    /// [`Self::may_move_for`], atomically with respect to the start of a
+    /// trip: a trip either comes before the check (the move is refused) or
+    /// its stop follows the move.
+    pub fn with_motion_permit<R>(&self, epoch: StopEpoch, send: impl FnOnce() -> R) -> Option<R> {
         let _gate = lock(&self.inner.motion_gate);
-        let now_us = self.micros_since_epoch().max(1);
+        let now_us = self.micros_since_created().max(1);
         self.inner.gate_taken_us.store(now_us, Ordering::SeqCst);
-        let sent = self.may_move().then(send);
+        let sent = self.may_move_for(epoch).then(send);
         self.inner.gate_taken_us.store(0, Ordering::SeqCst);
         sent
     }
 
-    fn micros_since_epoch(&self) -> u64 {
-        u64::try_from(self.inner.epoch.elapsed().as_micros()).unwrap_or(u64::MAX)
+    fn micros_since_created(&self) -> u64 {
+        u64::try_from(self.inner.created.elapsed().as_micros()).unwrap_or(u64::MAX)
     }
 
     /// How long the current move has held the gate (zero when free).
     fn gate_held_for(&self) -> Duration {
         match self.inner.gate_taken_us.load(Ordering::SeqCst) {
             0 => Duration::ZERO,
-            taken => Duration::from_micros(self.micros_since_epoch().saturating_sub(taken)),
+            taken => Duration::from_micros(self.micros_since_created().saturating_sub(taken)),
         }
     }
 
@@ -252,5 +272,26 @@ mod tests {
         assert!(!latch.may_move());
         let got: Vec<String> = rx.try_iter().map(|r| r.reason).collect();
         assert_eq!(got, vec!["first", "second"]);
+    }
+
+    #[test]
+    fn motion_asked_for_before_a_stop_stays_refused_after_it_is_cleared() {
+        let (latch, _rx) = StopLatch::new();
+        latch.clear_confirmed();
+        latch.arm().expect("arm");
+        let before = latch.epoch();
+        assert!(latch.may_move_for(before));
+        assert_eq!(latch.with_motion_permit(before, || 1), Some(1));
+        latch.trip("operator");
+        latch.clear_confirmed();
+        latch.arm().expect("arm again");
+        assert!(latch.may_move(), "armed again");
+        assert!(
+            !latch.may_move_for(before),
+            "the STOP ended what came before it"
+        );
+        assert_eq!(latch.with_motion_permit(before, || 1), None);
+        let after = latch.epoch();
+        assert_eq!(latch.with_motion_permit(after, || 2), Some(2));
     }
 }

@@ -14,8 +14,8 @@ use toml::Value as Toml;
 
 use super::output::{finite_or_dash, outcomes_text};
 use super::{LawSummary, StudyReport};
-use crate::config::{Config, MotorDriver};
 use crate::config::validate::validate;
+use crate::config::{Config, MotorDriver};
 
 /// A parsed `--sweep KEY=V1,V2,...`.
 #[derive(Debug, Clone, PartialEq)]

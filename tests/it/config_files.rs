@@ -100,7 +100,8 @@ fn a_mock_config_without_joint_at_zero_zeroes_the_motors_at_its_plant_start() {
 /// switched on, which the plant cannot know: the key keeps its default.
 #[test]
 fn a_grbl_config_without_joint_at_zero_keeps_the_default_whatever_the_plant() {
-    let text = "[plant]\nstart_s1_mm = 60.0\n[motors]\ndriver = \"grbl\"\nport = \"/dev/ttyUSB0\"\n";
+    let text =
+        "[plant]\nstart_s1_mm = 60.0\n[motors]\ndriver = \"grbl\"\nport = \"/dev/ttyUSB0\"\n";
     let c = parse_config(text, Path::new("bench.toml")).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(
         c.motors.joint_at_zero,

@@ -738,6 +738,72 @@ async fn invariant_1_a_burst_of_jog_keys_moves_at_most_the_jogs_in_flight() {
     let _ = s.quit().await;
 }
 
+/// A jog asked for before a STOP must never move after it, even when the
+/// operator clears the STOP and arms again while that jog is still on its
+/// way. On a slow link (every motor call 400 ms here) `R y a` (~0.2 s)
+/// comes back before the motor thread looks at the latch again: the jog
+/// in flight then left the process after the re-arm, and so did the one
+/// waiting behind it (this test failed with 2 moves). Now every move
+/// carries the STOP count it was asked under, and a trip since refuses it.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn invariant_1_a_jog_from_before_a_stop_never_moves_after_the_stop_is_cleared() {
+    let mut config = fast_config();
+    config.safety.link_timeout_ms = 10_000;
+    let mut s = start(&config);
+    s.arm();
+    assert!(s.wait_mode(Mode::Idle).await);
+    s.rig.faults().link_delay = Duration::from_millis(400);
+    s.press("2");
+    s.press("2");
+    tokio::time::sleep(Duration::from_millis(50)).await;
+    s.press("space");
+    assert!(s.wait_mode(Mode::Stopped).await);
+    s.arm();
+    assert!(s.wait_mode(Mode::Idle).await);
+    let rearmed = Instant::now();
+    // Long enough for both jogs to have left on the slow link.
+    tokio::time::sleep(Duration::from_secs(4)).await;
+    let moves = moves_since(&s.rig, rearmed);
+    assert_eq!(moves, 0, "{moves} moves after the re-arm, none asked for");
+    // A jog asked for after the re-arm moves.
+    s.rig.faults().link_delay = Duration::ZERO;
+    s.press("2");
+    assert!(
+        s.wait_log(|_| moves_since(&s.rig, rearmed) == 1).await,
+        "a jog after the re-arm"
+    );
+    let _ = s.quit().await;
+}
+
+/// The same for a job: a Jacobian initialisation that a STOP ended must
+/// not go on once the STOP is cleared and the console armed again before
+/// the control task looked (its six moves are a job, not queued jogs).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn invariant_1_an_initialisation_stopped_does_not_resume_after_the_stop_is_cleared() {
+    let mut config = fast_config();
+    config.safety.link_timeout_ms = 10_000;
+    let mut s = start(&config);
+    s.arm();
+    assert!(s.wait_mode(Mode::Idle).await);
+    s.rig.faults().link_delay = Duration::from_millis(400);
+    s.press("i");
+    tokio::time::sleep(Duration::from_millis(50)).await;
+    s.press("space");
+    assert!(s.wait_mode(Mode::Stopped).await);
+    s.arm();
+    assert!(s.wait_mode(Mode::Idle).await);
+    let rearmed = Instant::now();
+    tokio::time::sleep(Duration::from_secs(4)).await;
+    let moves = moves_since(&s.rig, rearmed);
+    assert_eq!(
+        moves,
+        0,
+        "{moves} init moves after the re-arm: {}",
+        s.log_text()
+    );
+    let _ = s.quit().await;
+}
+
 /// A held arrow key while servoing on a slow link must not fill the
 /// control queue: its repeats used to queue one command each (16 at most),
 /// and the pause after them was refused, so the robot went on servoing
