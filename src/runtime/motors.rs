@@ -55,6 +55,9 @@ pub enum MoveError {
     PositionUnknown,
     #[error("move ended by STOP")]
     EndedByStop,
+    /// Ended by a disarm, or by a STOP already cleared again.
+    #[error("move ended by a disarm or STOP since it was asked for")]
+    EndedSinceAsked,
     #[error("motor controller alarm during a move: {0}")]
     AlarmDuringMove(String),
     #[error("move did not finish within {0:.1} s")]
@@ -130,11 +133,11 @@ impl MotorTask {
     /// Handles every queued stop request: one stop command to the motors,
     /// one log row per reason. False when the runtime is gone.
     fn drain_stops(&mut self) -> bool {
-        let mut reasons = Vec::new();
+        let mut requests = Vec::new();
         let mut alive = true;
         loop {
             match self.stop_rx.try_recv() {
-                Ok(r) => reasons.push(r.reason),
+                Ok(r) => requests.push(r),
                 Err(std::sync::mpsc::TryRecvError::Empty) => break,
                 Err(std::sync::mpsc::TryRecvError::Disconnected) => {
                     alive = false;
@@ -142,8 +145,8 @@ impl MotorTask {
                 }
             }
         }
-        if !reasons.is_empty() {
-            self.stop(&reasons);
+        if !requests.is_empty() {
+            self.stop(&requests);
         }
         if !alive {
             let _ = self.motors.stop();
@@ -151,7 +154,7 @@ impl MotorTask {
         alive
     }
 
-    fn stop(&mut self, reasons: &[String]) {
+    fn stop(&mut self, requests: &[StopRequest]) {
         let result = self.motors.stop();
         self.telemetry.send_modify(|t| {
             t.stops += 1;
@@ -161,10 +164,20 @@ impl MotorTask {
                 t.last_ok = Some(Instant::now());
             }
         });
-        for reason in reasons {
-            self.log.event("STOPPED", &format!("STOP: {reason}"));
+        for r in requests {
+            if r.latched {
+                self.log.event("STOPPED", &format!("STOP: {}", r.reason));
+            } else {
+                self.log
+                    .event("DISARMED", &format!("motors stopped: {}", r.reason));
+            }
         }
         if let Err(e) = result {
+            if !self.latch.is_stopped() {
+                // A disarm whose stop failed: the motors may still move.
+                self.latch
+                    .trip(&format!("motor stop on disarm failed: {e}"));
+            }
             self.events
                 .log(format!("motor stop reported an error: {e} (latch holds)"));
         }
@@ -244,8 +257,11 @@ impl MotorTask {
         // No deadline at all if the timeout reaches past the clock's range.
         let deadline = Instant::now().checked_add(self.move_timeout);
         loop {
-            if self.latch.is_stopped() || self.latch.epoch() != epoch {
+            if self.latch.is_stopped() {
                 return Err(MoveError::EndedByStop);
+            }
+            if self.latch.epoch() != epoch {
+                return Err(MoveError::EndedSinceAsked);
             }
             let status = self.poll_or_trip()?;
             self.publish(&status);

@@ -26,11 +26,16 @@ const GATE_WAIT: Duration = Duration::from_millis(1);
 /// wait at all, so the stop byte leaves at once.
 const GATE_BUSY_SENDING: Duration = Duration::from_micros(200);
 
+/// Why the motors are stopped when the operator disarms.
+pub const DISARM_REASON: &str = "disarmed by the operator";
+
 /// A request on the stop channel; carries the reason for the motor log.
 #[derive(Debug, Clone, PartialEq)]
 pub struct StopRequest {
     pub reason: String,
     pub at: Instant,
+    /// A STOP (the latch set) rather than a disarm (motion ended, no latch).
+    pub latched: bool,
 }
 
 struct Inner {
@@ -38,6 +43,8 @@ struct Inner {
     armed: AtomicBool,
     reason: Mutex<String>,
     trips: AtomicU64,
+    /// Trips and disarms so far: the [`StopEpoch`] counter.
+    ends: AtomicU64,
     stop_tx: Mutex<Sender<StopRequest>>,
     stopper: Mutex<Option<Stopper>>,
     /// Held while a move is checked against the latch and sent.
@@ -47,11 +54,12 @@ struct Inner {
     created: Instant,
 }
 
-/// Which STOP a motion was asked for after: the latch's trip count when the
-/// operator asked. Motion asked for before a STOP must never happen after
-/// it, not even once the STOP is cleared and the console armed again while
-/// that motion was still on its way (a slow link): every move carries the
-/// epoch it was asked in, and a trip since refuses or ends it.
+/// Which STOP or disarm a motion was asked for after: how many there had
+/// been when the operator asked. Motion asked for before a STOP or a disarm
+/// must never happen after it, not even once the STOP is cleared and the
+/// console armed again while that motion was still on its way (a slow
+/// link): every move carries the epoch it was asked in, and a STOP or
+/// disarm since refuses or ends it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct StopEpoch(u64);
 
@@ -71,6 +79,7 @@ impl StopLatch {
                 armed: AtomicBool::new(false),
                 reason: Mutex::new(STARTUP_REASON.into()),
                 trips: AtomicU64::new(0),
+                ends: AtomicU64::new(0),
                 stop_tx: Mutex::new(tx),
                 stopper: Mutex::new(None),
                 motion_gate: Mutex::new(()),
@@ -97,9 +106,18 @@ impl StopLatch {
         if !was {
             *lock(&self.inner.reason) = reason.to_string();
         }
+        self.end_motion(reason, true);
+    }
+
+    /// Ends what moves and what was asked for so far (a new epoch), stops
+    /// the motors through the stopper and sends the stop to the motor
+    /// thread; `latched` tells it a STOP from a disarm.
+    fn end_motion(&self, reason: &str, latched: bool) {
+        self.inner.ends.fetch_add(1, Ordering::SeqCst);
         let req = StopRequest {
             reason: reason.to_string(),
             at: Instant::now(),
+            latched,
         };
         // Cloned out so that a slow write never holds the lock.
         let stopper = lock(&self.inner.stopper).clone();
@@ -134,11 +152,11 @@ impl StopLatch {
 
     /// The epoch that motion asked for now belongs to.
     pub fn epoch(&self) -> StopEpoch {
-        StopEpoch(self.trips())
+        StopEpoch(self.inner.ends.load(Ordering::SeqCst))
     }
 
     /// Whether motion asked for in `epoch` may still happen: allowed now
-    /// ([`Self::may_move`]) and no STOP since it was asked for.
+    /// ([`Self::may_move`]) and no STOP or disarm since it was asked for.
     pub fn may_move_for(&self, epoch: StopEpoch) -> bool {
         self.may_move() && self.epoch() == epoch
     }
@@ -194,8 +212,12 @@ impl StopLatch {
         Ok(())
     }
 
+    /// Disarms and ends what moves and what was asked for so far, like a
+    /// STOP but without the latch: the console shows DISARMED, so nothing
+    /// may go on moving, and arming again must not bring it back.
     pub fn disarm(&self) {
         self.inner.armed.store(false, Ordering::SeqCst);
+        self.end_motion(DISARM_REASON, false);
     }
 }
 

@@ -775,6 +775,64 @@ async fn invariant_1_a_jog_from_before_a_stop_never_moves_after_the_stop_is_clea
     let _ = s.quit().await;
 }
 
+/// Disarming while a jog moves ends that jog and the one waiting behind
+/// it: the status bar says DISARMED, so nothing may go on moving, and
+/// arming again at once must not bring them back.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn invariant_1_disarming_ends_the_jogs_on_their_way() {
+    let mut config = fast_config();
+    config.safety.link_timeout_ms = 10_000;
+    let mut s = start(&config);
+    s.arm();
+    assert!(s.wait_mode(Mode::Idle).await);
+    s.rig.faults().link_delay = Duration::from_millis(400);
+    s.press("2");
+    s.press("2");
+    tokio::time::sleep(Duration::from_millis(50)).await;
+    let disarmed = s.press("d");
+    assert!(s.wait_mode(Mode::Disarmed).await);
+    s.press("a");
+    assert!(s.wait_mode(Mode::Idle).await);
+    tokio::time::sleep(Duration::from_secs(4)).await;
+    let (stop, moves) = moves_after_stop(&s.rig, disarmed);
+    assert!(stop.is_some(), "the motors were not told to stop");
+    assert_eq!(moves, 0, "{moves} moves after the disarm's stop");
+    assert!(!s.log_text().contains("STOP: "), "a disarm is not a STOP");
+    let _ = s.quit().await;
+}
+
+/// A disarm whose stop the motors refuse (the link died) cannot promise
+/// that nothing moves: it trips the STOP instead of showing DISARMED.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn invariant_2_a_disarm_whose_stop_fails_latches_the_stop() {
+    let mut config = fast_config();
+    config.safety.link_timeout_ms = 10_000;
+    let mut s = start(&config);
+    s.arm();
+    assert!(s.wait_mode(Mode::Idle).await);
+    // The motor thread is inside a slow call that began before the link
+    // died, so no poll fails while armed: the disarm's stop is the first
+    // call to meet the dead link.
+    s.rig.faults().link_delay = Duration::from_millis(400);
+    s.press("2");
+    tokio::time::sleep(Duration::from_millis(50)).await;
+    s.rig.faults().link_down = true;
+    s.press("d");
+    assert!(
+        s.wait_mode(Mode::Stopped).await,
+        "the failed stop latched nothing"
+    );
+    assert!(
+        s.wait_log(|t| t.contains("motor stop on disarm failed"))
+            .await,
+        "{}",
+        s.log_text()
+    );
+    s.rig.faults().link_down = false;
+    s.rig.faults().link_delay = Duration::ZERO;
+    let _ = s.quit().await;
+}
+
 /// The same for a job: a Jacobian initialisation that a STOP ended must
 /// not go on once the STOP is cleared and the console armed again before
 /// the control task looked (its six moves are a job, not queued jogs).
