@@ -3,7 +3,7 @@
 //! decorator as the console, so what works here works there.
 
 use std::process::ExitCode;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Duration;
 
 use serde_json::json;
@@ -80,12 +80,25 @@ fn seconds(what: &str, s: f64) -> Result<Duration, (u8, String)> {
 /// Exit code for motor link, alarm or refusal.
 const EXIT_MOTORS: u8 = 1;
 
-/// Exit code after Ctrl-C (128 + SIGINT).
-const EXIT_INTERRUPTED: u8 = 130;
+/// The signals that end `hw jog` and `hw home` with a STOP, with their
+/// exit codes (128 + the signal's number): Ctrl-C, a kill, and a terminal
+/// or SSH session gone. Without a handler the process dies at once and the
+/// controller finishes the move it was given (on grbl-sim a SIGHUP left
+/// `hw jog q1 -10` jogging 1 mm more, to the end of its step).
+#[cfg(unix)]
+const STOP_SIGNALS: [(&str, u8); 3] = [("SIGINT", 130), ("SIGTERM", 143), ("SIGHUP", 129)];
+#[cfg(not(unix))]
+const STOP_SIGNALS: [(&str, u8); 1] = [("Ctrl-C", 130)];
 
-/// Set by the Ctrl-C watcher, so a jog that ends because of the STOP is not
-/// reported as a success.
-static INTERRUPTED: AtomicBool = AtomicBool::new(false);
+/// Which of [`STOP_SIGNALS`] came (`usize::MAX` none), so a jog that ends
+/// because of its STOP is not reported as a success.
+static SIGNALLED: AtomicUsize = AtomicUsize::new(usize::MAX);
+
+/// The exit code and message for a signal that came, if one did.
+fn signalled() -> Option<(u8, String)> {
+    let (name, code) = STOP_SIGNALS.get(SIGNALLED.load(Ordering::SeqCst))?;
+    Some((*code, format!("{name}: stopped")))
+}
 
 pub fn run(config: &Config, action: &HwAction) -> ExitCode {
     let result = match action {
@@ -212,7 +225,7 @@ fn jog(config: &Config, joint: &str, delta: f64) -> Outcome {
         config.motors.step_duration_s * 20.0 + 2.0,
     )?;
     let mut m = open(config)?;
-    stop_on_interrupt(&*m);
+    stop_on_signals(&*m);
     let start = m.poll().map_err(motors_err)?;
     let Some(at) = start.position_rad else {
         return Err((
@@ -264,12 +277,12 @@ fn jog(config: &Config, joint: &str, delta: f64) -> Outcome {
         }
         moved = true;
         remaining -= commanded;
-        if INTERRUPTED.load(Ordering::SeqCst) {
-            break;
+        if let Some(why) = signalled() {
+            return Err(why);
         }
     }
-    if INTERRUPTED.load(Ordering::SeqCst) {
-        return Err((EXIT_INTERRUPTED, "interrupted; STOP sent".into()));
+    if let Some(why) = signalled() {
+        return Err(why);
     }
     print_status(config, &*m, &last, false);
     Ok(())
@@ -335,7 +348,12 @@ fn unlock(config: &Config) -> Outcome {
 fn home(config: &Config, timeout_s: f64) -> Outcome {
     let timeout = seconds("--timeout-s", timeout_s)?;
     let mut m = open(config)?;
-    match m.home(timeout).map_err(motors_err)? {
+    stop_on_signals(&*m);
+    let homed = m.home(timeout);
+    if let Some(why) = signalled() {
+        return Err(why);
+    }
+    match homed.map_err(motors_err)? {
         Homing::Homed => {
             let s = m.poll().map_err(motors_err)?;
             print_status(config, &*m, &s, false);
@@ -345,56 +363,68 @@ fn home(config: &Config, timeout_s: f64) -> Outcome {
     Ok(())
 }
 
-/// Ctrl-C during a jog must not leave the current step running: a watcher
-/// thread fires the driver's thread-safe STOP, then exits with 130. The
-/// handler is registered before this returns, so no early Ctrl-C is missed.
-fn stop_on_interrupt(m: &dyn Motors) {
+/// A signal during a jog or a homing cycle must not leave the controller
+/// moving: a watcher thread fires the driver's thread-safe STOP on any of
+/// [`STOP_SIGNALS`], then exits with its code. The handlers are registered
+/// before this returns, so no early signal is missed.
+fn stop_on_signals(m: &dyn Motors) {
     let Some(stopper) = m.stopper() else { return };
+    let no_handler = |e: &dyn std::fmt::Display| {
+        crate::stdio::errln!("ctrvs hw: no signal handler ({e}); Ctrl-C will not send STOP");
+    };
     let rt = match tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
     {
         Ok(rt) => rt,
-        Err(e) => {
-            crate::stdio::errln!("ctrvs hw: no Ctrl-C handler ({e}); Ctrl-C will not send STOP");
-            return;
-        }
+        Err(e) => return no_handler(&e),
     };
     #[cfg(unix)]
-    let signal = {
+    let signals = {
+        use tokio::signal::unix::{SignalKind, signal};
         let _guard = rt.enter();
-        tokio::signal::unix::signal(tokio::signal::unix::SignalKind::interrupt())
+        [
+            SignalKind::interrupt(),
+            SignalKind::terminate(),
+            SignalKind::hangup(),
+        ]
+        .map(signal)
     };
     #[cfg(unix)]
-    let mut signal = match signal {
-        Ok(s) => s,
-        Err(e) => {
-            crate::stdio::errln!("ctrvs hw: no Ctrl-C handler ({e}); Ctrl-C will not send STOP");
-            return;
-        }
+    let mut signals = match signals {
+        [Ok(a), Ok(b), Ok(c)] => [a, b, c],
+        [Err(e), ..] | [_, Err(e), _] | [.., Err(e)] => return no_handler(&e),
     };
     let spawned = std::thread::Builder::new()
-        .name("hw-sigint".into())
+        .name("hw-signals".into())
         .spawn(move || {
             #[cfg(unix)]
-            let got = rt.block_on(signal.recv()).is_some();
-            #[cfg(not(unix))]
-            let got = rt.block_on(tokio::signal::ctrl_c()).is_ok();
-            if got {
-                INTERRUPTED.store(true, Ordering::SeqCst);
-                match stopper() {
-                    Ok(()) => crate::stdio::errln!("ctrvs hw: interrupted; STOP sent"),
-                    Err(e) => crate::stdio::errln!("ctrvs hw: interrupted; STOP failed: {e}"),
+            let got = rt.block_on(async {
+                let [a, b, c] = &mut signals;
+                tokio::select! {
+                    Some(()) = a.recv() => Some(0),
+                    Some(()) = b.recv() => Some(1),
+                    Some(()) = c.recv() => Some(2),
+                    else => None,
                 }
-                // Let the jog loop see the motion end and return 130 itself
-                // (the controller has then provably read the byte); exit
-                // anyway if it is stuck elsewhere.
-                std::thread::sleep(Duration::from_secs(2));
-                std::process::exit(i32::from(EXIT_INTERRUPTED));
+            });
+            #[cfg(not(unix))]
+            let got = rt.block_on(tokio::signal::ctrl_c()).ok().map(|()| 0);
+            let Some(index) = got else { return };
+            SIGNALLED.store(index, Ordering::SeqCst);
+            let (name, code) = STOP_SIGNALS[index];
+            match stopper() {
+                Ok(()) => crate::stdio::errln!("ctrvs hw: {name}: STOP sent"),
+                Err(e) => crate::stdio::errln!("ctrvs hw: {name}: STOP failed: {e}"),
             }
+            // Let the command see the motion end and return the code itself
+            // (the controller has then provably read the byte); exit anyway
+            // if it is stuck elsewhere.
+            std::thread::sleep(Duration::from_secs(2));
+            std::process::exit(i32::from(code));
         });
     if let Err(e) = spawned {
-        crate::stdio::errln!("ctrvs hw: no Ctrl-C handler ({e}); Ctrl-C will not send STOP");
+        no_handler(&e);
     }
 }
 

@@ -42,8 +42,13 @@ pub struct Knobs {
     /// Extra `$N=value` lines sent after the others by `$$`, verbatim (a
     /// later line overrides an earlier one): `$110=0`, `$111=nan`, ...
     pub raw_settings: Vec<String>,
-    /// `$22`: homing enabled (`$H` homes to zero at once), else `error:5`.
+    /// `$22`: homing enabled (`$H` homes to zero), else `error:5`.
     pub homing: bool,
+    /// How long a homing cycle takes (zero: at once). Like GRBL's, the
+    /// cycle answers no `?` and obeys only a soft reset (`ALARM:6`).
+    pub homing_duration: Duration,
+    /// The alarm a homing cycle ends with (switch not found: 9), if any.
+    pub homing_fails: Option<u8>,
     /// Enter Hold:0 now, as the board's feed-hold button would.
     pub hold_now: bool,
     /// Act on a soft reset only this long after it arrives, answering
@@ -72,6 +77,8 @@ impl Default for Knobs {
             accel: [50.0, 50.0, 360.0],
             raw_settings: Vec::new(),
             homing: false,
+            homing_duration: Duration::ZERO,
+            homing_fails: None,
             hold_now: false,
             reset_lag: Duration::ZERO,
             earlier_poll_stall: Duration::ZERO,
@@ -95,6 +102,8 @@ enum State {
     Jog,
     Hold,
     Alarm,
+    /// A homing cycle, until the instant given.
+    Home(Instant),
 }
 
 struct Jog {
@@ -241,6 +250,7 @@ fn status(m: &mut Machine, k: &Knobs) -> String {
         State::Jog => "Jog",
         State::Hold => "Hold:0",
         State::Alarm => "Alarm",
+        State::Home(_) => "Home",
     };
     let pos = if k.wpos_mode {
         let w = [
@@ -326,6 +336,11 @@ fn run(
             queue.clear();
             line.clear();
         }
+        if let State::Home(ends) = m.state
+            && now >= ends
+        {
+            end_homing(&mut m, &mut out, k.homing_fails);
+        }
         if k.hold_now {
             lock(knobs).hold_now = false;
             m.halt();
@@ -356,6 +371,12 @@ fn run(
                 continue;
             }
             match b {
+                b'?' if matches!(m.state, State::Home(_)) => {}
+                0x18 if matches!(m.state, State::Home(_)) => {
+                    lock(seen).realtime.push((b, Instant::now()));
+                    end_homing(&mut m, &mut out, Some(6));
+                    soft_reset(&mut m, &mut out, seen);
+                }
                 b'?' => {
                     let s = status(&mut m, &k);
                     out.extend_from_slice(format!("{s}\r\n").as_bytes());
@@ -417,6 +438,22 @@ fn run(
             out.clear();
         }
     }
+}
+
+/// The end of a homing cycle: at zero, or in alarm with `fails`' code
+/// before the `ok` of `$H`, as GRBL 1.1 answers.
+fn end_homing(m: &mut Machine, out: &mut Vec<u8>, fails: Option<u8>) {
+    match fails {
+        Some(code) => {
+            m.state = State::Alarm;
+            out.extend_from_slice(format!("ALARM:{code}\r\n").as_bytes());
+        }
+        None => {
+            m.state = State::Idle;
+            m.pos = [0.0; 3];
+        }
+    }
+    out.extend_from_slice(b"ok\r\n");
 }
 
 /// GRBL's soft reset: motion and the planner flushed, the banner sent;
@@ -483,10 +520,16 @@ fn answer(text: &str, m: &mut Machine, k: &Knobs) -> String {
             }
         }
         "$H" if !k.homing => "error:5\r\n".into(),
-        "$H" => {
+        "$H" if k.homing_duration.is_zero() && k.homing_fails.is_none() => {
             m.halt();
             m.pos = [0.0; 3];
             "ok\r\n".into()
+        }
+        "$H" => {
+            // Answered when the cycle ends (`end_homing`).
+            m.halt();
+            m.state = State::Home(Instant::now() + k.homing_duration);
+            String::new()
         }
         "G4 P0" | "" => "ok\r\n".into(),
         t if t.starts_with("$J=") => {

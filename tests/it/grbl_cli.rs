@@ -5,6 +5,7 @@
 
 use std::path::Path;
 use std::process::{Command, Output};
+use std::time::Duration;
 
 use crate::fake_grbl::{FakeGrbl, Knobs};
 use serialport::SerialPort;
@@ -298,30 +299,115 @@ fn hw_works_with_the_mock_driver() {
     assert!(ctrvs(&config, &["unlock"]).status.success());
 }
 
+/// Ctrl-C, a kill and a hung-up terminal (an SSH session gone) each stop
+/// the jog on the wire and exit with 128 + the signal. Until 2026-12-24
+/// only Ctrl-C did: on SIGTERM or SIGHUP the process died and the
+/// controller finished its step (on grbl-sim 1 mm more).
 #[test]
-fn ctrl_c_during_hw_jog_sends_stop() {
-    let (master, slave) = serialport::TTYPort::pair().unwrap_or_else(|e| panic!("{e}"));
-    let port = slave.name().unwrap_or_default();
-    drop(slave);
-    let fake = FakeGrbl::on(master, Knobs::default(), false);
+fn invariant_2_a_signal_during_hw_jog_sends_stop() {
+    for (signal, code) in [("INT", 130), ("TERM", 143), ("HUP", 129)] {
+        let (master, slave) = serialport::TTYPort::pair().unwrap_or_else(|e| panic!("{e}"));
+        let port = slave.name().unwrap_or_default();
+        drop(slave);
+        let fake = FakeGrbl::on(master, Knobs::default(), false);
+        let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+        let config = bench(dir.path(), &port);
+        let mut text_cfg = std::fs::read_to_string(&config).unwrap_or_default();
+        // One slow step: 2 mm over 5 s.
+        text_cfg = text_cfg.replace("port = ", "step_duration_s = 5.0\nport = ");
+        std::fs::write(&config, text_cfg).unwrap_or_else(|e| panic!("{e}"));
+        let child = Command::new(env!("CARGO_BIN_EXE_ctrvs"))
+            .arg("--config")
+            .arg(&config)
+            .args(["hw", "jog", "q1", "2"])
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap_or_else(|e| panic!("{e}"));
+        let end = std::time::Instant::now() + std::time::Duration::from_secs(10);
+        while fake.jog_lines().is_empty() {
+            assert!(std::time::Instant::now() < end, "the jog never started");
+            std::thread::sleep(std::time::Duration::from_millis(10));
+        }
+        let before = fake.realtime_len();
+        let killed = Command::new("kill")
+            .args([format!("-{signal}"), child.id().to_string()])
+            .status()
+            .unwrap_or_else(|e| panic!("{e}"));
+        assert!(killed.success());
+        let out = child.wait_with_output().unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(out.status.code(), Some(code), "SIG{signal}: {}", text(&out));
+        assert!(
+            text(&out).contains(&format!("SIG{signal}: STOP sent")),
+            "{}",
+            text(&out)
+        );
+        // The peer reads on its own schedule: give it a bounded moment.
+        let end = std::time::Instant::now() + std::time::Duration::from_secs(2);
+        while fake.realtime_len() == before && std::time::Instant::now() < end {
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
+        assert_eq!(
+            fake.realtime_at(before).map(|r| r.0),
+            Some(0x85),
+            "SIG{signal}: no jog cancel"
+        );
+    }
+}
+
+fn homing_for(duration: std::time::Duration, fails: Option<u8>) -> Knobs {
+    Knobs {
+        homing: true,
+        homing_duration: duration,
+        homing_fails: fails,
+        ..Knobs::default()
+    }
+}
+
+/// GRBL answers no `?` while it homes: a cycle longer than the link's
+/// silence timeout (1 s here) is not a dead link. Until 2026-12-24 `hw
+/// home` failed on grbl-sim after 500 ms ("silent ... no answer to `?`").
+#[test]
+fn hw_home_waits_out_a_cycle_that_answers_no_status_polls() {
     let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
-    let config = bench(dir.path(), &port);
-    let mut text_cfg = std::fs::read_to_string(&config).unwrap_or_default();
-    // One slow step: 2 mm over 5 s.
-    text_cfg = text_cfg.replace("port = ", "step_duration_s = 5.0\nport = ");
-    std::fs::write(&config, text_cfg).unwrap_or_else(|e| panic!("{e}"));
+    let (_fake, config) = fake_bench(homing_for(Duration::from_secs(2), None), dir.path());
+    let o = ctrvs(&config, &["home", "--timeout-s", "30"]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(text(&o).contains(": idle"), "{}", text(&o));
+}
+
+/// A cycle that ends in an alarm (GRBL: `ALARM:9`, then `ok`) has not
+/// homed: exit 1, and the position stays unknown. Until 2026-12-24 it
+/// exited 0 (on grbl-sim, with its limit pins always active: ALARM:8).
+#[test]
+fn hw_home_reports_a_cycle_that_ends_in_an_alarm() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let knobs = homing_for(Duration::from_millis(200), Some(9));
+    let (_fake, config) = fake_bench(knobs, dir.path());
+    let o = ctrvs(&config, &["home", "--timeout-s", "30"]);
+    assert_eq!(o.status.code(), Some(1), "{}", text(&o));
+    assert!(text(&o).contains("homing failed: ALARM:9"), "{}", text(&o));
+    assert!(text(&o).contains("position stays unknown"), "{}", text(&o));
+}
+
+/// Ctrl-C while homing: the cycle obeys only a soft reset, so that is the
+/// STOP (a jog cancel left grbl-sim seeking 150 mm to the cycle's end).
+#[test]
+fn invariant_2_ctrl_c_during_hw_home_resets_the_cycle() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let (fake, config) = fake_bench(homing_for(Duration::from_secs(20), None), dir.path());
     let child = Command::new(env!("CARGO_BIN_EXE_ctrvs"))
         .arg("--config")
         .arg(&config)
-        .args(["hw", "jog", "q1", "2"])
+        .args(["hw", "home", "--timeout-s", "60"])
         .stdout(std::process::Stdio::piped())
         .stderr(std::process::Stdio::piped())
         .spawn()
         .unwrap_or_else(|e| panic!("{e}"));
-    let end = std::time::Instant::now() + std::time::Duration::from_secs(10);
-    while fake.jog_lines().is_empty() {
-        assert!(std::time::Instant::now() < end, "the jog never started");
-        std::thread::sleep(std::time::Duration::from_millis(10));
+    let end = std::time::Instant::now() + Duration::from_secs(10);
+    while !fake.seen().lines.iter().any(|l| l == "$H") {
+        assert!(std::time::Instant::now() < end, "the cycle never started");
+        std::thread::sleep(Duration::from_millis(10));
     }
     let before = fake.realtime_len();
     let killed = Command::new("kill")
@@ -331,14 +417,10 @@ fn ctrl_c_during_hw_jog_sends_stop() {
     assert!(killed.success());
     let out = child.wait_with_output().unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(out.status.code(), Some(130), "{}", text(&out));
-    // The peer reads on its own schedule: give it a bounded moment.
-    let end = std::time::Instant::now() + std::time::Duration::from_secs(2);
-    while fake.realtime_len() == before && std::time::Instant::now() < end {
-        std::thread::sleep(std::time::Duration::from_millis(5));
-    }
+    assert!(text(&out).contains("SIGINT: stopped"), "{}", text(&out));
     assert_eq!(
         fake.realtime_at(before).map(|r| r.0),
-        Some(0x85),
-        "no jog cancel"
+        Some(0x18),
+        "the STOP during homing was not a soft reset"
     );
 }

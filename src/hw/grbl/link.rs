@@ -45,6 +45,9 @@ pub enum StopKind {
     /// `!` then, once `Hold:0`, a soft reset to flush the planner (GRBL keeps
     /// the position when reset after the hold completed).
     FeedHoldThenReset,
+    /// `0x18` at once: the only stop a homing cycle obeys (GRBL then
+    /// reports ALARM:6; the position was not referenced yet anyway).
+    Reset,
 }
 
 #[derive(Debug)]
@@ -138,6 +141,13 @@ pub struct LinkState {
     pub stop_confirmed_at: Option<Instant>,
     /// A jog was sent and no Idle report seen since (set by the driver).
     pub jog_in_flight: bool,
+    /// A homing cycle runs (set by the driver). GRBL then runs no real-time
+    /// command but a reset (limits.c: "No time to run
+    /// protocol_execute_realtime() in this loop"): it answers no `?`, so
+    /// the silence watchdog waits, and a STOP is a soft reset at once (a
+    /// jog cancel or a feed hold is ignored; on grbl-sim a Ctrl-C during
+    /// `hw home` left the cycle seeking 150 mm to its end).
+    pub homing: bool,
     polling: bool,
     watching: bool,
     shutdown: bool,
@@ -433,6 +443,7 @@ impl StopHandle {
             let s = lock(&self.shared.state);
             let last = s.status.as_ref().map(|st| st.report.state);
             match last {
+                _ if s.homing => StopKind::Reset,
                 Some(GrblState::Run | GrblState::Hold(_) | GrblState::Home) if !s.jog_in_flight => {
                     StopKind::FeedHoldThenReset
                 }
@@ -447,6 +458,7 @@ fn stop_with(shared: &Shared, kind: StopKind) -> Result<(), LinkError> {
     let bytes: &[u8] = match kind {
         StopKind::JogCancel => &[realtime::JOG_CANCEL],
         StopKind::FeedHoldThenReset => &[realtime::FEED_HOLD],
+        StopKind::Reset => &[realtime::SOFT_RESET],
     };
     let written = write_raw(shared, bytes);
     let mut s = lock(&shared.state);
@@ -456,7 +468,7 @@ fn stop_with(shared: &Shared, kind: StopKind) -> Result<(), LinkError> {
         s.stop = Some(StopWatch {
             kind,
             sent_at: Instant::now(),
-            reset_sent: false,
+            reset_sent: kind == StopKind::Reset,
             calm_reports: 0,
         });
         s.stop_confirmed_at = None;
@@ -504,7 +516,7 @@ fn reader_loop(shared: &Shared, reader: &mut dyn SerialPort, options: &LinkOptio
     loop {
         let (polling, watching, shutdown) = {
             let s = lock(&shared.state);
-            (s.polling, s.watching, s.shutdown)
+            (s.polling, s.watching && !s.homing, s.shutdown)
         };
         if shutdown {
             return;

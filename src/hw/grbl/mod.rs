@@ -248,9 +248,26 @@ impl GrblMotors {
     /// for its `ok`, which GRBL sends only when the cycle ends. Homing
     /// re-references the machine position, so it clears "position unknown".
     fn run_homing_cycle(&mut self, timeout: Duration) -> Result<(), MotorError> {
-        self.link.command("$H", timeout)?;
+        // The cycle answers no `?` until it ends (`LinkState::homing`): the
+        // silence watchdog took a homing robot for a dead link (on grbl-sim
+        // after 500 ms); the cycle's own `timeout` bounds the wait instead.
+        // A failed cycle (switch not found, pull-off failed) answers
+        // `ALARM:N`, then `ok`: only an alarm-free cycle has homed.
+        {
+            let mut s = self.link.state();
+            s.alarm = None;
+            s.homing = true;
+        }
+        let homed = self.link.command("$H", timeout);
+        self.link.state().homing = false;
+        self.link.start_watching();
+        homed?;
         let mut s = self.link.state();
-        s.alarm = None;
+        if let Some(alarm) = s.alarm.clone() {
+            return Err(MotorError::Alarm(format!(
+                "homing failed: {alarm}; the position stays unknown"
+            )));
+        }
         s.position_lost = None;
         drop(s);
         self.fresh_after = Instant::now();
