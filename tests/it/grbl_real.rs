@@ -171,6 +171,127 @@ fn real_controller_hw_jog_cli_ends_at_its_target() {
     }
 }
 
+/// Sends setting lines to the controller straight over its port (no ctrvs
+/// command writes settings) and waits for each `ok`.
+fn write_settings(port: &str, lines: &[&str]) {
+    use std::io::{Read, Write};
+    let mut p = serialport::new(port, 115_200)
+        .timeout(Duration::from_millis(50))
+        .open()
+        .unwrap_or_else(|e| panic!("{port}: {e}"));
+    // Whatever a fresh simulator says at start (its banner, `error:7` and
+    // a settings dump for a new EEPROM file) is not an answer to us.
+    let quiet = Instant::now() + Duration::from_millis(1500);
+    while Instant::now() < quiet {
+        let _ = p.read(&mut [0u8; 256]);
+    }
+    for line in lines {
+        p.write_all(format!("{line}\n").as_bytes())
+            .unwrap_or_else(|e| panic!("{e}"));
+        let (mut got, end) = (String::new(), Instant::now() + Duration::from_secs(3));
+        while !got.contains("ok") && !got.contains("error") && Instant::now() < end {
+            let mut buf = [0u8; 256];
+            if let Ok(n) = p.read(&mut buf) {
+                got.push_str(&String::from_utf8_lossy(&buf[..n]));
+            }
+        }
+        assert!(got.contains("ok"), "{line}: {got:?}");
+    }
+}
+
+/// GRBL's homing cycle answers no `?`: `hw home` must wait it out, report
+/// a cycle that ends in an alarm as a failure, and stop it on Ctrl-C with
+/// a soft reset (the only stop the cycle obeys). With the limit pins read
+/// inverted (`$5=1`) grbl-sim finds no switch: it seeks 1.5x the max
+/// travel and ends in ALARM:9. Needs a simulator of its own (it changes
+/// settings).
+#[test]
+#[ignore = "needs grbl-sim: set CTRVS_GRBL_SIM (the test changes its settings), run with --ignored"]
+fn real_controller_hw_home_waits_for_the_cycle_and_stops_it_on_ctrl_c() {
+    let ctl = Controller::get("hw_home", true);
+    let text = std::fs::read_to_string("config/grbl-sim.toml").unwrap_or_else(|e| panic!("{e}"));
+    let on_port: Vec<String> = text
+        .lines()
+        .map(|l| {
+            if l.starts_with("port = ") {
+                format!("port = {:?}", ctl.port)
+            } else {
+                l.to_string()
+            }
+        })
+        .collect();
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let config = dir.path().join("controller.toml");
+    std::fs::write(&config, on_port.join("\n")).unwrap_or_else(|e| panic!("{e}"));
+    let hw = |args: &[&str]| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_ctrvs"))
+            .arg("--config")
+            .arg(&config)
+            .arg("hw")
+            .args(args)
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap_or_else(|e| panic!("{e}"))
+    };
+    let said = |o: &std::process::Output| {
+        format!(
+            "{}{}",
+            String::from_utf8_lossy(&o.stdout),
+            String::from_utf8_lossy(&o.stderr)
+        )
+    };
+    // A short travel: no switch is found after 1.5 x 4 mm per axis.
+    write_settings(
+        &ctl.port,
+        &["$22=1", "$5=1", "$130=4", "$131=4", "$132=4", "$X"],
+    );
+    let t0 = Instant::now();
+    let o = hw(&["home", "--timeout-s", "60"])
+        .wait_with_output()
+        .unwrap_or_else(|e| panic!("{e}"));
+    eprintln!(
+        "hw home took {:.1} s: {}",
+        t0.elapsed().as_secs_f64(),
+        said(&o)
+    );
+    assert_eq!(o.status.code(), Some(1), "{}", said(&o));
+    assert!(said(&o).contains("homing failed: ALARM:9"), "{}", said(&o));
+
+    // A long travel: Ctrl-C once the cycle runs.
+    write_settings(&ctl.port, &["$X", "$132=100"]);
+    let child = hw(&["home", "--timeout-s", "60"]);
+    // The connect waits out the banner (2.5 s); the cycle then seeks Z
+    // for 18 s at grbl-sim's 500 mm/min.
+    std::thread::sleep(Duration::from_secs(5));
+    let killed = std::process::Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert!(killed.success());
+    let o = child.wait_with_output().unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(o.status.code(), Some(130), "{}", said(&o));
+    assert!(said(&o).contains("SIGINT: stopped"), "{}", said(&o));
+    let o = hw(&["status", "--json"])
+        .wait_with_output()
+        .unwrap_or_else(|e| panic!("{e}"));
+    let json = said(&o);
+    let line = json
+        .lines()
+        .find(|l| l.starts_with('{'))
+        .unwrap_or_default();
+    let v: serde_json::Value = serde_json::from_str(line).unwrap_or_else(|e| panic!("{e}: {json}"));
+    assert_eq!(v["state"], "alarm", "{v}");
+    let z: f64 = v["raw"]
+        .as_str()
+        .and_then(|r| r.split("MPos:").nth(1))
+        .and_then(|p| p.split([',', '|']).nth(2))
+        .and_then(|z| z.parse().ok())
+        .unwrap_or(f64::NAN);
+    eprintln!("Z after the reset: {z}");
+    assert!(z.abs() < 100.0, "the cycle ran on to Z {z} ({v})");
+}
+
 // ---- hardware in the loop against grbl-sim ---------------------------------
 
 use std::path::PathBuf;
