@@ -156,6 +156,8 @@ pub struct RunFile {
     pub step_modes: Vec<(String, String)>,
     /// (t_s, mode, text).
     pub events: Vec<(f64, String, String)>,
+    /// What was left out of the file, and why (one line each).
+    pub notes: Vec<String>,
 }
 
 /// Reads a run log; a malformed row is an error with its line number. The
@@ -190,6 +192,21 @@ impl RunFile {
 pub fn read_run(path: &Path) -> Result<RunFile> {
     let text =
         read_bounded(path, DATA_MAX_BYTES).map_err(|e| anyhow!("{}: {e}", path.display()))?;
+    // Every row is written with its newline and flushed: a last line
+    // without one was cut short (power lost, the process killed mid-write).
+    // The rows before it are the record; the half row is left out, said.
+    let whole = match text.rfind('\n') {
+        Some(end) if !text.ends_with('\n') => {
+            let n = text[..end].lines().count() + 1;
+            let note = format!(
+                "{}:{n}: the last row is cut short (the session ended while writing it); left out",
+                path.display()
+            );
+            (&text[..=end], Some(note))
+        }
+        _ => (text.as_str(), None),
+    };
+    let (text, cut_note) = whole;
     let mut lines = text.lines();
     let header: Vec<&str> = lines.next().unwrap_or_default().split(',').collect();
     if header.first() != Some(&"kind") || header.len() != 4 + STEP_COLUMNS.len() {
@@ -259,6 +276,7 @@ pub fn read_run(path: &Path) -> Result<RunFile> {
             other => bail!("{}:{n}: unknown row kind {other:?}", path.display()),
         }
     }
+    run.notes.extend(cut_note);
     Ok(run)
 }
 
@@ -394,6 +412,35 @@ mod tests {
         assert_eq!(run.steps, vec![record(1)]);
         assert_eq!(run.events[0].2, "STOP: key; with comma");
         assert_eq!(run.step_modes[0], ("SERVO".into(), "jo-cn".into()));
+    }
+
+    /// Invariant 4: a session that ended mid-row (power lost, killed) keeps
+    /// every whole row readable; only the half row is left out, and said.
+    /// Until 2026-12-24 `ctrvs report` refused the whole file for it.
+    #[test]
+    fn invariant_4_a_run_log_cut_mid_row_keeps_its_whole_rows() {
+        let dir = tempfile::tempdir().expect("tmp");
+        let mut log = RunLog::create(dir.path(), "t").expect("create");
+        log.step("SERVO", "jo-cn", &record(1)).expect("step");
+        log.step("SERVO", "jo-cn", &record(2)).expect("step");
+        let text = std::fs::read_to_string(log.path()).expect("text");
+        let cut = dir.path().join("cut.csv");
+        std::fs::write(&cut, &text[..text.len() - 9]).expect("write");
+        let run = read_run(&cut).expect("the whole rows");
+        assert_eq!(run.steps, vec![record(1)]);
+        assert_eq!(run.notes.len(), 1, "{:?}", run.notes);
+        assert!(
+            run.notes[0].contains(":3: the last row is cut short"),
+            "{:?}",
+            run.notes
+        );
+        // A bad row that is not the last, cut one is still an error.
+        let lines: Vec<&str> = text.lines().collect();
+        let bad = format!("{}\n{},oops\n{}\n", lines[0], lines[1], lines[2]);
+        std::fs::write(&cut, bad).expect("write");
+        assert!(read_run(&cut).is_err(), "a malformed middle row");
+        let whole = read_run(log.path()).expect("whole");
+        assert!(whole.notes.is_empty());
     }
 
     #[test]

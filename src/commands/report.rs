@@ -51,6 +51,9 @@ pub fn run(config: &Config, path: &Path, out: &Path) -> ExitCode {
             return ExitCode::from(EXIT_BAD_INPUT);
         }
     };
+    for note in &run.notes {
+        crate::stdio::errln!("ctrvs: {note}");
+    }
     let segs = segments(&run);
     if segs.is_empty() {
         crate::stdio::errln!(
