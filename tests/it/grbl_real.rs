@@ -622,6 +622,50 @@ async fn hil_sighup_mid_jog_ends_motion_on_the_wire() {
     );
 }
 
+/// `d` 250 ms into a coarse jog ends it on the wire, without the latch,
+/// and arming again at once brings back neither it nor the jog queued
+/// behind it. Until 2026-12-24 the jog ran its whole 2.6 s under DISARMED.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+#[ignore = "needs grbl-sim or a GRBL 1.1 controller: set CTRVS_GRBL_SIM or CTRVS_GRBL_PORT, run with --ignored"]
+async fn hil_disarm_mid_jog_ends_motion_on_the_wire() {
+    let ctl = Controller::get("hil_disarm", false);
+    let mut s = Hil::start(&ctl.port);
+    s.arm().await;
+    let before = s.position.borrow().position_rad.expect("position known");
+    s.press("tab"); // coarse: a jog of ~2.5 mm, about 2.6 s on grbl-sim
+    s.press("2");
+    s.press("2");
+    tokio::time::sleep(Duration::from_millis(250)).await;
+    s.press("d");
+    assert!(s.wait_mode(Mode::Disarmed).await);
+    s.press("a");
+    assert!(s.wait_mode(Mode::Idle).await);
+    let after = settled(&s.position).await.unwrap_or_else(|| {
+        panic!(
+            "motion did not end, or the position was lost, after the disarm: {}",
+            s.log_text()
+        )
+    });
+    let coarse = JointVector::from(
+        load_config(Path::new("config/grbl-sim.toml"))
+            .unwrap_or_else(|e| panic!("{e}"))
+            .console
+            .jog_coarse_rad,
+    );
+    let moved = (after - before)[0];
+    eprintln!(
+        "disarm 250 ms into a {:.2} rad jog, armed again: moved {moved:.3} rad",
+        coarse[0]
+    );
+    assert!(moved < coarse[0] * 0.9, "the jog ran on ({moved} rad)");
+    let log = s.log_text();
+    assert!(
+        log.contains("motors stopped: disarmed by the operator"),
+        "{log}"
+    );
+    assert!(!log.contains("STOP: "), "a disarm is not a STOP: {log}");
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 #[ignore = "needs grbl-sim: set CTRVS_GRBL_SIM (the test kills the simulator), run with --ignored"]
 async fn hil_link_loss_latches_stop_with_a_readable_reason() {
