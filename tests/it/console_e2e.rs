@@ -158,6 +158,27 @@ impl Session {
     }
 }
 
+/// Armed and in IDLE, then every motor call takes `delay`: a slow link
+/// (not a silent one: the link timeout is long).
+async fn armed_on_a_slow_link(delay: Duration) -> Session {
+    let mut config = fast_config();
+    config.safety.link_timeout_ms = 10_000;
+    let mut s = start(&config);
+    s.arm();
+    assert!(s.wait_mode(Mode::Idle).await);
+    s.rig.faults().link_delay = delay;
+    s
+}
+
+/// STOP, then `R y a` at an operator's pace; when IDLE again.
+async fn stop_and_rearm(s: &mut Session) -> Instant {
+    s.press("space");
+    assert!(s.wait_mode(Mode::Stopped).await);
+    s.arm();
+    assert!(s.wait_mode(Mode::Idle).await);
+    Instant::now()
+}
+
 /// Waits until the file's text satisfies `pred`; false on timeout.
 async fn wait_text(path: &std::path::Path, pred: impl Fn(&str) -> bool) -> bool {
     let deadline = Instant::now() + WAIT;
@@ -710,14 +731,7 @@ async fn a_key_bound_only_in_other_modes_says_where_it_works() {
 /// (5 within 5 s, and more after, without the bound).
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn invariant_1_a_burst_of_jog_keys_moves_at_most_the_jogs_in_flight() {
-    let mut config = fast_config();
-    // Slow motor calls must not read as a silent link (that STOP is not
-    // what this test is about).
-    config.safety.link_timeout_ms = 10_000;
-    let mut s = start(&config);
-    s.arm();
-    assert!(s.wait_mode(Mode::Idle).await);
-    s.rig.faults().link_delay = Duration::from_millis(150);
+    let s = armed_on_a_slow_link(Duration::from_millis(150)).await;
     let since = Instant::now();
     for _ in 0..12 {
         s.press("2");
@@ -743,24 +757,16 @@ async fn invariant_1_a_burst_of_jog_keys_moves_at_most_the_jogs_in_flight() {
 /// way. On a slow link (every motor call 400 ms here) `R y a` (~0.2 s)
 /// comes back before the motor thread looks at the latch again: the jog
 /// in flight then left the process after the re-arm, and so did the one
-/// waiting behind it (this test failed with 2 moves). Now every move
-/// carries the STOP count it was asked under, and a trip since refuses it.
+/// waiting behind it (this test failed with 1 move). Now every move
+/// carries the count of STOPs it was asked under, and a STOP since refuses
+/// it.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn invariant_1_a_jog_from_before_a_stop_never_moves_after_the_stop_is_cleared() {
-    let mut config = fast_config();
-    config.safety.link_timeout_ms = 10_000;
-    let mut s = start(&config);
-    s.arm();
-    assert!(s.wait_mode(Mode::Idle).await);
-    s.rig.faults().link_delay = Duration::from_millis(400);
+    let mut s = armed_on_a_slow_link(Duration::from_millis(400)).await;
     s.press("2");
     s.press("2");
     tokio::time::sleep(Duration::from_millis(50)).await;
-    s.press("space");
-    assert!(s.wait_mode(Mode::Stopped).await);
-    s.arm();
-    assert!(s.wait_mode(Mode::Idle).await);
-    let rearmed = Instant::now();
+    let rearmed = stop_and_rearm(&mut s).await;
     // Long enough for both jogs to have left on the slow link.
     tokio::time::sleep(Duration::from_secs(4)).await;
     let moves = moves_since(&s.rig, rearmed);
@@ -780,12 +786,7 @@ async fn invariant_1_a_jog_from_before_a_stop_never_moves_after_the_stop_is_clea
 /// arming again at once must not bring them back.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn invariant_1_disarming_ends_the_jogs_on_their_way() {
-    let mut config = fast_config();
-    config.safety.link_timeout_ms = 10_000;
-    let mut s = start(&config);
-    s.arm();
-    assert!(s.wait_mode(Mode::Idle).await);
-    s.rig.faults().link_delay = Duration::from_millis(400);
+    let mut s = armed_on_a_slow_link(Duration::from_millis(400)).await;
     s.press("2");
     s.press("2");
     tokio::time::sleep(Duration::from_millis(50)).await;
@@ -805,15 +806,10 @@ async fn invariant_1_disarming_ends_the_jogs_on_their_way() {
 /// that nothing moves: it trips the STOP instead of showing DISARMED.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn invariant_2_a_disarm_whose_stop_fails_latches_the_stop() {
-    let mut config = fast_config();
-    config.safety.link_timeout_ms = 10_000;
-    let mut s = start(&config);
-    s.arm();
-    assert!(s.wait_mode(Mode::Idle).await);
     // The motor thread is inside a slow call that began before the link
     // died, so no poll fails while armed: the disarm's stop is the first
     // call to meet the dead link.
-    s.rig.faults().link_delay = Duration::from_millis(400);
+    let mut s = armed_on_a_slow_link(Duration::from_millis(400)).await;
     s.press("2");
     tokio::time::sleep(Duration::from_millis(50)).await;
     s.rig.faults().link_down = true;
@@ -838,19 +834,10 @@ async fn invariant_2_a_disarm_whose_stop_fails_latches_the_stop() {
 /// the control task looked (its six moves are a job, not queued jogs).
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn invariant_1_an_initialisation_stopped_does_not_resume_after_the_stop_is_cleared() {
-    let mut config = fast_config();
-    config.safety.link_timeout_ms = 10_000;
-    let mut s = start(&config);
-    s.arm();
-    assert!(s.wait_mode(Mode::Idle).await);
-    s.rig.faults().link_delay = Duration::from_millis(400);
+    let mut s = armed_on_a_slow_link(Duration::from_millis(400)).await;
     s.press("i");
     tokio::time::sleep(Duration::from_millis(50)).await;
-    s.press("space");
-    assert!(s.wait_mode(Mode::Stopped).await);
-    s.arm();
-    assert!(s.wait_mode(Mode::Idle).await);
-    let rearmed = Instant::now();
+    let rearmed = stop_and_rearm(&mut s).await;
     tokio::time::sleep(Duration::from_secs(4)).await;
     let moves = moves_since(&s.rig, rearmed);
     assert_eq!(

@@ -107,20 +107,8 @@ fn real_controller_hw_jog_cli_ends_at_its_target() {
     } else {
         std::env::var("CTRVS_GRBL_CONFIG").unwrap_or_else(|_| "config/grbl-bench.toml".into())
     };
-    let text = std::fs::read_to_string(&source).unwrap_or_else(|e| panic!("{source}: {e}"));
-    let on_port: Vec<String> = text
-        .lines()
-        .map(|l| {
-            if l.starts_with("port = ") {
-                format!("port = {:?}", ctl.port)
-            } else {
-                l.to_string()
-            }
-        })
-        .collect();
     let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
-    let config = dir.path().join("controller.toml");
-    std::fs::write(&config, on_port.join("\n")).unwrap_or_else(|e| panic!("{e}"));
+    let config = config_on_port(&source, &ctl.port, dir.path());
     let hw = |args: &[&str]| {
         let o = std::process::Command::new(env!("CARGO_BIN_EXE_ctrvs"))
             .arg("--config")
@@ -171,6 +159,25 @@ fn real_controller_hw_jog_cli_ends_at_its_target() {
     }
 }
 
+/// The config file `source` with its `port = ...` line set to `port`,
+/// written into `dir`, for `ctrvs hw` as an operator runs it.
+fn config_on_port(source: &str, port: &str, dir: &Path) -> PathBuf {
+    let text = std::fs::read_to_string(source).unwrap_or_else(|e| panic!("{source}: {e}"));
+    let on_port: Vec<String> = text
+        .lines()
+        .map(|l| {
+            if l.starts_with("port = ") {
+                format!("port = {port:?}")
+            } else {
+                l.to_string()
+            }
+        })
+        .collect();
+    let config = dir.join("controller.toml");
+    std::fs::write(&config, on_port.join("\n")).unwrap_or_else(|e| panic!("{e}"));
+    config
+}
+
 /// Sends setting lines to the controller straight over its port (no ctrvs
 /// command writes settings) and waits for each `ok`.
 fn write_settings(port: &str, lines: &[&str]) {
@@ -209,20 +216,8 @@ fn write_settings(port: &str, lines: &[&str]) {
 #[ignore = "needs grbl-sim: set CTRVS_GRBL_SIM (the test changes its settings), run with --ignored"]
 fn real_controller_hw_home_waits_for_the_cycle_and_stops_it_on_ctrl_c() {
     let ctl = Controller::get("hw_home", true);
-    let text = std::fs::read_to_string("config/grbl-sim.toml").unwrap_or_else(|e| panic!("{e}"));
-    let on_port: Vec<String> = text
-        .lines()
-        .map(|l| {
-            if l.starts_with("port = ") {
-                format!("port = {:?}", ctl.port)
-            } else {
-                l.to_string()
-            }
-        })
-        .collect();
     let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
-    let config = dir.path().join("controller.toml");
-    std::fs::write(&config, on_port.join("\n")).unwrap_or_else(|e| panic!("{e}"));
+    let config = config_on_port("config/grbl-sim.toml", &ctl.port, dir.path());
     let hw = |args: &[&str]| {
         std::process::Command::new(env!("CARGO_BIN_EXE_ctrvs"))
             .arg("--config")
