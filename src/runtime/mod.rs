@@ -271,7 +271,7 @@ impl Runtime {
     /// way: a held key's repeats must not pile up motion for after it is
     /// let go.
     fn jog(&self, dq: crate::units::JointVector) {
-        let jog = ControlCmd::Jog(dq, self.latch.epoch());
+        let jog = ControlCmd::Jog(dq, self.latch.epoch_for_motion());
         if self.jogs.try_enter() && !self.send_control(jog) {
             self.jogs.leave();
         }
@@ -294,9 +294,9 @@ impl Runtime {
                 self.log.event("DISARMED", "disarmed");
             }
             Command::Jog(dq) => self.jog(*dq),
-            Command::InitJacobian => self.control(ControlCmd::Init(self.latch.epoch())),
+            Command::InitJacobian => self.control(ControlCmd::Init(self.latch.epoch_for_motion())),
             Command::ServoStart(l) => {
-                self.control(ControlCmd::ServoStart(*l, self.latch.epoch()));
+                self.control(ControlCmd::ServoStart(*l, self.latch.epoch_for_motion()));
             }
             Command::ServoPause => self.control(ControlCmd::Pause),
             Command::SetLaw(l) => self.send_latest(&self.law, *l, ControlCmd::LawChanged),

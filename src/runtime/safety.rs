@@ -63,6 +63,11 @@ struct Inner {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct StopEpoch(u64);
 
+impl StopEpoch {
+    /// Motion asked for while no motion was allowed: it never gets to move.
+    const NEVER: StopEpoch = StopEpoch(u64::MAX);
+}
+
 /// The STOP latch, shared by every task. Cheap to clone.
 #[derive(Clone)]
 pub struct StopLatch {
@@ -150,9 +155,23 @@ impl StopLatch {
         !self.is_stopped() && self.is_armed()
     }
 
-    /// The epoch that motion asked for now belongs to.
+    /// The epoch now (what a move in flight is checked against).
     pub fn epoch(&self) -> StopEpoch {
         StopEpoch(self.inner.ends.load(Ordering::SeqCst))
+    }
+
+    /// The epoch that motion asked for now belongs to: none that can move
+    /// unless motion is allowed now. (A key pressed just after a STOP, before
+    /// the console showed it, must not carry the STOP's new epoch into a
+    /// queue that a quick re-arm would then let through.) The epoch is
+    /// read before the check, so a STOP between the two still ends it.
+    pub fn epoch_for_motion(&self) -> StopEpoch {
+        let now = self.epoch();
+        if self.may_move() {
+            now
+        } else {
+            StopEpoch::NEVER
+        }
     }
 
     /// Whether motion asked for in `epoch` may still happen: allowed now
@@ -301,7 +320,7 @@ mod tests {
         let (latch, _rx) = StopLatch::new();
         latch.clear_confirmed();
         latch.arm().expect("arm");
-        let before = latch.epoch();
+        let before = latch.epoch_for_motion();
         assert!(latch.may_move_for(before));
         assert_eq!(latch.with_motion_permit(before, || 1), Some(1));
         latch.trip("operator");
@@ -313,7 +332,19 @@ mod tests {
             "the STOP ended what came before it"
         );
         assert_eq!(latch.with_motion_permit(before, || 1), None);
-        let after = latch.epoch();
+        let after = latch.epoch_for_motion();
         assert_eq!(latch.with_motion_permit(after, || 2), Some(2));
+    }
+
+    #[test]
+    fn motion_asked_for_while_stopped_never_moves_after_a_clear() {
+        let (latch, _rx) = StopLatch::new();
+        let while_stopped = latch.epoch_for_motion();
+        latch.clear_confirmed();
+        let while_disarmed = latch.epoch_for_motion();
+        latch.arm().expect("arm");
+        assert!(!latch.may_move_for(while_stopped));
+        assert!(!latch.may_move_for(while_disarmed));
+        assert!(latch.may_move_for(latch.epoch_for_motion()));
     }
 }
