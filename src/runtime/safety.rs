@@ -138,7 +138,8 @@ impl StopLatch {
             }
             drop(gate);
         }
-        // A closed channel means the motor thread is gone; the latch still holds.
+        // A closed channel means the motor thread is gone (its supervisor
+        // reports that); the latch, if set, still holds.
         let _ = lock(&self.inner.stop_tx).send(req);
     }
 
