@@ -78,13 +78,19 @@ pub fn parse_config(text: &str, path: &Path) -> Result<Config, ConfigError> {
             reason: reason_with_hint(e.message()),
         }
     })?;
-    sections_are_tables(text).map_err(|key| ConfigError {
+    // The text parsed, so as a plain table too (the checks below read it).
+    let root = text.parse::<toml::Table>().unwrap_or_default();
+    sections_are_tables(&root).map_err(|key| ConfigError {
         path: path.to_path_buf(),
         line: line_of_key(text, key),
         key: key.into(),
         reason: "must be a table ([section] with key = value lines), not an array".into(),
     })?;
-    if config.motors.driver == MotorDriver::Mock && !sets_key(text, "motors", "joint_at_zero") {
+    let sets_zero = root
+        .get("motors")
+        .and_then(|m| m.get("joint_at_zero"))
+        .is_some();
+    if config.motors.driver == MotorDriver::Mock && !sets_zero {
         config.zero_motors_at_plant_start();
     }
     validate(&config).map_err(|(key, reason)| ConfigError {
@@ -112,12 +118,8 @@ const SECTIONS: &[&str] = &[
 
 /// serde fills a struct from an array field by field, in declaration
 /// order, so `camera = [0, 720]` would silently set `source` and `width`:
-/// returns the first section written as an array. (Called on text that
-/// already parsed, so a parse failure here cannot happen; it passes.)
-fn sections_are_tables(text: &str) -> Result<(), &'static str> {
-    let Ok(root) = text.parse::<toml::Table>() else {
-        return Ok(());
-    };
+/// returns the first section written as an array.
+fn sections_are_tables(root: &toml::Table) -> Result<(), &'static str> {
     let section = |dotted: &str| {
         let mut parts = dotted.split('.');
         let first = root.get(parts.next()?)?;
@@ -130,14 +132,6 @@ fn sections_are_tables(text: &str) -> Result<(), &'static str> {
         Some(bad) => Err(bad),
         None => Ok(()),
     }
-}
-
-/// Whether the file sets `key` in `[table]` (text that already parsed).
-fn sets_key(text: &str, table: &str, key: &str) -> bool {
-    text.parse::<toml::Table>()
-        .ok()
-        .and_then(|root| root.get(table)?.get(key).cloned())
-        .is_some()
 }
 
 /// 1-based line number of a byte offset.
