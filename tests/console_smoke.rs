@@ -109,3 +109,141 @@ async fn invariant_5_a_panic_on_a_driver_thread_latches_stop_and_ends_the_consol
         "no stop reached the motors"
     );
 }
+
+#[cfg(unix)]
+#[allow(dead_code)] // this binary uses the fake controller for one test
+#[path = "it/fake_grbl.rs"]
+mod fake_grbl;
+
+/// Invariant 8 with the real console as the holder of the port: the
+/// console runs in tmux on the fake GRBL controller (a pty opened by path,
+/// exclusively), jogs, and `ctrvs-stop` from outside ends the jog on the
+/// wire and the console with 143, its terminal restored. Until 2026-12-24
+/// `ctrvs-stop` failed there with "Unable to acquire exclusive lock" and
+/// the jog went on (seen on grbl-sim).
+#[cfg(unix)]
+#[test]
+fn invariant_8_ctrvs_stop_from_outside_ends_a_jogging_console_on_the_wire() {
+    use std::time::{Duration, Instant};
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    let (master, slave) = serialport::TTYPort::pair().expect("pty");
+    let port = serialport::SerialPort::name(&slave).expect("pty name");
+    drop(slave);
+    // Slow axes: a coarse jog of q1 takes seconds.
+    let knobs = fake_grbl::Knobs {
+        rates: [30.0, 30.0, 600.0],
+        ..fake_grbl::Knobs::default()
+    };
+    let fake = fake_grbl::FakeGrbl::on(master, knobs, false);
+    let dir = tempfile::tempdir().expect("tempdir");
+    let config = dir.path().join("console.toml");
+    let exit_file = dir.path().join("exit");
+    std::fs::write(
+        &config,
+        format!(
+            r#"[camera]
+source = "sim"
+
+[motors]
+driver = "grbl"
+port = "{port}"
+joint_at_zero = [50.0, 50.0, 0.0]
+
+[motors.grbl]
+steps_per_unit = [400.0, 400.0, 509.3]
+max_rate_per_min = [30.0, 30.0, 600.0]
+stop_confirm_ms = 1000
+
+[record]
+dir = "{}"
+"#,
+            dir.path().join("runs").display()
+        ),
+    )
+    .expect("config");
+    let socket = format!("ctrvs-invariant-8-{}", std::process::id());
+    let tmux = |args: &[&str]| {
+        Command::new("tmux")
+            .args(["-L", &socket])
+            .args(args)
+            .output()
+            .expect("tmux (scripts/setup.sh installs it)")
+    };
+    let screen =
+        || String::from_utf8_lossy(&tmux(&["capture-pane", "-p", "-t", "c"]).stdout).into_owned();
+    let wait_for = |what: &dyn Fn() -> bool, why: &str| {
+        let end = Instant::now() + Duration::from_secs(30);
+        while !what() {
+            assert!(Instant::now() < end, "{why}; screen:\n{}", screen());
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    };
+    let command = format!(
+        "{} --config {}; echo $? > {}",
+        env!("CARGO_BIN_EXE_ctrvs"),
+        config.display(),
+        exit_file.display()
+    );
+    let started = tmux(&[
+        "new-session",
+        "-d",
+        "-s",
+        "c",
+        "-x",
+        "120",
+        "-y",
+        "40",
+        &command,
+    ]);
+    assert!(started.status.success(), "{started:?}");
+    wait_for(
+        &|| screen().contains("STOPPED"),
+        "the console never showed STOPPED",
+    );
+    for key in ["R", "y", "a"] {
+        tmux(&["send-keys", "-t", "c", key]);
+        std::thread::sleep(Duration::from_millis(300));
+    }
+    wait_for(&|| screen().contains(" IDLE "), "the console did not arm");
+    tmux(&["send-keys", "-t", "c", "Tab"]);
+    std::thread::sleep(Duration::from_millis(300));
+    tmux(&["send-keys", "-t", "c", "2"]);
+    wait_for(
+        &|| !fake.jog_lines().is_empty(),
+        "the jog never reached the controller",
+    );
+    let before = fake.realtime_len();
+
+    let stop = Command::new(env!("CARGO_BIN_EXE_ctrvs-stop"))
+        .arg("--config")
+        .arg(&config)
+        .output()
+        .expect("ctrvs-stop");
+    let said = format!(
+        "{}{}",
+        String::from_utf8_lossy(&stop.stdout),
+        String::from_utf8_lossy(&stop.stderr)
+    );
+    wait_for(&|| exit_file.exists(), "the console did not end");
+    let exit = std::fs::read_to_string(&exit_file).unwrap_or_default();
+    tmux(&["kill-server"]);
+    assert!(stop.status.success(), "{said}");
+    assert!(said.contains("held by ctrvs (pid"), "{said}");
+    assert!(said.contains("stop confirmed"), "{said}");
+    assert_eq!(exit.trim(), "143", "the console's exit code");
+    assert_eq!(
+        fake.realtime_at(before).map(|r| r.0),
+        Some(0x85),
+        "the console's own jog cancel comes first"
+    );
+    let run_logs: Vec<String> = std::fs::read_dir(dir.path().join("runs"))
+        .expect("runs")
+        .flatten()
+        .filter(|e| e.file_name().to_string_lossy().ends_with(".csv"))
+        .map(|e| std::fs::read_to_string(e.path()).unwrap_or_default())
+        .collect();
+    assert!(
+        run_logs.iter().any(|l| l.contains("STOP: signal: SIGTERM")),
+        "the run log keeps why: {run_logs:?}"
+    );
+}

@@ -326,7 +326,15 @@ fn significant(v: f64) -> String {
 }
 
 fn stop(config: &Config) -> Outcome {
-    let mut m = open_and_stop(config).map_err(motors_err)?;
+    let mut m = match open_and_stop(config) {
+        Ok(m) => m,
+        Err(e) => {
+            if !take_the_port_over(config)? {
+                return Err(motors_err(e));
+            }
+            open_and_stop(config).map_err(motors_err)?
+        }
+    };
     for n in m.notes() {
         crate::stdio::errln!("  {n}");
     }
@@ -335,6 +343,29 @@ fn stop(config: &Config) -> Outcome {
     crate::stdio::outln!("stop confirmed");
     print_status(config, &*m, &s, false);
     Ok(())
+}
+
+/// A STOP must reach the motors also while another process has them: the
+/// console, or `ctrvs hw jog`, holds the port exclusively, and a foot pedal
+/// or an operator in a second SSH session runs `ctrvs-stop` exactly then.
+/// Each such holder is ended by SIGTERM (it stops its motors first), or
+/// killed if hung, so that this process can open the port and confirm the
+/// stop on the wire itself. Whether the port was held and is free now.
+fn take_the_port_over(config: &Config) -> Result<bool, (u8, String)> {
+    if config.motors.driver != crate::config::MotorDriver::Grbl {
+        return Ok(false);
+    }
+    #[cfg(unix)]
+    {
+        let port = &config.motors.port;
+        let wait = crate::hw::port_holders::HOLDER_EXIT_WAIT;
+        crate::hw::port_holders::end_holders(port, wait, &mut |line| {
+            crate::stdio::errln!("  {line}");
+        })
+        .map_err(|why| (EXIT_MOTORS, format!("STOP not sent: {why}")))
+    }
+    #[cfg(not(unix))]
+    Ok(false)
 }
 
 fn unlock(config: &Config) -> Outcome {

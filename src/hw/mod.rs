@@ -6,6 +6,8 @@ pub mod camera;
 pub mod hil;
 pub mod mock;
 pub mod motors;
+#[cfg(unix)]
+pub mod port_holders;
 
 pub use camera::{Camera, CameraError, Frame, OpenCvCamera};
 pub use hil::{HilCamera, PositionTap, RigKind, TappedMotors};

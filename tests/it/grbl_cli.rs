@@ -424,3 +424,140 @@ fn invariant_2_ctrl_c_during_hw_home_resets_the_cycle() {
         "the STOP during homing was not a soft reset"
     );
 }
+
+/// `ctrvs hw jog q1 2` as one slow 5 s step on `fake`, started and moving:
+/// a process holding the port, as the console does.
+fn slow_jog_holding_the_port(fake: &FakeGrbl, config: &Path) -> std::process::Child {
+    let mut text_cfg = std::fs::read_to_string(config).unwrap_or_default();
+    text_cfg = text_cfg.replace("port = ", "step_duration_s = 5.0\nport = ");
+    std::fs::write(config, text_cfg).unwrap_or_else(|e| panic!("{e}"));
+    let child = Command::new(env!("CARGO_BIN_EXE_ctrvs"))
+        .arg("--config")
+        .arg(config)
+        .args(["hw", "jog", "q1", "2"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap_or_else(|e| panic!("{e}"));
+    let end = std::time::Instant::now() + Duration::from_secs(10);
+    while fake.jog_lines().is_empty() {
+        assert!(std::time::Instant::now() < end, "the jog never started");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    child
+}
+
+fn ctrvs_stop(config: &Path) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_ctrvs-stop"))
+        .arg("--config")
+        .arg(config)
+        .output()
+        .unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// The E-stop binary for a foot pedal, run while another ctrvs process
+/// holds the port (exclusively): it ends that process by SIGTERM, which
+/// stops its motors, then opens the port and confirms the stop itself.
+/// Until 2026-12-24 it failed with "Unable to acquire exclusive lock" and
+/// the jog went on (on grbl-sim, with the console jogging).
+#[test]
+fn invariant_8_ctrvs_stop_reaches_the_motors_while_another_ctrvs_holds_the_port() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let (fake, config) = fake_bench(Knobs::default(), dir.path());
+    let jog = slow_jog_holding_the_port(&fake, &config);
+    let holder = jog.id();
+    let before = fake.realtime_len();
+
+    let o = ctrvs_stop(&config);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(text(&o).contains("stop confirmed"), "{}", text(&o));
+    assert!(
+        text(&o).contains(&format!("held by ctrvs (pid {holder}): sent SIGTERM")),
+        "{}",
+        text(&o)
+    );
+    let out = jog.wait_with_output().unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(out.status.code(), Some(143), "{}", text(&out));
+    assert!(text(&out).contains("SIGTERM: STOP sent"), "{}", text(&out));
+    assert_eq!(
+        fake.realtime_at(before).map(|r| r.0),
+        Some(0x85),
+        "the holder's own STOP is the first byte after the request"
+    );
+}
+
+/// A holder that cannot act on SIGTERM (here stopped by SIGSTOP, as a hung
+/// or debugged process) is killed after `HOLDER_EXIT_WAIT`, and the stop
+/// is sent and confirmed without it.
+#[test]
+fn invariant_8_ctrvs_stop_kills_a_hung_holder_and_stops_the_motors_itself() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let (fake, config) = fake_bench(Knobs::default(), dir.path());
+    let jog = slow_jog_holding_the_port(&fake, &config);
+    let holder = jog.id();
+    let frozen = Command::new("kill")
+        .args(["-STOP", &holder.to_string()])
+        .status()
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert!(frozen.success());
+    let before = fake.realtime_len();
+
+    let o = ctrvs_stop(&config);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(text(&o).contains("stop confirmed"), "{}", text(&o));
+    assert!(
+        text(&o).contains(&format!("ctrvs (pid {holder}) did not end within")),
+        "{}",
+        text(&o)
+    );
+    let out = jog.wait_with_output().unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(out.status.code(), None, "killed by a signal: {out:?}");
+    let sent: Vec<u8> = fake.seen().realtime[before..].iter().map(|r| r.0).collect();
+    assert!(sent.starts_with(&[0x85, b'!']), "{sent:?}");
+}
+
+/// Another program holding the port (a serial terminal, `flock`) is not
+/// signalled: the stop says who holds it and exits 1, and that program
+/// runs on. `hw status` names the holder too.
+#[test]
+fn invariant_8_ctrvs_stop_leaves_another_program_alone_and_names_it() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let (_fake, config) = fake_bench(Knobs::default(), dir.path());
+    let port = std::fs::read_to_string(&config)
+        .unwrap_or_default()
+        .lines()
+        .find_map(|l| {
+            l.strip_prefix("port = \"")?
+                .strip_suffix('"')
+                .map(str::to_owned)
+        })
+        .unwrap_or_else(|| panic!("no port in the bench config"));
+    let mut other = Command::new("flock")
+        .args([port.as_str(), "sleep", "30"])
+        .spawn()
+        .unwrap_or_else(|e| panic!("flock(1): {e}"));
+    let held = format!("held by flock (pid {})", other.id());
+    let end = std::time::Instant::now() + Duration::from_secs(5);
+    let status = loop {
+        let o = ctrvs(&config, &["status"]);
+        if text(&o).contains(&held) || std::time::Instant::now() > end {
+            break o;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    assert_eq!(status.status.code(), Some(1), "{}", text(&status));
+    assert!(text(&status).contains(&held), "{}", text(&status));
+    assert!(!text(&status).contains("ctrvs-stop"), "{}", text(&status));
+
+    let o = ctrvs_stop(&config);
+    let still_running = other.try_wait().ok().flatten().is_none();
+    let _ = other.kill();
+    let _ = other.wait();
+    assert_eq!(o.status.code(), Some(1), "{}", text(&o));
+    assert!(
+        text(&o).contains(&format!("STOP not sent: {port} is {held}")),
+        "{}",
+        text(&o)
+    );
+    assert!(still_running, "flock was signalled");
+}

@@ -351,7 +351,15 @@ fn open_port(path: &str, baud: u32, g: &GrblConfig) -> Result<Box<dyn SerialPort
     serialport::new(path, baud)
         .timeout(Duration::from_millis(g.write_timeout_ms))
         .open()
-        .map_err(|e| MotorError::Link(format!("cannot open {path} at {baud} baud: {e}")))
+        .map_err(|e| {
+            #[cfg(unix)]
+            let held = crate::hw::port_holders::describe_holders(path)
+                .map(|h| format!(" ({h})"))
+                .unwrap_or_default();
+            #[cfg(not(unix))]
+            let held = "";
+            MotorError::Link(format!("cannot open {path} at {baud} baud: {e}{held}"))
+        })
 }
 
 fn motor_state(state: GrblState, alarm: impl FnOnce() -> String) -> MotorState {
