@@ -468,7 +468,15 @@ fn invariant_8_ctrvs_stop_reaches_the_motors_while_another_ctrvs_holds_the_port(
     let holder = jog.id();
     let before = fake.realtime_len();
 
+    let t0 = std::time::Instant::now();
     let o = ctrvs_stop(&config);
+    // Measured, not asserted: process start, the lock table, the signal.
+    if let Some((_, at)) = fake.realtime_at(before) {
+        eprintln!(
+            "`ctrvs-stop` spawn -> the holder's jog cancel at the peer: {:.2} ms",
+            at.saturating_duration_since(t0).as_secs_f64() * 1e3
+        );
+    }
     assert!(o.status.success(), "{}", text(&o));
     assert!(text(&o).contains("stop confirmed"), "{}", text(&o));
     assert!(
