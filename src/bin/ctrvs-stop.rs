@@ -25,6 +25,17 @@ fn main() -> ExitCode {
         }
     }
     match ctrvs::commands::config_or_exit(config.as_deref()) {
+        // An E-stop must never report a stop it did not make: the mock rig
+        // lives inside each console process, out of this one's reach (a
+        // pedal script run without the bench's --config would otherwise
+        // print "stop confirmed" while a console went on).
+        Ok(c) if c.motors.driver == ctrvs::config::MotorDriver::Mock => {
+            ctrvs::stdio::errln!(
+                "ctrvs-stop: the config's motors are the mock rig (driver = \"mock\"): no controller to stop; \
+                 pass the bench's --config (a mock console stops on its STOP key)"
+            );
+            ExitCode::from(ctrvs::commands::EXIT_BAD_INPUT)
+        }
         Ok(c) => ctrvs::commands::hw::run(&c, &ctrvs::commands::hw::HwAction::Stop),
         Err(code) => code,
     }

@@ -569,3 +569,18 @@ fn invariant_8_ctrvs_stop_leaves_another_program_alone_and_names_it() {
     );
     assert!(still_running, "flock was signalled");
 }
+
+/// An E-stop never reports a stop it did not make: with the mock driver
+/// (the default config) there is no controller outside the consoles, and
+/// `ctrvs-stop` said "stop confirmed" while a mock console went on.
+#[test]
+fn ctrvs_stop_with_the_mock_driver_says_it_stopped_nothing() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let config = dir.path().join("mock.toml");
+    std::fs::write(&config, "[motors]\ndriver = \"mock\"\n").unwrap_or_else(|e| panic!("{e}"));
+    let o = ctrvs_stop(&config);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert!(!text(&o).contains("stop confirmed"), "{}", text(&o));
+    assert!(text(&o).contains("mock rig"), "{}", text(&o));
+    assert_eq!(text(&o).lines().count(), 1, "{}", text(&o));
+}
