@@ -86,8 +86,8 @@ fn flock_holder(line: &str, dev: u64, ino: u64) -> Option<u32> {
 /// A Linux `dev_t` as (major, minor): glibc's encoding, 12 + 20 bits of
 /// major and 8 + 24 of minor, interleaved.
 fn split_dev(dev: u64) -> (u64, u64) {
-    let major = ((dev >> 8) & 0xfff) | ((dev >> 32) & !0xfff);
-    let minor = (dev & 0xff) | ((dev >> 12) & !0xff);
+    let major = ((dev >> 8) & 0xfff) | ((dev >> 32) & 0xffff_f000);
+    let minor = (dev & 0xff) | ((dev >> 12) & 0xffff_ff00);
     (major, minor)
 }
 
@@ -204,9 +204,11 @@ mod tests {
     use super::*;
     use std::process::Command;
 
-    /// `flock(1)` (util-linux) takes the same lock as serialport's open.
+    /// `flock(1)` (util-linux) takes the same lock as serialport's open;
+    /// `-o` keeps it from its `sleep`, so that killing flock frees it.
     fn hold_with_flock(path: &std::path::Path) -> std::process::Child {
         let child = Command::new("flock")
+            .arg("-o")
             .arg(path)
             .args(["sleep", "30"])
             .spawn()
@@ -287,8 +289,8 @@ mod tests {
         let makedev = |major: u64, minor: u64| {
             (minor & 0xff)
                 | ((major & 0xfff) << 8)
-                | ((minor & !0xff) << 12)
-                | ((major & !0xfff) << 32)
+                | ((minor & 0xffff_ff00) << 12)
+                | ((major & 0xffff_f000) << 32)
         };
         for (major, minor) in [(0, 27), (259, 65_537), (4_095, 255), (4_096, 1 << 20)] {
             assert_eq!(split_dev(makedev(major, minor)), (major, minor));

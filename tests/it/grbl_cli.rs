@@ -540,8 +540,9 @@ fn invariant_8_ctrvs_stop_leaves_another_program_alone_and_names_it() {
                 .map(str::to_owned)
         })
         .unwrap_or_else(|| panic!("no port in the bench config"));
+    // `-o`: the lock stays with flock, so that killing it frees the port.
     let mut other = Command::new("flock")
-        .args([port.as_str(), "sleep", "30"])
+        .args(["-o", port.as_str(), "sleep", "30"])
         .spawn()
         .unwrap_or_else(|e| panic!("flock(1): {e}"));
     let held = format!("held by flock (pid {})", other.id());
