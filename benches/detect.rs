@@ -1,6 +1,7 @@
 //! Per-frame cost of each detector on 720x576 synthetic frames, OpenCV on
 //! one thread (the issue 3 targets: intensity+gradient <= 1 ms full frame,
-//! <= 0.2 ms tracked, intensity <= 0.5 ms, MR and BD <= 20 ms).
+//! <= 0.2 ms tracked, intensity <= 0.5 ms, MR and BD <= 20 ms), and the
+//! frame fingerprint of the frozen-feed check.
 //!
 //! Run with `cargo bench --bench detect`. With `CTRVS_BENCH_FRAME=PATH` (an
 //! image, e.g. a frame of the real-photograph corpus of
@@ -49,6 +50,16 @@ fn bench(c: &mut Criterion) {
         let mut d = vision::detector_for(method, &config, false);
         group.bench_function(label, |b| b.iter(|| black_box(d.detect(black_box(&img)))));
     }
+    // What the detect task adds per frame for the frozen-feed check.
+    let whole = ctrvs::hw::Frame {
+        image: img.clone(),
+        index: 0,
+        truth: None,
+        sim_marker: None,
+    };
+    group.bench_function("frame-fingerprint", |b| {
+        b.iter(|| black_box(black_box(&whole).fingerprint()))
+    });
     let mut tracked = Tracked::new(&config);
     // One full-frame search to acquire the track; then every call is windowed.
     let _ = tracked.detect(&img);

@@ -640,6 +640,10 @@ impl ServoConfig {
 pub struct SafetyConfig {
     /// Consecutive frames without a marker before STOP while servoing.
     pub marker_lost_frames: u32,
+    /// Moves in a row after which the camera showed the same image as
+    /// after the move before (a frozen feed) before STOP while
+    /// initialising or servoing (`runtime::frozen_feed`).
+    pub frozen_camera_moves: u32,
     /// UI heartbeat timeout, milliseconds.
     pub heartbeat_timeout_ms: u64,
     /// Motor link silence before STOP, milliseconds.
@@ -652,6 +656,7 @@ impl Default for SafetyConfig {
     fn default() -> Self {
         Self {
             marker_lost_frames: 10,
+            frozen_camera_moves: 3,
             heartbeat_timeout_ms: 1000,
             link_timeout_ms: 500,
             cond_hard_limit: 1.0e4,

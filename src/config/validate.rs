@@ -187,6 +187,7 @@ const RANGES: &[Range] = &[
     Range { key: "servo.robust_noise_alpha", lo: 1e-3, hi: 1.0, why: "a smoothing factor", get: |c| vec![c.servo.robust_noise_alpha] },
     // [safety]
     Range { key: "safety.marker_lost_frames", lo: 1.0, hi: 1000.0, why: "frames; 1000 is half a minute at 30 fps", get: |c| vec![f64::from(c.safety.marker_lost_frames)] },
+    Range { key: "safety.frozen_camera_moves", lo: 1.0, hi: 100.0, why: "moves; each is at most one max step of blind motion", get: |c| vec![f64::from(c.safety.frozen_camera_moves)] },
     Range { key: "safety.heartbeat_timeout_ms", lo: 50.0, hi: 60_000.0, why: "ms", get: |c| vec![c.safety.heartbeat_timeout_ms as f64] },
     Range { key: "safety.link_timeout_ms", lo: 10.0, hi: 60_000.0, why: "ms", get: |c| vec![c.safety.link_timeout_ms as f64] },
     Range { key: "safety.cond_hard_limit", lo: 1.01, hi: 1e12, why: "cond(J) is at least 1", get: |c| vec![c.safety.cond_hard_limit] },

@@ -27,6 +27,54 @@ pub struct Frame {
     pub sim_marker: Option<(f64, f64)>,
 }
 
+impl Frame {
+    /// A 64-bit fingerprint of what the frame shows: its image's bytes, or
+    /// in geometry-only simulation the simulated detection. A live sensor
+    /// never repeats one (its noise changes every pixel); a frozen feed
+    /// does (`runtime::frozen_feed`). `None` when there is nothing to show.
+    pub fn fingerprint(&self) -> Option<u64> {
+        if self.image.empty() {
+            let (u, v) = self.sim_marker?;
+            return Some(fnv1a(fnv1a(FNV_OFFSET, u.to_bits()), v.to_bits()));
+        }
+        let continuous;
+        let image = if self.image.is_continuous() {
+            &self.image
+        } else {
+            continuous = self.image.try_clone().ok()?;
+            &continuous
+        };
+        let bytes = image.data_bytes().ok()?;
+        // Four interleaved lanes: one lane's multiply chain bounds the speed
+        // (0.20 ms a 720x576 frame against 0.054 ms, `cargo bench --bench
+        // detect -- frame-fingerprint`). Each step is a bijection of the
+        // lane given its word, so any one changed byte changes the result.
+        let mut blocks = bytes.chunks_exact(32);
+        let mut lanes = [FNV_OFFSET, FNV_OFFSET ^ 1, FNV_OFFSET ^ 2, FNV_OFFSET ^ 3];
+        for block in blocks.by_ref() {
+            for (lane, word) in lanes.iter_mut().zip(block.chunks_exact(8)) {
+                let mut a = [0u8; 8];
+                a.copy_from_slice(word);
+                *lane = fnv1a(*lane, u64::from_le_bytes(a));
+            }
+        }
+        let h = lanes.into_iter().fold(FNV_OFFSET, fnv1a);
+        Some(
+            blocks
+                .remainder()
+                .iter()
+                .fold(h, |h, b| fnv1a(h, u64::from(*b))),
+        )
+    }
+}
+
+const FNV_OFFSET: u64 = 0xcbf2_9ce4_8422_2325;
+
+/// One step of FNV-1a over a 64-bit word (odd multiplier: a bijection).
+fn fnv1a(h: u64, word: u64) -> u64 {
+    (h ^ word).wrapping_mul(0x0000_0100_0000_01b3)
+}
+
 /// Why a capture failed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum CameraError {
@@ -147,5 +195,59 @@ impl Camera for OpenCvCamera {
 
     fn describe(&self) -> String {
         self.name.clone()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn frame_of(bytes: &[u8], cols: i32) -> Frame {
+        let flat = Mat::from_slice(bytes).unwrap_or_else(|e| panic!("{e}"));
+        let image = flat
+            .reshape(1, bytes.len() as i32 / cols)
+            .and_then(|m| m.try_clone())
+            .unwrap_or_else(|e| panic!("{e}"));
+        Frame {
+            image,
+            index: 0,
+            truth: None,
+            sim_marker: None,
+        }
+    }
+
+    #[test]
+    fn any_one_changed_byte_changes_the_fingerprint_and_equal_images_share_it() {
+        // 7 x 11 bytes: four-lane blocks and a remainder.
+        let bytes: Vec<u8> = (0..77u8).map(|b| b.wrapping_mul(37)).collect();
+        let base = frame_of(&bytes, 11).fingerprint();
+        assert!(base.is_some());
+        assert_eq!(frame_of(&bytes, 11).fingerprint(), base);
+        for i in [0, 7, 8, 31, 32, 63, 64, 76] {
+            let mut changed = bytes.clone();
+            changed[i] ^= 1;
+            assert_ne!(frame_of(&changed, 11).fingerprint(), base, "byte {i}");
+        }
+    }
+
+    #[test]
+    fn a_frame_with_nothing_to_show_has_no_fingerprint() {
+        let empty = Frame {
+            image: Mat::default(),
+            index: 3,
+            truth: None,
+            sim_marker: None,
+        };
+        assert_eq!(empty.fingerprint(), None);
+        let geometry = Frame {
+            sim_marker: Some((1.0, 2.0)),
+            ..empty.clone()
+        };
+        let moved = Frame {
+            sim_marker: Some((1.0, 2.000001)),
+            ..empty
+        };
+        assert!(geometry.fingerprint().is_some());
+        assert_ne!(geometry.fingerprint(), moved.fingerprint());
     }
 }

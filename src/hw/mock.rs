@@ -8,6 +8,7 @@ use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
 use opencv::core::Mat;
+use opencv::prelude::*;
 
 use super::camera::{Camera, CameraError, Frame};
 use super::motors::{Homing, MotorError, MotorState, MotorStatus, Motors, Stopper};
@@ -31,6 +32,10 @@ pub struct FaultPlan {
     pub link_delay: Duration,
     /// Every motor call fails as if the cable were pulled.
     pub link_down: bool,
+    /// The camera goes on delivering the last image it grabbed before this
+    /// was set (an endoscope processor's freeze button, a capture card
+    /// repeating its last frame when the video signal drops).
+    pub frozen_camera: bool,
 }
 
 /// What the mock motors were told, with when.
@@ -89,6 +94,7 @@ impl MockRig {
             renderer: Some(renderer),
             index: 0,
             dt_s: 1.0 / config.camera.fps,
+            last_live: None,
         }
     }
 
@@ -100,6 +106,7 @@ impl MockRig {
             renderer: None,
             index: 0,
             dt_s: 1.0 / config.camera.fps,
+            last_live: None,
         }
     }
 
@@ -225,16 +232,35 @@ pub struct MockCamera {
     renderer: Option<Renderer>,
     index: u64,
     dt_s: f64,
+    /// The last frame grabbed live, which a frozen camera repeats.
+    last_live: Option<Frame>,
+}
+
+/// `frame` with its own copy of the image, numbered `index` (`Mat::clone`
+/// panics where `try_clone` reports).
+fn copy_frame(frame: &Frame, index: u64) -> Result<Frame, CameraError> {
+    Ok(Frame {
+        image: frame
+            .image
+            .try_clone()
+            .map_err(|e| CameraError::Device(e.message))?,
+        index,
+        truth: frame.truth,
+        sim_marker: frame.sim_marker,
+    })
 }
 
 impl Camera for MockCamera {
     fn grab(&mut self) -> Result<Option<Frame>, CameraError> {
         let index = self.index;
         self.index += 1;
-        let (drop_every, marker_lost) = {
+        let (drop_every, marker_lost, frozen) = {
             let f = self.rig.faults();
-            (f.drop_every_n_frames, f.marker_lost)
+            (f.drop_every_n_frames, f.marker_lost, f.frozen_camera)
         };
+        if frozen && let Some(last) = &self.last_live {
+            return copy_frame(last, index).map(Some);
+        }
         let (mut view, mut sim_marker) = {
             let mut plant = self.rig.plant();
             plant.advance_time(self.dt_s);
@@ -268,12 +294,14 @@ impl Camera for MockCamera {
                 )
             }
         };
-        Ok(Some(Frame {
+        let frame = Frame {
             image,
             index,
             truth,
             sim_marker,
-        }))
+        };
+        self.last_live = Some(copy_frame(&frame, index)?);
+        Ok(Some(frame))
     }
 
     fn describe(&self) -> String {

@@ -25,6 +25,7 @@ use crate::servo::{
 use crate::trace::StepRecord;
 use crate::units::JointVector;
 
+use super::frozen_feed::FrozenFeed;
 use super::motors::{MoveCmd, MoveError, MoveResult};
 use super::safety::{StopEpoch, StopLatch};
 use super::telemetry::{Activity, ControlTelemetry, MotorTelemetry, Observation, Ring};
@@ -185,6 +186,7 @@ impl ControlTask {
             ),
             rng: ChaCha8Rng::seed_from_u64(self.config.plant.seed),
             step_times: Vec::new(),
+            feed: FrozenFeed::new(self.config.safety.frozen_camera_moves),
         };
         self.telemetry.send_modify(|t| {
             t.law = state.law.key().to_string();
@@ -249,6 +251,7 @@ impl ControlTask {
                     return;
                 };
                 let s = new_servo(&self.config, law, j, st.target, st.displacement_noise_px2);
+                st.feed.reset();
                 self.error_ring.clear();
                 self.cond_ring.clear();
                 st.step_times.clear();
@@ -369,6 +372,16 @@ impl ControlTask {
                 let Some(obs) = self.fresh(*since) else {
                     return;
                 };
+                if applied.norm() > 0.0
+                    && let Some(why) = st.feed.after_move(obs.fingerprint)
+                {
+                    self.latch.trip(&why);
+                    self.log.event("FAILED", &format!("servo failed: {why}"));
+                    st.job = Job::None;
+                    self.set_activity(Activity::Idle);
+                    self.events.send(RuntimeEvent::ServoFailed(why));
+                    return;
+                }
                 let motors = self.motor_state.borrow().clone();
                 let Some(pos) = motors.position_rad else {
                     return;
@@ -531,6 +544,10 @@ struct ControlState {
     target: Pixel,
     rng: ChaCha8Rng,
     step_times: Vec<Instant>,
+    /// Whether the camera still shows what the servo's moves do. (The
+    /// initialisation needs no such check: a joint whose jog moves the
+    /// marker less than the noise floor is refused at once.)
+    feed: FrozenFeed,
 }
 
 /// A servo for `law` from `j` (px per motor radian), aimed at the

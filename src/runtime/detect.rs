@@ -76,6 +76,7 @@ impl DetectTask {
                 marker,
                 contour,
                 detect_ms,
+                fingerprint: frame.fingerprint(),
                 lost_frames: lost,
                 error,
             });

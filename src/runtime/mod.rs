@@ -11,6 +11,7 @@ pub mod api;
 pub mod capture;
 pub mod control;
 pub mod detect;
+pub mod frozen_feed;
 pub mod motors;
 pub mod rig;
 pub mod safety;

@@ -71,6 +71,9 @@ pub struct Observation {
     /// The marker's contour, full-frame pixels (empty when unknown).
     pub contour: Vec<(i32, i32)>,
     pub detect_ms: f64,
+    /// What the frame showed ([`crate::hw::Frame::fingerprint`]), for the
+    /// frozen-feed check after each move.
+    pub fingerprint: Option<u64>,
     /// Consecutive frames without a marker.
     pub lost_frames: u32,
     /// Detector error on this frame, if any.

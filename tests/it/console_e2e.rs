@@ -901,3 +901,64 @@ async fn invariant_1_a_pause_after_a_held_arrow_key_stops_the_servo() {
         "runtime target {target:?}, console {shown:?}"
     );
 }
+
+/// A feed that goes on delivering one image (an endoscope processor's
+/// freeze button, a capture card repeating its last frame) shows the marker
+/// standing still whatever the motors do. Until 2026-12-24 the servo drove
+/// on blind, to the joint limits; now the STOP trips once the image after
+/// `safety.frozen_camera_moves` moves in a row was the one before.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn invariant_2_a_camera_frozen_while_servoing_trips_the_stop() {
+    let mut config = fast_config();
+    config.servo.eta_px = 2.0;
+    let limit = config.safety.frozen_camera_moves;
+    let mut s = start(&config);
+    s.arm_and_initialise().await;
+    for _ in 0..10 {
+        s.press("left");
+    }
+    s.press("s");
+    assert!(s.wait_log(|t| t.contains("\nstep,")).await);
+    let frozen_at = Instant::now();
+    s.rig.faults().frozen_camera = true;
+    assert!(
+        s.wait_log(|t| t.contains("STOP: camera frozen: the same image after"))
+            .await,
+        "{}",
+        s.log_text()
+    );
+    let blind = moves_since(&s.rig, frozen_at);
+    let (_, console, rig, _, _dir) = s.quit().await;
+    assert_eq!(console.app.mode, Mode::Stopped);
+    // The move on its way at the freeze, the one whose image was the last
+    // live one, then `limit` moves after the same image.
+    assert!(
+        blind <= limit as usize + 2,
+        "{blind} moves after the freeze"
+    );
+    assert!(rig.events().iter().any(|e| e.kind == MotorEventKind::Stop));
+}
+
+/// The initialisation needs no frozen-feed check of its own: on a frozen
+/// image its first jog moves the marker 0 px, under the noise floor, and
+/// it refuses there, after that joint's jog out and back at most.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_camera_frozen_before_the_initialisation_makes_it_refuse_at_the_first_joint() {
+    let config = fast_config();
+    let mut s = start(&config);
+    s.arm();
+    assert!(s.wait_mode(Mode::Idle).await, "not armed");
+    s.rig.faults().frozen_camera = true;
+    let frozen_at = Instant::now();
+    s.press("i");
+    assert!(
+        s.wait_log(|t| t.contains("init failed: moving q1 by"))
+            .await,
+        "{}",
+        s.log_text()
+    );
+    assert!(s.log_text().contains("moved the marker only 0.00 px"));
+    let moves = moves_since(&s.rig, frozen_at);
+    let (_, _, _, _, _dir) = s.quit().await;
+    assert!(moves <= 2, "{moves} init moves on a frozen image");
+}

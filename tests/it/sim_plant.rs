@@ -415,3 +415,39 @@ fn unsampleable_noise_loses_the_marker_instead_of_panicking() {
     assert!(plant.view().visible, "the default marker is in view");
     assert_eq!(plant.noisy_observation(), None);
 }
+
+/// The frozen-feed check rests on this: a live rendered camera never
+/// repeats an image, even of a robot standing still (sensor noise), and a
+/// frozen one repeats it exactly, frame numbers going on.
+#[test]
+fn a_live_camera_never_repeats_an_image_and_a_frozen_one_always_does() {
+    let config = Config::default();
+    let rig = MockRig::new(&config);
+    let mut camera = rig.camera(&config, ctrvs::sim::RenderStyle::default());
+    let mut grab = || {
+        camera
+            .grab()
+            .ok()
+            .flatten()
+            .unwrap_or_else(|| panic!("no frame"))
+    };
+    let live: Vec<_> = (0..20).map(|_| grab().fingerprint()).collect();
+    assert!(live.iter().all(Option::is_some), "{live:?}");
+    for pair in live.windows(2) {
+        assert_ne!(pair[0], pair[1], "two live frames alike");
+    }
+    rig.faults().frozen_camera = true;
+    let frozen: Vec<_> = (0..5).map(|_| grab()).collect();
+    assert!(frozen.iter().all(|f| f.fingerprint() == live[19]));
+    assert!(frozen.windows(2).all(|p| p[1].index == p[0].index + 1));
+    rig.faults().frozen_camera = false;
+    assert_ne!(grab().fingerprint(), live[19], "live again");
+
+    // Geometry-only frames: the simulated detection is what they show.
+    let mut geometry = rig.geometry_camera(&config);
+    let a = geometry.grab().ok().flatten().and_then(|f| f.fingerprint());
+    assert!(a.is_some());
+    rig.faults().frozen_camera = true;
+    let b = geometry.grab().ok().flatten().and_then(|f| f.fingerprint());
+    assert_eq!(a, b);
+}
