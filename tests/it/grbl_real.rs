@@ -159,6 +159,98 @@ fn real_controller_hw_jog_cli_ends_at_its_target() {
     }
 }
 
+/// Invariant 8 on real firmware: `ctrvs-stop` run while `ctrvs hw jog`
+/// holds the port ends that process (which stops its jog) and confirms the
+/// stop itself; the controller then stands still. Needs q1 at 45 mm or
+/// more (a fresh grbl-sim starts at 50). Until 2026-12-24 it
+/// failed with "Unable to acquire exclusive lock" and the jog went on.
+#[test]
+#[ignore = "needs grbl-sim or a GRBL 1.1 controller: set CTRVS_GRBL_SIM or CTRVS_GRBL_PORT, run with --ignored"]
+fn real_controller_ctrvs_stop_ends_a_jog_that_holds_the_port() {
+    let ctl = Controller::get("ctrvs_stop_held", false);
+    let source = if ctl.pid_file.is_some() {
+        "config/grbl-sim.toml".to_string()
+    } else {
+        std::env::var("CTRVS_GRBL_CONFIG").unwrap_or_else(|_| "config/grbl-bench.toml".into())
+    };
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let config = config_on_port(&source, &ctl.port, dir.path());
+    let run = |bin: &str, args: &[&str]| {
+        std::process::Command::new(bin)
+            .arg("--config")
+            .arg(&config)
+            .args(args)
+            .output()
+            .unwrap_or_else(|e| panic!("{e}"))
+    };
+    let said = |o: &std::process::Output| {
+        format!(
+            "{}{}",
+            String::from_utf8_lossy(&o.stdout),
+            String::from_utf8_lossy(&o.stderr)
+        )
+    };
+    let q1 = || {
+        let o = run(env!("CARGO_BIN_EXE_ctrvs"), &["hw", "status", "--json"]);
+        let text = said(&o);
+        let json = text
+            .lines()
+            .find(|l| l.starts_with('{'))
+            .unwrap_or_default();
+        let v: serde_json::Value =
+            serde_json::from_str(json).unwrap_or_else(|e| panic!("{e}: {text}"));
+        v["q"][0].as_f64().unwrap_or(f64::NAN)
+    };
+    let before = q1();
+    // A connection after the first waits out the banner the controller
+    // does not send again: time one.
+    let connecting = Instant::now();
+    assert_eq!(q1(), before);
+    let connect = connecting.elapsed();
+    // 25 mm at grbl-sim's 500 mm/min: 3 s of motion, towards q_min (20 mm).
+    let jog = std::process::Command::new(env!("CARGO_BIN_EXE_ctrvs"))
+        .arg("--config")
+        .arg(&config)
+        .args(["hw", "jog", "q1", "-25"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap_or_else(|e| panic!("{e}"));
+    // Past the connection (as long as that `hw status` took),
+    // into the motion. (A SIGTERM before then ends the process before it
+    // sent anything.)
+    std::thread::sleep(connect + Duration::from_millis(1000));
+    let stop = run(env!("CARGO_BIN_EXE_ctrvs-stop"), &[]);
+    let jogged = jog.wait_with_output().unwrap_or_else(|e| panic!("{e}"));
+    assert!(stop.status.success(), "{}", said(&stop));
+    assert!(said(&stop).contains("stop confirmed"), "{}", said(&stop));
+    assert!(
+        said(&stop).contains("held by ctrvs (pid"),
+        "{}",
+        said(&stop)
+    );
+    assert_eq!(jogged.status.code(), Some(143), "{}", said(&jogged));
+    let at_stop = q1();
+    std::thread::sleep(Duration::from_millis(800));
+    let later = q1();
+    eprintln!(
+        "ctrvs-stop 1 s into a 25 mm jog: q1 moved {:.3} mm",
+        at_stop - before
+    );
+    assert!(
+        at_stop < before - 0.1,
+        "the jog never moved: {before} -> {at_stop}"
+    );
+    assert!(
+        at_stop > before - 24.0,
+        "the jog ran to its end: {before} -> {at_stop}"
+    );
+    assert!(
+        (later - at_stop).abs() < 1e-3,
+        "still moving: {at_stop} -> {later}"
+    );
+}
+
 /// The config file `source` with its `port = ...` line set to `port`,
 /// written into `dir`, for `ctrvs hw` as an operator runs it.
 fn config_on_port(source: &str, port: &str, dir: &Path) -> PathBuf {
