@@ -156,6 +156,17 @@ impl Session {
         );
         assert!(self.wait_mode(Mode::Idle).await, "no IDLE after init");
     }
+
+    /// Arms, initialises, moves the target 10 key presses left and starts
+    /// the servo; returns once its first step is in the run log.
+    async fn servoing_towards_a_moved_target(&mut self) {
+        self.arm_and_initialise().await;
+        for _ in 0..10 {
+            self.press("left");
+        }
+        self.press("s");
+        assert!(self.wait_log(|t| t.contains("\nstep,")).await);
+    }
 }
 
 /// Armed and in IDLE, then every motor call takes `delay`: a slow link
@@ -542,12 +553,7 @@ async fn invariant_2_marker_lost_while_servoing_trips_the_stop() {
     let mut config = fast_config();
     config.servo.eta_px = 2.0;
     let mut s = start(&config);
-    s.arm_and_initialise().await;
-    for _ in 0..10 {
-        s.press("left");
-    }
-    s.press("s");
-    assert!(s.wait_log(|t| t.contains("\nstep,")).await);
+    s.servoing_towards_a_moved_target().await;
     s.rig.faults().marker_lost = true;
     assert!(
         s.wait_log(|t| t.contains("STOP: marker lost for")).await,
@@ -913,12 +919,7 @@ async fn invariant_2_a_camera_frozen_while_servoing_trips_the_stop() {
     config.servo.eta_px = 2.0;
     let limit = config.safety.frozen_camera_moves;
     let mut s = start(&config);
-    s.arm_and_initialise().await;
-    for _ in 0..10 {
-        s.press("left");
-    }
-    s.press("s");
-    assert!(s.wait_log(|t| t.contains("\nstep,")).await);
+    s.servoing_towards_a_moved_target().await;
     let frozen_at = Instant::now();
     s.rig.faults().frozen_camera = true;
     assert!(

@@ -102,41 +102,18 @@ fn real_controller_jog_and_stop() {
 #[ignore = "needs grbl-sim or a GRBL 1.1 controller: set CTRVS_GRBL_SIM or CTRVS_GRBL_PORT, run with --ignored"]
 fn real_controller_hw_jog_cli_ends_at_its_target() {
     let ctl = Controller::get("hw_jog_cli", false);
-    let source = if ctl.pid_file.is_some() {
-        "config/grbl-sim.toml".to_string()
-    } else {
-        std::env::var("CTRVS_GRBL_CONFIG").unwrap_or_else(|_| "config/grbl-bench.toml".into())
-    };
     let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
-    let config = config_on_port(&source, &ctl.port, dir.path());
+    let config = operator_config(&ctl, dir.path());
     let hw = |args: &[&str]| {
-        let o = std::process::Command::new(env!("CARGO_BIN_EXE_ctrvs"))
-            .arg("--config")
-            .arg(&config)
-            .arg("hw")
-            .args(args)
-            .output()
-            .unwrap_or_else(|e| panic!("{e}"));
-        let said = format!(
-            "{}{}",
-            String::from_utf8_lossy(&o.stdout),
-            String::from_utf8_lossy(&o.stderr)
+        let o = run_with(
+            env!("CARGO_BIN_EXE_ctrvs"),
+            &config,
+            &[&["hw"], args].concat(),
         );
-        assert!(o.status.success(), "hw {args:?}: {said}");
-        said
+        assert!(o.status.success(), "hw {args:?}: {}", said(&o));
+        said(&o)
     };
-    let q = || -> Vec<f64> {
-        let said = hw(&["status", "--json"]);
-        let json = said
-            .lines()
-            .find(|l| l.starts_with('{'))
-            .unwrap_or_default();
-        let v: serde_json::Value =
-            serde_json::from_str(json).unwrap_or_else(|e| panic!("{e}: {said}"));
-        (0..3)
-            .map(|i| v["q"][i].as_f64().unwrap_or(f64::NAN))
-            .collect()
-    };
+    let q = || hw_status_q(&config);
     let start = q();
     for (joint, index, delta, within) in [
         ("q3", 2, -5.0, 0.3), // grbl-sim: 250 steps per rad = 0.23 deg per step
@@ -168,39 +145,9 @@ fn real_controller_hw_jog_cli_ends_at_its_target() {
 #[ignore = "needs grbl-sim or a GRBL 1.1 controller: set CTRVS_GRBL_SIM or CTRVS_GRBL_PORT, run with --ignored"]
 fn real_controller_ctrvs_stop_ends_a_jog_that_holds_the_port() {
     let ctl = Controller::get("ctrvs_stop_held", false);
-    let source = if ctl.pid_file.is_some() {
-        "config/grbl-sim.toml".to_string()
-    } else {
-        std::env::var("CTRVS_GRBL_CONFIG").unwrap_or_else(|_| "config/grbl-bench.toml".into())
-    };
     let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
-    let config = config_on_port(&source, &ctl.port, dir.path());
-    let run = |bin: &str, args: &[&str]| {
-        std::process::Command::new(bin)
-            .arg("--config")
-            .arg(&config)
-            .args(args)
-            .output()
-            .unwrap_or_else(|e| panic!("{e}"))
-    };
-    let said = |o: &std::process::Output| {
-        format!(
-            "{}{}",
-            String::from_utf8_lossy(&o.stdout),
-            String::from_utf8_lossy(&o.stderr)
-        )
-    };
-    let q1 = || {
-        let o = run(env!("CARGO_BIN_EXE_ctrvs"), &["hw", "status", "--json"]);
-        let text = said(&o);
-        let json = text
-            .lines()
-            .find(|l| l.starts_with('{'))
-            .unwrap_or_default();
-        let v: serde_json::Value =
-            serde_json::from_str(json).unwrap_or_else(|e| panic!("{e}: {text}"));
-        v["q"][0].as_f64().unwrap_or(f64::NAN)
-    };
+    let config = operator_config(&ctl, dir.path());
+    let q1 = || hw_status_q(&config)[0];
     let before = q1();
     // A connection after the first waits out the banner the controller
     // does not send again: time one.
@@ -220,7 +167,7 @@ fn real_controller_ctrvs_stop_ends_a_jog_that_holds_the_port() {
     // into the motion. (A SIGTERM before then ends the process before it
     // sent anything.)
     std::thread::sleep(connect + Duration::from_millis(1000));
-    let stop = run(env!("CARGO_BIN_EXE_ctrvs-stop"), &[]);
+    let stop = run_with(env!("CARGO_BIN_EXE_ctrvs-stop"), &config, &[]);
     let jogged = jog.wait_with_output().unwrap_or_else(|e| panic!("{e}"));
     assert!(stop.status.success(), "{}", said(&stop));
     assert!(said(&stop).contains("stop confirmed"), "{}", said(&stop));
@@ -249,6 +196,55 @@ fn real_controller_ctrvs_stop_ends_a_jog_that_holds_the_port() {
         (later - at_stop).abs() < 1e-3,
         "still moving: {at_stop} -> {later}"
     );
+}
+
+/// The config an operator uses on `ctl`: config/grbl-sim.toml for a
+/// simulator this test started, else `CTRVS_GRBL_CONFIG` or the bench's,
+/// on its port, written into `dir`.
+fn operator_config(ctl: &Controller, dir: &Path) -> PathBuf {
+    let source = if ctl.pid_file.is_some() {
+        "config/grbl-sim.toml".to_string()
+    } else {
+        std::env::var("CTRVS_GRBL_CONFIG").unwrap_or_else(|_| "config/grbl-bench.toml".into())
+    };
+    config_on_port(&source, &ctl.port, dir)
+}
+
+/// `bin --config config args...`, waited for.
+fn run_with(bin: &str, config: &Path, args: &[&str]) -> std::process::Output {
+    std::process::Command::new(bin)
+        .arg("--config")
+        .arg(config)
+        .args(args)
+        .output()
+        .unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// What a process said, stdout then stderr.
+fn said(o: &std::process::Output) -> String {
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
+/// q1, q2 (mm) and q3 (deg) as `ctrvs hw status --json` reports them.
+fn hw_status_q(config: &Path) -> Vec<f64> {
+    let o = run_with(
+        env!("CARGO_BIN_EXE_ctrvs"),
+        config,
+        &["hw", "status", "--json"],
+    );
+    let text = said(&o);
+    let json = text
+        .lines()
+        .find(|l| l.starts_with('{'))
+        .unwrap_or_default();
+    let v: serde_json::Value = serde_json::from_str(json).unwrap_or_else(|e| panic!("{e}: {text}"));
+    (0..3)
+        .map(|i| v["q"][i].as_f64().unwrap_or(f64::NAN))
+        .collect()
 }
 
 /// The config file `source` with its `port = ...` line set to `port`,
