@@ -640,9 +640,9 @@ impl ServoConfig {
 pub struct SafetyConfig {
     /// Consecutive frames without a marker before STOP while servoing.
     pub marker_lost_frames: u32,
-    /// Moves in a row after which the camera showed the same image as
-    /// after the move before (a frozen feed) before STOP while
-    /// initialising or servoing (`runtime::frozen_feed`).
+    /// Servo moves in a row after which the camera showed the same image
+    /// as after the move before (a frozen feed) before STOP
+    /// (`runtime::frozen_feed`).
     pub frozen_camera_moves: u32,
     /// UI heartbeat timeout, milliseconds.
     pub heartbeat_timeout_ms: u64,

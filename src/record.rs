@@ -195,7 +195,7 @@ pub fn read_run(path: &Path) -> Result<RunFile> {
     // Every row is written with its newline and flushed: a last line
     // without one was cut short (power lost, the process killed mid-write).
     // The rows before it are the record; the half row is left out, said.
-    let whole = match text.rfind('\n') {
+    let (text, cut_note) = match text.rfind('\n') {
         Some(end) if !text.ends_with('\n') => {
             let n = text[..end].lines().count() + 1;
             let note = format!(
@@ -206,7 +206,6 @@ pub fn read_run(path: &Path) -> Result<RunFile> {
         }
         _ => (text.as_str(), None),
     };
-    let (text, cut_note) = whole;
     let mut lines = text.lines();
     let header: Vec<&str> = lines.next().unwrap_or_default().split(',').collect();
     if header.first() != Some(&"kind") || header.len() != 4 + STEP_COLUMNS.len() {

@@ -8,12 +8,11 @@ use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
 use opencv::core::Mat;
-use opencv::prelude::*;
 
 use super::camera::{Camera, CameraError, Frame};
 use super::motors::{Homing, MotorError, MotorState, MotorStatus, Motors, Stopper};
 use crate::config::Config;
-use crate::sim::{Plant, RenderStyle, Renderer};
+use crate::sim::{MarkerView, Plant, RenderStyle, Renderer};
 use crate::units::JointVector;
 
 /// Most recent motor events kept in the log.
@@ -232,52 +231,30 @@ pub struct MockCamera {
     renderer: Option<Renderer>,
     index: u64,
     dt_s: f64,
-    /// The last frame grabbed live, which a frozen camera repeats.
-    last_live: Option<Frame>,
+    /// What the last live frame showed, which a frozen camera shows again.
+    last_live: Option<Shown>,
 }
 
-/// `frame` with its own copy of the image, numbered `index` (`Mat::clone`
-/// panics where `try_clone` reports).
-fn copy_frame(frame: &Frame, index: u64) -> Result<Frame, CameraError> {
-    Ok(Frame {
-        image: frame
-            .image
-            .try_clone()
-            .map_err(|e| CameraError::Device(e.message))?,
-        index,
-        truth: frame.truth,
-        sim_marker: frame.sim_marker,
-    })
+/// What a frame showed. Rendering is a pure function of it, so a frozen
+/// camera draws it again byte for byte, instead of every live frame being
+/// copied for a fault that is rare.
+#[derive(Debug, Clone, Copy)]
+struct Shown {
+    view: MarkerView,
+    sim_marker: Option<(f64, f64)>,
+    index: u64,
 }
 
-impl Camera for MockCamera {
-    fn grab(&mut self) -> Result<Option<Frame>, CameraError> {
-        let index = self.index;
-        self.index += 1;
-        let (drop_every, marker_lost, frozen) = {
-            let f = self.rig.faults();
-            (f.drop_every_n_frames, f.marker_lost, f.frozen_camera)
-        };
-        if frozen && let Some(last) = &self.last_live {
-            return copy_frame(last, index).map(Some);
-        }
-        let (mut view, mut sim_marker) = {
-            let mut plant = self.rig.plant();
-            plant.advance_time(self.dt_s);
-            (plant.view(), plant.noisy_observation())
-        };
-        if drop_every > 0 && index % drop_every == drop_every - 1 {
-            return Ok(None);
-        }
-        if marker_lost {
-            view.pixel = None;
-            view.visible = false;
-            sim_marker = None;
-        }
+impl MockCamera {
+    /// The frame numbered `index` that shows `shown`.
+    fn frame(&mut self, shown: Shown, index: u64) -> Result<Frame, CameraError> {
+        let Shown {
+            view, sim_marker, ..
+        } = shown;
         let (image, truth) = match self.renderer.as_mut() {
             Some(r) => {
                 let (image, truth) = r
-                    .render(&view, index)
+                    .render(&view, shown.index)
                     .map_err(|e| CameraError::Device(e.message))?;
                 (image, Some(truth))
             }
@@ -294,14 +271,46 @@ impl Camera for MockCamera {
                 )
             }
         };
-        let frame = Frame {
+        Ok(Frame {
             image,
             index,
             truth,
             sim_marker,
+        })
+    }
+}
+
+impl Camera for MockCamera {
+    fn grab(&mut self) -> Result<Option<Frame>, CameraError> {
+        let index = self.index;
+        self.index += 1;
+        let (drop_every, marker_lost, frozen) = {
+            let f = self.rig.faults();
+            (f.drop_every_n_frames, f.marker_lost, f.frozen_camera)
         };
-        self.last_live = Some(copy_frame(&frame, index)?);
-        Ok(Some(frame))
+        if frozen && let Some(shown) = self.last_live {
+            return self.frame(shown, index).map(Some);
+        }
+        let (mut view, mut sim_marker) = {
+            let mut plant = self.rig.plant();
+            plant.advance_time(self.dt_s);
+            (plant.view(), plant.noisy_observation())
+        };
+        if drop_every > 0 && index % drop_every == drop_every - 1 {
+            return Ok(None);
+        }
+        if marker_lost {
+            view.pixel = None;
+            view.visible = false;
+            sim_marker = None;
+        }
+        let shown = Shown {
+            view,
+            sim_marker,
+            index,
+        };
+        self.last_live = Some(shown);
+        self.frame(shown, index).map(Some)
     }
 
     fn describe(&self) -> String {

@@ -376,10 +376,8 @@ impl ControlTask {
                     && let Some(why) = st.feed.after_move(obs.fingerprint)
                 {
                     self.latch.trip(&why);
-                    self.log.event("FAILED", &format!("servo failed: {why}"));
-                    st.job = Job::None;
-                    self.set_activity(Activity::Idle);
-                    self.events.send(RuntimeEvent::ServoFailed(why));
+                    let text = format!("servo failed: {why}");
+                    self.end_servo(&mut st.job, RuntimeEvent::ServoFailed(why), &text);
                     return;
                 }
                 let motors = self.motor_state.borrow().clone();
@@ -477,18 +475,24 @@ impl ControlTask {
                         RuntimeEvent::ServoFailed(e) => format!("servo failed: {e}"),
                         _ => String::new(),
                     };
-                    let mode = if ev == RuntimeEvent::ServoReached {
-                        "DONE"
-                    } else {
-                        "FAILED"
-                    };
-                    self.log.event(mode, &text);
-                    st.job = Job::None;
-                    self.set_activity(Activity::Idle);
-                    self.events.send(ev);
+                    self.end_servo(&mut st.job, ev, &text);
                 }
             }
         }
+    }
+
+    /// Ends the servo run with `ev`, reached or failed: the run log's DONE
+    /// or FAILED row saying `text`, IDLE, and the console told.
+    fn end_servo(&self, job: &mut Job, ev: RuntimeEvent, text: &str) {
+        let mode = if ev == RuntimeEvent::ServoReached {
+            "DONE"
+        } else {
+            "FAILED"
+        };
+        self.log.event(mode, text);
+        *job = Job::None;
+        self.set_activity(Activity::Idle);
+        self.events.send(ev);
     }
 
     fn publish_jacobian(&self, r: &InitResult) {

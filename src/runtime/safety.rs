@@ -42,7 +42,6 @@ struct Inner {
     stopped: AtomicBool,
     armed: AtomicBool,
     reason: Mutex<String>,
-    trips: AtomicU64,
     /// Trips and disarms so far: the [`StopEpoch`] counter.
     ends: AtomicU64,
     stop_tx: Mutex<Sender<StopRequest>>,
@@ -83,7 +82,6 @@ impl StopLatch {
                 stopped: AtomicBool::new(true),
                 armed: AtomicBool::new(false),
                 reason: Mutex::new(STARTUP_REASON.into()),
-                trips: AtomicU64::new(0),
                 ends: AtomicU64::new(0),
                 stop_tx: Mutex::new(tx),
                 stopper: Mutex::new(None),
@@ -107,7 +105,6 @@ impl StopLatch {
     pub fn trip(&self, reason: &str) {
         let was = self.inner.stopped.swap(true, Ordering::SeqCst);
         self.inner.armed.store(false, Ordering::SeqCst);
-        self.inner.trips.fetch_add(1, Ordering::SeqCst);
         if !was {
             *lock(&self.inner.reason) = reason.to_string();
         }
@@ -209,11 +206,6 @@ impl StopLatch {
     /// Why the latch is set (empty when clear).
     pub fn reason(&self) -> String {
         lock(&self.inner.reason).clone()
-    }
-
-    /// How many times the latch was tripped.
-    pub fn trips(&self) -> u64 {
-        self.inner.trips.load(Ordering::SeqCst)
     }
 
     /// Clears the latch after the operator confirmed; stays disarmed.
