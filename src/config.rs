@@ -72,6 +72,31 @@ pub enum CameraSource {
     Device(i32),
     /// A video file, played back frame by frame.
     File(PathBuf),
+    /// A network stream read through OpenCV's FFmpeg backend (an IP
+    /// camera, an endoscope processor's streaming output): a URL whose
+    /// scheme is one of [`STREAM_SCHEMES`].
+    Stream(String),
+}
+
+/// The URL schemes a stream source may use: FFmpeg's network protocols
+/// that carry live video.
+pub const STREAM_SCHEMES: [&str; 9] = [
+    "rtsp", "rtsps", "rtmp", "rtp", "udp", "tcp", "http", "https", "srt",
+];
+
+/// A stream URL's source, or why it is not one; `None` when `text` is not
+/// a URL at all (no `://`), i.e. a file path.
+fn stream_source(text: &str) -> Option<Result<CameraSource, String>> {
+    let (scheme, rest) = text.split_once("://")?;
+    let known = STREAM_SCHEMES.contains(&scheme.to_ascii_lowercase().as_str());
+    Some(match (known, rest.is_empty()) {
+        (false, _) => Err(format!(
+            "unknown stream scheme `{scheme}://` (known: {})",
+            STREAM_SCHEMES.join(", ")
+        )),
+        (true, true) => Err(format!("stream URL `{text}` names no host")),
+        (true, false) => Ok(CameraSource::Stream(text.to_string())),
+    })
 }
 
 impl Serialize for CameraSource {
@@ -80,6 +105,7 @@ impl Serialize for CameraSource {
             CameraSource::Sim => s.serialize_str("sim"),
             CameraSource::Device(i) => s.serialize_i64(i64::from(*i)),
             CameraSource::File(p) => s.serialize_str(&p.to_string_lossy()),
+            CameraSource::Stream(url) => s.serialize_str(url),
         }
     }
 }
@@ -94,7 +120,7 @@ impl<'de> Deserialize<'de> for CameraSource {
         }
         match Raw::deserialize(d).map_err(|_| {
             serde::de::Error::custom(
-                "expected \"sim\", a device index such as 0, or a video file path",
+                "expected \"sim\", a device index such as 0, a video file path or a stream URL",
             )
         })? {
             Raw::Index(i) => i32::try_from(i)
@@ -106,7 +132,10 @@ impl<'de> Deserialize<'de> for CameraSource {
                 }),
             Raw::Text(t) if t == "sim" => Ok(CameraSource::Sim),
             Raw::Text(t) if t.is_empty() => Err(serde::de::Error::custom("empty camera source")),
-            Raw::Text(t) => Ok(CameraSource::File(PathBuf::from(t))),
+            Raw::Text(t) => match stream_source(&t) {
+                Some(stream) => stream.map_err(serde::de::Error::custom),
+                None => Ok(CameraSource::File(PathBuf::from(t))),
+            },
         }
     }
 }
@@ -123,6 +152,10 @@ pub struct CameraConfig {
     pub cx: f64,
     pub cy: f64,
     pub fps: f64,
+    /// A live device's frame counts as grabbed only this many reads later
+    /// (`runtime::capture`), so that a frame waiting in the driver's queue
+    /// when a move ended is never taken for one seen after it.
+    pub settle_frames: u32,
 }
 
 impl Default for CameraConfig {
@@ -136,6 +169,7 @@ impl Default for CameraConfig {
             cx: 320.0,
             cy: 240.0,
             fps: 30.0,
+            settle_frames: 2,
         }
     }
 }

@@ -7,6 +7,17 @@ use ctrvs::commands::{self, check_config, config_or_exit};
 use ctrvs::config::Config;
 
 fn main() -> ExitCode {
+    // FFmpeg, under OpenCV's video backend, logs decoder errors to stderr
+    // (a stream joined mid-GOP, a lost packet), i.e. over the console's
+    // screen. OpenCV reads this variable once, when it first loads FFmpeg;
+    // -8 is FFmpeg's AV_LOG_QUIET. Set here, before any thread exists (the
+    // only time changing the environment is sound), unless the user chose
+    // a level of their own to debug a camera.
+    if std::env::var_os("OPENCV_FFMPEG_LOGLEVEL").is_none() {
+        // SAFETY: no other thread runs yet, so none can read the
+        // environment while it changes.
+        unsafe { std::env::set_var("OPENCV_FFMPEG_LOGLEVEL", "-8") };
+    }
     // Every command: OpenCV and GStreamer write nothing of their own to the
     // terminal; our errors are one line.
     ctrvs::hw::camera::silence_opencv_logs();

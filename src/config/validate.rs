@@ -117,6 +117,7 @@ const RANGES: &[Range] = &[
     Range { key: "camera.fx", lo: 1.0, hi: 1e5, why: "focal length in pixels; 1e5 is a telescope", get: |c| vec![c.camera.fx] },
     Range { key: "camera.fy", lo: 1.0, hi: 1e5, why: "focal length in pixels; 1e5 is a telescope", get: |c| vec![c.camera.fy] },
     Range { key: "camera.fps", lo: 0.1, hi: 1000.0, why: "frames per second", get: |c| vec![c.camera.fps] },
+    Range { key: "camera.settle_frames", lo: 0.0, hi: 30.0, why: "frames; 30 is a second at 30 fps", get: |c| vec![f64::from(c.camera.settle_frames)] },
     // [plant]
     Range { key: "plant.outer_curvature_per_mm", lo: 0.0, hi: 1.0, why: "1/mm; a bend radius under 1 mm would break a nitinol tube", get: |c| vec![c.plant.outer_curvature_per_mm] },
     Range { key: "plant.inner_curvature_per_mm", lo: 0.0, hi: 1.0, why: "1/mm; a bend radius under 1 mm would break a nitinol tube", get: |c| vec![c.plant.inner_curvature_per_mm] },

@@ -88,6 +88,16 @@ pub enum CameraError {
 pub trait Camera: Send {
     fn grab(&mut self) -> Result<Option<Frame>, CameraError>;
     fn describe(&self) -> String;
+    /// A live device keeps its own clock: `grab` waits for its next frame,
+    /// and frames it captured while nobody read wait in its driver's queue
+    /// (OpenCV's V4L2 backend asks for 4 buffers). The capture task reads
+    /// such a source as fast as it delivers, never paced by sleeps, and
+    /// counts a frame as grabbed only `camera.settle_frames` reads later
+    /// (`runtime::capture`). Files and the simulation are read on the
+    /// capture task's clock and never queue.
+    fn is_live(&self) -> bool {
+        false
+    }
 }
 
 /// Turns OpenCV's own logging off (process-wide, idempotent, cheap). Called
@@ -129,6 +139,7 @@ pub struct OpenCvCamera {
     capture: VideoCapture,
     name: String,
     index: u64,
+    live: bool,
 }
 
 impl OpenCvCamera {
@@ -144,10 +155,15 @@ impl OpenCvCamera {
         // Best effort: a device that cannot do this resolution keeps its own.
         let _ = capture.set(videoio::CAP_PROP_FRAME_WIDTH, f64::from(width));
         let _ = capture.set(videoio::CAP_PROP_FRAME_HEIGHT, f64::from(height));
+        // Best effort too: one driver buffer instead of OpenCV's four, so a
+        // frame waits at most one period in the driver; a driver that
+        // ignores this is covered by `camera.settle_frames`.
+        let _ = capture.set(videoio::CAP_PROP_BUFFERSIZE, 1.0);
         Ok(Self {
             capture,
             name: format!("device {index}"),
             index: 0,
+            live: true,
         })
     }
 
@@ -169,6 +185,45 @@ impl OpenCvCamera {
             capture,
             name: shown,
             index: 0,
+            live: false,
+        })
+    }
+}
+
+impl OpenCvCamera {
+    /// How long opening a stream may take before it is refused, and how
+    /// long one read may wait: FFmpeg would otherwise wait for ever on a
+    /// sender that is not there (a timed-out read is a logged camera error;
+    /// the marker-lost watchdog stops any motion meanwhile).
+    pub const STREAM_OPEN_TIMEOUT_MS: i32 = 5000;
+    pub const STREAM_READ_TIMEOUT_MS: i32 = 2000;
+
+    /// Opens a network stream (`rtsp://`, `udp://`, `http://`, ...)
+    /// through OpenCV's FFmpeg backend. A stream is live: its sender keeps
+    /// the clock and FFmpeg buffers what is not read yet, so it is read as
+    /// a capture device is ([`Camera::is_live`]).
+    pub fn open_stream(url: &str) -> Result<Self, CameraError> {
+        silence_opencv_logs();
+        let err = |e: opencv::Error| CameraError::Device(format!("{url}: {}", e.message));
+        let params = opencv::core::Vector::<i32>::from_slice(&[
+            videoio::CAP_PROP_OPEN_TIMEOUT_MSEC,
+            Self::STREAM_OPEN_TIMEOUT_MS,
+            videoio::CAP_PROP_READ_TIMEOUT_MSEC,
+            Self::STREAM_READ_TIMEOUT_MS,
+        ]);
+        let capture =
+            VideoCapture::from_file_with_params(url, videoio::CAP_FFMPEG, &params).map_err(err)?;
+        if !capture.is_opened().map_err(err)? {
+            return Err(CameraError::Device(format!(
+                "{url}: no video stream within {} ms (is the sender running? is the URL right?)",
+                Self::STREAM_OPEN_TIMEOUT_MS
+            )));
+        }
+        Ok(Self {
+            capture,
+            name: url.to_string(),
+            index: 0,
+            live: true,
         })
     }
 }
@@ -195,6 +250,10 @@ impl Camera for OpenCvCamera {
 
     fn describe(&self) -> String {
         self.name.clone()
+    }
+
+    fn is_live(&self) -> bool {
+        self.live
     }
 }
 

@@ -141,6 +141,7 @@ impl Runtime {
                 period: Duration::try_from_secs_f64(1.0 / config.camera.fps).map_err(|_| {
                     anyhow::anyhow!("camera.fps = {} gives no frame period", config.camera.fps)
                 })?,
+                settle_frames: config.camera.settle_frames as usize,
                 out: frame_tx,
                 stats: stats.clone(),
                 events: sink.clone(),

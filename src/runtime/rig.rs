@@ -64,6 +64,9 @@ impl RigParts {
             CameraSource::File(p) => {
                 Box::new(OpenCvCamera::open_file(p).map_err(|e| e.to_string())?)
             }
+            CameraSource::Stream(url) => {
+                Box::new(OpenCvCamera::open_stream(url).map_err(|e| e.to_string())?)
+            }
         };
         let motors: Box<dyn Motors> = if kind == RigKind::HardwareInTheLoop {
             Box::new(TappedMotors::new(motors, tap))

@@ -392,3 +392,42 @@ fn console_with_a_missing_or_text_camera_file_prints_only_the_clear_line() {
         assert_ne!(code, "0", "{name}: {err}");
     }
 }
+
+#[test]
+fn a_damaged_video_gives_json_lines_and_no_decoder_chatter() {
+    // An MPEG-2 transport stream from FFmpeg's own encoder with 40 bytes
+    // zeroed every 2000: the decoder reports damaged blocks as it goes.
+    // FFmpeg logs them on stderr, or, once a log level is set, on stdout,
+    // where they would break the JSON lines.
+    let dir = tempfile::tempdir().expect("temp dir");
+    let good = dir.path().join("good.ts");
+    let made = Command::new("ffmpeg")
+        .args([
+            "-hide_banner",
+            "-loglevel",
+            "error",
+            "-y",
+            "-f",
+            "lavfi",
+            "-i",
+        ])
+        .arg("testsrc2=size=320x240:rate=25")
+        .args(["-t", "2", "-c:v", "mpeg2video", "-g", "25", "-f", "mpegts"])
+        .arg(&good)
+        .status()
+        .unwrap_or_else(|e| panic!("ffmpeg: {e} (install it: bash scripts/setup.sh)"));
+    assert!(made.success(), "ffmpeg could not write {}", good.display());
+    let mut bytes = std::fs::read(&good).expect("the video");
+    for start in (100..bytes.len().saturating_sub(40)).step_by(2000) {
+        bytes[start..start + 40].fill(0);
+    }
+    let bad = dir.path().join("damaged.ts");
+    std::fs::write(&bad, bytes).expect("write");
+    let out = ctrvs(&["detect", s(&bad)]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.lines().count() > 10, "{stdout}");
+    for line in stdout.lines() {
+        assert!(line.starts_with('{'), "not a JSON line: {line}");
+    }
+    assert_eq!(stderr(&out), "", "stdout: {stdout}");
+}

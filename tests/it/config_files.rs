@@ -108,3 +108,34 @@ fn a_grbl_config_without_joint_at_zero_keeps_the_default_whatever_the_plant() {
         Config::default().motors.joint_at_zero
     );
 }
+
+#[test]
+fn a_camera_source_is_a_stream_only_with_a_stream_scheme() {
+    use ctrvs::config::CameraSource;
+    let source = |text: &str| {
+        parse_config(
+            &format!("[camera]\nsource = {text:?}\n"),
+            Path::new("t.toml"),
+        )
+        .map(|c| c.camera.source)
+        .map_err(|e| e.to_string())
+    };
+    for url in [
+        "rtsp://10.0.0.5:554/stream1",
+        "UDP://127.0.0.1:5600",
+        "http://cam/video.mjpg",
+    ] {
+        assert_eq!(source(url), Ok(CameraSource::Stream(url.into())));
+    }
+    assert_eq!(
+        source("clips/run 3.avi"),
+        Ok(CameraSource::File(PathBuf::from("clips/run 3.avi")))
+    );
+    for (text, why) in [
+        ("ftp://cam/live", "unknown stream scheme `ftp://`"),
+        ("rtsp://", "names no host"),
+    ] {
+        let err = source(text).expect_err(text);
+        assert!(err.contains(why) && !err.contains('\n'), "{text}: {err}");
+    }
+}

@@ -13,6 +13,7 @@ mod fake_grbl;
 mod support;
 
 mod bad_input_files;
+mod camera_stream;
 mod cli_foundation;
 mod config_bad_input;
 mod config_files;
