@@ -134,36 +134,105 @@ fn check_video_file(path: &std::path::Path) -> Result<(), CameraError> {
     }
 }
 
-/// OpenCV `VideoCapture` over a device index or a video file.
+/// OpenCV `VideoCapture` over a device index, a video file or a network
+/// stream.
 pub struct OpenCvCamera {
     capture: VideoCapture,
     name: String,
     index: u64,
-    live: bool,
+    /// How to open a live source again; `None` for a file.
+    live: Option<LiveSource>,
+}
+
+/// A source with its own clock, opened again when it stops delivering.
+#[derive(Debug, Clone)]
+enum LiveSource {
+    Device { index: i32, width: u32, height: u32 },
+    Stream(String),
+}
+
+impl LiveSource {
+    fn open(&self) -> Result<VideoCapture, CameraError> {
+        match self {
+            LiveSource::Device {
+                index,
+                width,
+                height,
+            } => device_capture(*index, *width, *height),
+            LiveSource::Stream(url) => stream_capture(url),
+        }
+    }
+}
+
+/// How long opening a stream may take before it is refused, and how long
+/// one read may wait: FFmpeg would otherwise wait for ever on a sender
+/// that is not there.
+pub const STREAM_OPEN_TIMEOUT_MS: i32 = 5000;
+pub const STREAM_READ_TIMEOUT_MS: i32 = 2000;
+
+fn device_capture(index: i32, width: u32, height: u32) -> Result<VideoCapture, CameraError> {
+    let err = |e: opencv::Error| CameraError::Device(format!("device {index}: {}", e.message));
+    let mut capture = VideoCapture::new(index, videoio::CAP_ANY).map_err(err)?;
+    if !capture.is_opened().map_err(err)? {
+        return Err(CameraError::Device(format!(
+            "device {index} could not be opened"
+        )));
+    }
+    // Best effort: a device that cannot do this resolution keeps its own.
+    let _ = capture.set(videoio::CAP_PROP_FRAME_WIDTH, f64::from(width));
+    let _ = capture.set(videoio::CAP_PROP_FRAME_HEIGHT, f64::from(height));
+    // Best effort too: one driver buffer instead of OpenCV's four, so a
+    // frame waits at most one period in the driver; a driver that ignores
+    // this is covered by `camera.settle_frames`.
+    let _ = capture.set(videoio::CAP_PROP_BUFFERSIZE, 1.0);
+    Ok(capture)
+}
+
+fn stream_capture(url: &str) -> Result<VideoCapture, CameraError> {
+    let err = |e: opencv::Error| CameraError::Device(format!("{url}: {}", e.message));
+    let params = opencv::core::Vector::<i32>::from_slice(&[
+        videoio::CAP_PROP_OPEN_TIMEOUT_MSEC,
+        STREAM_OPEN_TIMEOUT_MS,
+        videoio::CAP_PROP_READ_TIMEOUT_MSEC,
+        STREAM_READ_TIMEOUT_MS,
+    ]);
+    let capture =
+        VideoCapture::from_file_with_params(url, videoio::CAP_FFMPEG, &params).map_err(err)?;
+    if !capture.is_opened().map_err(err)? {
+        return Err(CameraError::Device(format!(
+            "{url}: no video stream within {STREAM_OPEN_TIMEOUT_MS} ms (is the sender running? is the URL right?)"
+        )));
+    }
+    Ok(capture)
 }
 
 impl OpenCvCamera {
     pub fn open_device(index: i32, width: u32, height: u32) -> Result<Self, CameraError> {
+        Self::open_live(
+            LiveSource::Device {
+                index,
+                width,
+                height,
+            },
+            format!("device {index}"),
+        )
+    }
+
+    /// Opens a network stream (`rtsp://`, `udp://`, `http://`, ...)
+    /// through OpenCV's FFmpeg backend. A stream is live: its sender keeps
+    /// the clock and FFmpeg buffers what is not read yet, so it is read as
+    /// a capture device is ([`Camera::is_live`]).
+    pub fn open_stream(url: &str) -> Result<Self, CameraError> {
+        Self::open_live(LiveSource::Stream(url.to_string()), url.to_string())
+    }
+
+    fn open_live(source: LiveSource, name: String) -> Result<Self, CameraError> {
         silence_opencv_logs();
-        let err = |e: opencv::Error| CameraError::Device(format!("device {index}: {}", e.message));
-        let mut capture = VideoCapture::new(index, videoio::CAP_ANY).map_err(err)?;
-        if !capture.is_opened().map_err(err)? {
-            return Err(CameraError::Device(format!(
-                "device {index} could not be opened"
-            )));
-        }
-        // Best effort: a device that cannot do this resolution keeps its own.
-        let _ = capture.set(videoio::CAP_PROP_FRAME_WIDTH, f64::from(width));
-        let _ = capture.set(videoio::CAP_PROP_FRAME_HEIGHT, f64::from(height));
-        // Best effort too: one driver buffer instead of OpenCV's four, so a
-        // frame waits at most one period in the driver; a driver that
-        // ignores this is covered by `camera.settle_frames`.
-        let _ = capture.set(videoio::CAP_PROP_BUFFERSIZE, 1.0);
         Ok(Self {
-            capture,
-            name: format!("device {index}"),
+            capture: source.open()?,
+            name,
             index: 0,
-            live: true,
+            live: Some(source),
         })
     }
 
@@ -185,46 +254,27 @@ impl OpenCvCamera {
             capture,
             name: shown,
             index: 0,
-            live: false,
+            live: None,
         })
     }
-}
 
-impl OpenCvCamera {
-    /// How long opening a stream may take before it is refused, and how
-    /// long one read may wait: FFmpeg would otherwise wait for ever on a
-    /// sender that is not there (a timed-out read is a logged camera error;
-    /// the marker-lost watchdog stops any motion meanwhile).
-    pub const STREAM_OPEN_TIMEOUT_MS: i32 = 5000;
-    pub const STREAM_READ_TIMEOUT_MS: i32 = 2000;
-
-    /// Opens a network stream (`rtsp://`, `udp://`, `http://`, ...)
-    /// through OpenCV's FFmpeg backend. A stream is live: its sender keeps
-    /// the clock and FFmpeg buffers what is not read yet, so it is read as
-    /// a capture device is ([`Camera::is_live`]).
-    pub fn open_stream(url: &str) -> Result<Self, CameraError> {
-        silence_opencv_logs();
-        let err = |e: opencv::Error| CameraError::Device(format!("{url}: {}", e.message));
-        let params = opencv::core::Vector::<i32>::from_slice(&[
-            videoio::CAP_PROP_OPEN_TIMEOUT_MSEC,
-            Self::STREAM_OPEN_TIMEOUT_MS,
-            videoio::CAP_PROP_READ_TIMEOUT_MSEC,
-            Self::STREAM_READ_TIMEOUT_MS,
-        ]);
-        let capture =
-            VideoCapture::from_file_with_params(url, videoio::CAP_FFMPEG, &params).map_err(err)?;
-        if !capture.is_opened().map_err(err)? {
-            return Err(CameraError::Device(format!(
-                "{url}: no video stream within {} ms (is the sender running? is the URL right?)",
-                Self::STREAM_OPEN_TIMEOUT_MS
-            )));
+    /// A live source that delivered no frame: FFmpeg does not read on after
+    /// a timed-out read, and a device that was unplugged must be opened
+    /// afresh, so the source is opened again (the old capture is released
+    /// first: a UDP stream binds the same port).
+    fn reconnect(&mut self, source: &LiveSource) -> CameraError {
+        let _ = self.capture.release();
+        let why = format!("{}: no frame (is it still sending?)", self.name);
+        match source.open() {
+            Ok(capture) => {
+                self.capture = capture;
+                CameraError::Device(format!("{why}; opened it again"))
+            }
+            Err(CameraError::Device(e)) => {
+                CameraError::Device(format!("{why}; opening it again failed: {e}"))
+            }
+            Err(e) => CameraError::Device(format!("{why}; opening it again failed: {e}")),
         }
-        Ok(Self {
-            capture,
-            name: url.to_string(),
-            index: 0,
-            live: true,
-        })
     }
 }
 
@@ -236,7 +286,12 @@ impl Camera for OpenCvCamera {
             .read(&mut image)
             .map_err(|e| CameraError::Device(format!("{}: {}", self.name, e.message)))?;
         if !ok || image.empty() {
-            return Err(CameraError::EndOfStream);
+            // A file has ended; a device or a stream has only stopped
+            // sending for now (a cable, the sender restarting).
+            return Err(match self.live.clone() {
+                Some(source) => self.reconnect(&source),
+                None => CameraError::EndOfStream,
+            });
         }
         let frame = Frame {
             image,
@@ -253,7 +308,7 @@ impl Camera for OpenCvCamera {
     }
 
     fn is_live(&self) -> bool {
-        self.live
+        self.live.is_some()
     }
 }
 

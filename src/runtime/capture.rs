@@ -53,11 +53,16 @@ impl CaptureTask {
         let live = self.camera.is_live();
         let mut stamps = Stamps::new(if live { self.settle_frames } else { 0 });
         let mut next = Instant::now();
+        let mut last_error: Option<(String, Instant)> = None;
         while !self.quit.load(Ordering::Relaxed) {
             let read_at = Instant::now();
             match self.camera.grab() {
                 Ok(Some(frame)) => {
                     self.stats.frames.fetch_add(1, Ordering::Relaxed);
+                    if last_error.take().is_some() {
+                        self.events
+                            .log(format!("camera: {}: frames again", self.camera.describe()));
+                    }
                     let Some(grabbed_at) = stamps.read(read_at) else {
                         // Not yet `settle_frames` reads since the start
                         // or a failed read: nothing to stamp it with.
@@ -85,7 +90,17 @@ impl CaptureTask {
                     return Ok(());
                 }
                 Err(e) => {
-                    self.events.log(format!("{e}"));
+                    // A source that stays down fails every read: say so
+                    // when it starts and then every 10 s, not 5 times a
+                    // second.
+                    let text = e.to_string();
+                    let repeat = last_error.as_ref().is_some_and(|(said, at)| {
+                        *said == text && at.elapsed() < Duration::from_secs(10)
+                    });
+                    if !repeat {
+                        self.events.log(text.clone());
+                        last_error = Some((text, Instant::now()));
+                    }
                     // A live source queues frames while we wait here:
                     // count `settle_frames` reads afresh before stamping.
                     stamps.clear();

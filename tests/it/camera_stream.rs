@@ -11,7 +11,7 @@ use std::sync::mpsc::sync_channel;
 use std::time::{Duration, Instant};
 
 use ctrvs::hw::Camera;
-use ctrvs::hw::camera::OpenCvCamera;
+use ctrvs::hw::camera::{self, OpenCvCamera};
 use ctrvs::record::SharedLog;
 use ctrvs::runtime::EventSink;
 use ctrvs::runtime::capture::CaptureTask;
@@ -152,8 +152,54 @@ fn a_stream_that_cannot_connect_is_one_line_naming_the_url() {
     assert!(err.contains(&url), "{err}");
     assert!(!err.contains('\n'), "{err}");
     assert!(
-        start.elapsed() < Duration::from_millis(OpenCvCamera::STREAM_OPEN_TIMEOUT_MS as u64 + 2000),
+        start.elapsed() < Duration::from_millis(camera::STREAM_OPEN_TIMEOUT_MS as u64 + 2000),
         "took {:?}",
         start.elapsed()
     );
+}
+
+#[test]
+fn a_stream_whose_sender_stops_and_comes_back_is_read_again() {
+    let port = free_udp_port();
+    let url = format!("udp://127.0.0.1:{port}");
+    let sender = Sender::start(port);
+    let mut camera = OpenCvCamera::open_stream(&url).unwrap_or_else(|e| panic!("{e}"));
+    for _ in 0..5 {
+        camera.grab().unwrap_or_else(|e| panic!("{e}"));
+    }
+    drop(sender);
+    // What was buffered still comes; then the read times out (2 s) and
+    // opening the stream again finds no sender (5 s): one line saying
+    // both, not the end of the video.
+    let gone = Instant::now();
+    let err = loop {
+        match camera.grab() {
+            Ok(_) => assert!(
+                gone.elapsed() < Duration::from_secs(10),
+                "frames 10 s after the sender stopped"
+            ),
+            Err(e) => break e.to_string(),
+        }
+    };
+    assert!(
+        err.contains("no frame") && err.contains("opening it again failed"),
+        "{err}"
+    );
+    assert!(
+        !err.contains('\n') && !err.contains("camera: camera"),
+        "{err}"
+    );
+    let _sender = Sender::start(port);
+    let deadline = Instant::now() + Duration::from_secs(20);
+    let frame = loop {
+        match camera.grab() {
+            Ok(Some(frame)) => break frame,
+            Ok(None) => {}
+            Err(e) => assert!(
+                Instant::now() < deadline,
+                "no frame 20 s after the sender came back: {e}"
+            ),
+        }
+    };
+    assert!(frame.index >= 5, "frame numbers go on: {}", frame.index);
 }

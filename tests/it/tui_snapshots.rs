@@ -183,3 +183,22 @@ fn tiny_terminal_keeps_the_status_bar_and_never_panics() {
         }
     }
 }
+
+#[test]
+fn a_feed_that_stopped_says_no_frames_instead_of_found() {
+    let mut snap = servo_snapshot();
+    let live = render(&servo_app(), &snap, 120, 40);
+    assert!(
+        live.contains("FOUND") && !live.contains("NO FRAMES"),
+        "{live}"
+    );
+    snap.loop_hz = 0.0;
+    let stopped = render(&servo_app(), &snap, 120, 40);
+    assert!(
+        stopped.contains("NO FRAMES") && !stopped.contains("FOUND"),
+        "{stopped}"
+    );
+    // Before the first frame there is nothing to call stopped.
+    snap.frames = 0;
+    assert!(!render(&servo_app(), &snap, 120, 40).contains("NO FRAMES"));
+}

@@ -1,4 +1,5 @@
-//! Marker panel: position, found or lost, detection time.
+//! Marker panel: position, found or lost (or no frames coming), detection
+//! time.
 
 use ratatui::Frame;
 use ratatui::layout::Rect;
@@ -14,7 +15,11 @@ pub fn draw(f: &mut Frame, area: Rect, v: &View) {
         Some(m) => (Some(m.x), Some(m.y)),
         None => (None, None),
     };
-    let state = if o.marker.is_some() {
+    // Frames came and have stopped (a stream whose sender went, a
+    // device unplugged): the position shown is the last one seen.
+    let state = if v.snap.frames > 0 && v.snap.loop_hz == 0.0 {
+        Span::styled("NO FRAMES", t.bad())
+    } else if o.marker.is_some() {
         Span::styled("FOUND", t.good())
     } else if o.frame == 0 && o.grabbed_at.is_none() {
         Span::styled("-----", t.dim())
