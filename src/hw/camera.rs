@@ -152,7 +152,8 @@ enum LiveSource {
 }
 
 impl LiveSource {
-    fn open(&self) -> Result<VideoCapture, CameraError> {
+    /// The opened capture, or why not (one line naming the source).
+    fn open(&self) -> Result<VideoCapture, String> {
         match self {
             LiveSource::Device {
                 index,
@@ -170,13 +171,11 @@ impl LiveSource {
 pub const STREAM_OPEN_TIMEOUT_MS: i32 = 5000;
 pub const STREAM_READ_TIMEOUT_MS: i32 = 2000;
 
-fn device_capture(index: i32, width: u32, height: u32) -> Result<VideoCapture, CameraError> {
-    let err = |e: opencv::Error| CameraError::Device(format!("device {index}: {}", e.message));
+fn device_capture(index: i32, width: u32, height: u32) -> Result<VideoCapture, String> {
+    let err = |e: opencv::Error| format!("device {index}: {}", e.message);
     let mut capture = VideoCapture::new(index, videoio::CAP_ANY).map_err(err)?;
     if !capture.is_opened().map_err(err)? {
-        return Err(CameraError::Device(format!(
-            "device {index} could not be opened"
-        )));
+        return Err(format!("device {index} could not be opened"));
     }
     // Best effort: a device that cannot do this resolution keeps its own.
     let _ = capture.set(videoio::CAP_PROP_FRAME_WIDTH, f64::from(width));
@@ -188,8 +187,8 @@ fn device_capture(index: i32, width: u32, height: u32) -> Result<VideoCapture, C
     Ok(capture)
 }
 
-fn stream_capture(url: &str) -> Result<VideoCapture, CameraError> {
-    let err = |e: opencv::Error| CameraError::Device(format!("{url}: {}", e.message));
+fn stream_capture(url: &str) -> Result<VideoCapture, String> {
+    let err = |e: opencv::Error| format!("{url}: {}", e.message);
     let params = opencv::core::Vector::<i32>::from_slice(&[
         videoio::CAP_PROP_OPEN_TIMEOUT_MSEC,
         STREAM_OPEN_TIMEOUT_MS,
@@ -199,9 +198,9 @@ fn stream_capture(url: &str) -> Result<VideoCapture, CameraError> {
     let capture =
         VideoCapture::from_file_with_params(url, videoio::CAP_FFMPEG, &params).map_err(err)?;
     if !capture.is_opened().map_err(err)? {
-        return Err(CameraError::Device(format!(
+        return Err(format!(
             "{url}: no video stream within {STREAM_OPEN_TIMEOUT_MS} ms (is the sender running? is the URL right?)"
-        )));
+        ));
     }
     Ok(capture)
 }
@@ -229,7 +228,7 @@ impl OpenCvCamera {
     fn open_live(source: LiveSource, name: String) -> Result<Self, CameraError> {
         silence_opencv_logs();
         Ok(Self {
-            capture: source.open()?,
+            capture: source.open().map_err(CameraError::Device)?,
             name,
             index: 0,
             live: Some(source),
@@ -269,9 +268,6 @@ impl OpenCvCamera {
             Ok(capture) => {
                 self.capture = capture;
                 CameraError::Device(format!("{why}; opened it again"))
-            }
-            Err(CameraError::Device(e)) => {
-                CameraError::Device(format!("{why}; opening it again failed: {e}"))
             }
             Err(e) => CameraError::Device(format!("{why}; opening it again failed: {e}")),
         }
