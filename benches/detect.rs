@@ -67,7 +67,7 @@ fn bench(c: &mut Criterion) {
         b.iter(|| black_box(tracked.detect(black_box(&img))))
     });
     if let Some(path) = std::env::var_os("CTRVS_BENCH_FRAME") {
-        let real = match vision::image_file::read_image(std::path::Path::new(&path)) {
+        let real = match ctrvs::image_file::read_image(std::path::Path::new(&path)) {
             Ok(m) => m,
             Err(e) => panic!("CTRVS_BENCH_FRAME: {e}"),
         };

@@ -156,6 +156,10 @@ pub struct CameraConfig {
     /// (`runtime::capture`), so that a frame waiting in the driver's queue
     /// when a move ended is never taken for one seen after it.
     pub settle_frames: u32,
+    /// With the simulated camera: a photograph drawn as the tissue instead
+    /// of the procedural texture ("" = procedural), so the loop can be tried
+    /// on real colours and texture (`sim::photo_tissue`).
+    pub tissue_photo: String,
 }
 
 impl Default for CameraConfig {
@@ -170,6 +174,7 @@ impl Default for CameraConfig {
             cy: 240.0,
             fps: 30.0,
             settle_frames: 2,
+            tissue_photo: String::new(),
         }
     }
 }

@@ -12,6 +12,7 @@ pub mod cli;
 pub mod commands;
 pub mod config;
 pub mod hw;
+pub mod image_file;
 pub mod keymap;
 pub mod locks;
 pub mod outfile;

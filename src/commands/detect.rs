@@ -15,9 +15,9 @@ use super::EXIT_BAD_INPUT;
 use crate::config::{Config, DetectorMethod};
 use crate::hw::camera::silence_opencv_logs;
 use crate::hw::{Camera, CameraError, OpenCvCamera};
+use crate::image_file::{one_line, read_image};
 use crate::outfile::{file_name_part, prepare_out_dir, write_output};
 use crate::vision::dataset::{self, MethodResult, Outcome};
-use crate::vision::image_file::{one_line, read_image};
 use crate::vision::{self, ALL_METHODS, Detector, Marker, overlay};
 
 /// Options of `ctrvs detect`, as parsed by clap.

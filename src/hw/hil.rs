@@ -106,7 +106,7 @@ impl HilCamera {
             );
         }
         let rig = MockRig::new(config);
-        let frames = rig.camera(config, RenderStyle::default());
+        let frames = rig.camera(config, RenderStyle::default())?;
         Ok(Self { rig, tap, frames })
     }
 }

@@ -80,21 +80,18 @@ impl MockRig {
         }
     }
 
-    /// A camera that renders synthetic frames with `style`.
-    pub fn camera(&self, config: &Config, style: RenderStyle) -> MockCamera {
-        let renderer = Renderer::new(
-            config.camera.width,
-            config.camera.height,
-            config.plant.seed,
-            style,
-        );
-        MockCamera {
+    /// A camera that renders synthetic frames with `style` (on the
+    /// photograph `camera.tissue_photo` names, if any: the error is its
+    /// one-line reason).
+    pub fn camera(&self, config: &Config, style: RenderStyle) -> Result<MockCamera, String> {
+        let renderer = Renderer::for_camera(&config.camera, config.plant.seed, style)?;
+        Ok(MockCamera {
             rig: self.clone(),
             renderer: Some(renderer),
             index: 0,
             dt_s: 1.0 / config.camera.fps,
             last_live: None,
-        }
+        })
     }
 
     /// A camera that only reports the projected marker (no images), for fast

@@ -56,7 +56,7 @@ impl RigParts {
                 Box::new(HilCamera::new(config, tap.clone())?)
             }
             CameraSource::Sim if geometry_only => Box::new(rig.geometry_camera(config)),
-            CameraSource::Sim => Box::new(rig.camera(config, RenderStyle::default())),
+            CameraSource::Sim => Box::new(rig.camera(config, RenderStyle::default())?),
             CameraSource::Device(i) => Box::new(
                 OpenCvCamera::open_device(*i, config.camera.width, config.camera.height)
                     .map_err(|e| e.to_string())?,

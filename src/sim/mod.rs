@@ -5,6 +5,7 @@
 pub mod camera;
 pub mod ctr;
 pub mod obstacles;
+pub mod photo_tissue;
 pub mod plant;
 pub mod render;
 pub mod scenes;

@@ -12,10 +12,18 @@
 use opencv::core::{CV_8UC3, Mat, Scalar};
 use opencv::prelude::*;
 
-use super::plant::MarkerView;
+use std::path::Path;
 
-/// Side of the square, seamlessly tiling tissue texture, pixels.
+use super::photo_tissue::photo_tissue;
+use super::plant::MarkerView;
+use crate::config::CameraConfig;
+
+/// Side of the square, seamlessly tiling procedural tissue texture, pixels.
 const TILE: usize = 1024;
+/// Side of the square a photograph is scaled to before it is mirrored into
+/// a texture of twice that side (`camera.tissue_photo`): larger than the
+/// view, so one frame shows at most one mirror line each way.
+const PHOTO_SQUARE: usize = 1024;
 /// Extra noise-table length that lets each frame start at its own offset.
 const NOISE_SLACK: usize = 8192;
 
@@ -132,6 +140,14 @@ pub struct Renderer {
     style: RenderStyle,
     seed: u64,
     tissue: Vec<u8>,
+    /// Side of the square `tissue`, pixels.
+    tile: usize,
+    /// The texture point drawn under the spot. On a photograph a point of
+    /// its middle half drawn from the seed: runs of a study start on
+    /// different parts of the photo, and never on a mirror line.
+    tissue_under_spot: (f64, f64),
+    /// The tissue is a photograph (`camera.tissue_photo`).
+    on_photo: bool,
     /// Vignette gain per output byte (B, G and R of each pixel), 1/256 units.
     vignette: Vec<u8>,
     noise: Vec<i8>,
@@ -141,9 +157,52 @@ pub struct Renderer {
 
 impl Renderer {
     pub fn new(width: u32, height: u32, seed: u64, style: RenderStyle) -> Self {
+        Self::with_tissue(width, height, seed, style, None)
+    }
+
+    /// The renderer of the simulated camera `camera` describes: the
+    /// procedural tissue, or the photograph `camera.tissue_photo` names
+    /// (its look as it is: `style`'s redness, pallor and exposure shape
+    /// only the procedural tissue). The error is one line naming the key.
+    pub fn for_camera(
+        camera: &CameraConfig,
+        seed: u64,
+        style: RenderStyle,
+    ) -> Result<Self, String> {
+        let photo = if camera.tissue_photo.is_empty() {
+            None
+        } else {
+            let path = Path::new(&camera.tissue_photo);
+            Some(
+                photo_tissue(path, PHOTO_SQUARE)
+                    .map_err(|e| format!("camera.tissue_photo: {e}"))?,
+            )
+        };
+        Ok(Self::with_tissue(
+            camera.width,
+            camera.height,
+            seed,
+            style,
+            photo,
+        ))
+    }
+
+    /// `photo`: a texture of side `2 * PHOTO_SQUARE` from [`photo_tissue`];
+    /// `None` draws the procedural tissue.
+    fn with_tissue(
+        width: u32,
+        height: u32,
+        seed: u64,
+        style: RenderStyle,
+        photo: Option<Vec<u8>>,
+    ) -> Self {
         let (width, height) = (width as usize, height as usize);
         let mut rng = SplitMix(seed ^ 0x005e_ed0f_e4d0);
-        let tissue = tissue_texture(&mut rng, &style);
+        let on_photo = photo.is_some();
+        let (tissue, tile, tissue_under_spot) = match photo {
+            Some(texture) => (texture, 2 * PHOTO_SQUARE, place_on_photo(seed)),
+            None => (tissue_texture(&mut rng, &style), TILE, (0.0, 0.0)),
+        };
         let vignette = vignette_gain(width, height);
         let noise = (0..width * height * 3 + NOISE_SLACK)
             .map(|_| {
@@ -159,10 +218,23 @@ impl Renderer {
             style,
             seed,
             tissue,
+            tile,
+            tissue_under_spot,
+            on_photo,
             vignette,
             noise,
             highlights,
             texture_anchor: (0.0, 0.0),
+        }
+    }
+
+    /// On a photograph, puts the spot on another place of it drawn from
+    /// `seed`, so that a labelled set of many frames (`ctrvs render`) is not
+    /// one neighbourhood of the photo many times over (the tissue moves with
+    /// the spot). The procedural tissue is left as it is.
+    pub fn reseat_on_photo(&mut self, seed: u64) {
+        if self.on_photo {
+            self.tissue_under_spot = place_on_photo(seed);
         }
     }
 
@@ -210,23 +282,25 @@ impl Renderer {
     /// Copies the wrapped texture under the vignette and adds sensor noise.
     fn paint_tissue(&self, index: u64, out: &mut [u8]) {
         let (w, h) = (self.width, self.height);
-        let ox = (-self.texture_anchor.0).rem_euclid(TILE as f64) as usize;
-        let oy = (-self.texture_anchor.1).rem_euclid(TILE as f64) as usize;
+        let tile = self.tile;
+        let under = self.tissue_under_spot;
+        let ox = (under.0 - self.texture_anchor.0).rem_euclid(tile as f64) as usize;
+        let oy = (under.1 - self.texture_anchor.1).rem_euclid(tile as f64) as usize;
         let noise_start = (SplitMix(self.seed ^ index.wrapping_mul(0x9e37_79b9_7f4a_7c15)).next()
             as usize)
             % NOISE_SLACK;
         for y in 0..h {
-            let ty = (y + oy) % TILE;
+            let ty = (y + oy) % tile;
             let row = y * w * 3..(y + 1) * w * 3;
             let row_out = &mut out[row.clone()];
             let gains = &self.vignette[row.clone()];
             let noise = &self.noise[noise_start + row.start..noise_start + row.end];
             let mut x = 0;
             while x < w {
-                let tx = (x + ox) % TILE;
-                let run = (TILE - tx).min(w - x);
+                let tx = (x + ox) % tile;
+                let run = (tile - tx).min(w - x);
                 let bytes = x * 3..(x + run) * 3;
-                let src = &self.tissue[(ty * TILE + tx) * 3..(ty * TILE + tx + run) * 3];
+                let src = &self.tissue[(ty * tile + tx) * 3..(ty * tile + tx + run) * 3];
                 // Byte-linear so the compiler can vectorise it.
                 for (((d, s), g), n) in row_out[bytes.clone()]
                     .iter_mut()
@@ -304,6 +378,14 @@ impl Renderer {
             }
         }
     }
+}
+
+/// A point of a photograph's middle half (its square's coordinates), drawn
+/// from `seed`: away from the mirror lines at the square's edges.
+fn place_on_photo(seed: u64) -> (f64, f64) {
+    let mut rng = SplitMix(seed ^ 0x0070_4070_0a11);
+    let mut coordinate = || PHOTO_SQUARE as f64 * (0.25 + 0.5 * rng.unit());
+    (coordinate(), coordinate())
 }
 
 /// Random highlight positions and radii for `style`.
@@ -440,7 +522,59 @@ impl SplitMix {
 
 #[cfg(test)]
 mod tests {
-    use super::GroundTruth;
+    use super::{GroundTruth, MarkerView, PHOTO_SQUARE, RenderStyle, Renderer};
+
+    /// A texture for a photo renderer whose every texel is different: blue
+    /// and green count columns, red counts rows (mod 256).
+    fn ramp_texture() -> Vec<u8> {
+        let side = 2 * PHOTO_SQUARE;
+        (0..side * side)
+            .flat_map(|i| {
+                let (x, y) = (i % side, i / side);
+                [x as u8, (x / 256) as u8, y as u8]
+            })
+            .collect()
+    }
+
+    fn frame(renderer: &mut Renderer) -> Vec<u8> {
+        let view = MarkerView {
+            pixel: Some((300.0, 200.0)),
+            depth_mm: 100.0,
+            radius_px: 6.0,
+            visible: true,
+        };
+        let mut out = vec![0u8; 720 * 576 * 3];
+        renderer.render_into(&view, 0, &mut out);
+        out
+    }
+
+    #[test]
+    fn a_photo_renderer_puts_the_spot_on_another_place_for_another_seed() {
+        let style = RenderStyle {
+            noise_sigma: 0.0,
+            ..RenderStyle::default()
+        };
+        let mut on_photo = Renderer::with_tissue(720, 576, 1, style.clone(), Some(ramp_texture()));
+        let first = frame(&mut on_photo);
+        assert_eq!(
+            first,
+            frame(&mut on_photo),
+            "the same place, the same frame"
+        );
+        on_photo.reseat_on_photo(2);
+        let second = frame(&mut on_photo);
+        let corner = |f: &[u8]| f[..30].to_vec();
+        assert_ne!(
+            corner(&first),
+            corner(&second),
+            "another place of the photo"
+        );
+        // The procedural tissue has no places to move to.
+        let mut procedural = Renderer::new(720, 576, 1, style);
+        let before = frame(&mut procedural);
+        procedural.reseat_on_photo(2);
+        assert_eq!(before, frame(&mut procedural));
+    }
 
     fn truth(u: f64, v: f64, radius_px: f64) -> GroundTruth {
         GroundTruth {

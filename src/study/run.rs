@@ -84,13 +84,13 @@ pub fn run_on_rig(
     config: &Config,
     law: LawName,
     rng_seed: u64,
-    camera_factory: impl FnOnce(&MockRig) -> Box<dyn Camera>,
+    camera_factory: impl FnOnce(&MockRig) -> anyhow::Result<Box<dyn Camera>>,
     source: &mut dyn MarkerSource,
 ) -> anyhow::Result<RunResult> {
     let rig = MockRig::new(config);
     let limits = config.motors.step_limits();
     let mut motors = LimitedMotors::new(rig.motors(), limits.clone(), AtJointLimit::Clamp);
-    let mut camera = camera_factory(&rig);
+    let mut camera = camera_factory(&rig)?;
     let mut rng = ChaCha8Rng::seed_from_u64(rng_seed);
     let dt = 1.0 / config.camera.fps;
 
@@ -260,7 +260,7 @@ pub fn run_geometry(config: &Config, law: LawName, rng_seed: u64) -> anyhow::Res
         config,
         law,
         rng_seed,
-        move |rig| Box::new(rig.geometry_camera(&cfg)),
+        move |rig| Ok(Box::new(rig.geometry_camera(&cfg))),
         &mut GeometryOnly,
     )
 }
@@ -321,7 +321,12 @@ pub fn run_full_pipeline(
         config,
         law,
         rng_seed,
-        move |rig| Box::new(rig.camera(&cfg, RenderStyle::default())),
+        move |rig| {
+            let camera = rig
+                .camera(&cfg, RenderStyle::default())
+                .map_err(anyhow::Error::msg)?;
+            Ok(Box::new(camera))
+        },
         &mut source,
     )
 }

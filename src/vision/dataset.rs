@@ -15,9 +15,9 @@ use opencv::prelude::*;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use super::image_file::read_image;
 use super::{Detector, Marker};
 use crate::config::Config;
+use crate::image_file::read_image;
 use crate::sim::scenes::random_view;
 use crate::sim::{RenderStyle, Renderer};
 use crate::textfile::{DATA_MAX_BYTES, read_bounded};

@@ -14,7 +14,6 @@ pub mod candidates;
 pub mod dataset;
 pub mod field_of_view;
 pub mod frame;
-pub mod image_file;
 pub mod intensity;
 pub mod intensity_gradient;
 pub mod overlay;

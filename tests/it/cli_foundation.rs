@@ -134,6 +134,25 @@ fn bad_arguments_fail_with_exit_2() {
         "{}",
         text(&out.stderr)
     );
+    // A tissue photograph that is not there: refused before the first frame.
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let config = dir.path().join("photo.toml");
+    std::fs::write(&config, "[camera]\ntissue_photo = \"no/such/photo.jpg\"\n")
+        .unwrap_or_else(|e| panic!("{e}"));
+    let frames = dir.path().join("frames");
+    let out = ctrvs(&[
+        "--config",
+        &config.to_string_lossy(),
+        "render",
+        "--out",
+        &frames.to_string_lossy(),
+    ]);
+    assert_eq!(out.status.code(), Some(2), "{}", text(&out.stderr));
+    assert_eq!(
+        text(&out.stderr),
+        "ctrvs render: camera.tissue_photo: no/such/photo.jpg: no such file\n"
+    );
+    assert!(!frames.join("frame_0000.png").exists());
 }
 
 /// The reports of commands that print one (`print!` used to panic on

@@ -14,7 +14,15 @@ const LAYERS: &[&[&str]] = &[
     &["servo", "vision", "hw", "record", "keymap"],
     &["sim"],
     &["config"],
-    &["units", "locks", "textfile", "trace", "outfile", "stdio"],
+    &[
+        "units",
+        "locks",
+        "textfile",
+        "trace",
+        "outfile",
+        "stdio",
+        "image_file",
+    ],
 ];
 
 fn layer_of(room: &str) -> Option<usize> {

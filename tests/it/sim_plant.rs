@@ -391,7 +391,9 @@ fn mock_faults_stuck_joint_dropped_frames_marker_lost_link() {
 fn mock_camera_renders_frames_with_truth() {
     let config = Config::default();
     let rig = MockRig::new(&config);
-    let mut camera = rig.camera(&config, RenderStyle::default());
+    let mut camera = rig
+        .camera(&config, RenderStyle::default())
+        .unwrap_or_else(|e| panic!("{e}"));
     let frame = camera
         .grab()
         .ok()
@@ -423,7 +425,9 @@ fn unsampleable_noise_loses_the_marker_instead_of_panicking() {
 fn a_live_camera_never_repeats_an_image_and_a_frozen_one_always_does() {
     let config = Config::default();
     let rig = MockRig::new(&config);
-    let mut camera = rig.camera(&config, ctrvs::sim::RenderStyle::default());
+    let mut camera = rig
+        .camera(&config, ctrvs::sim::RenderStyle::default())
+        .unwrap_or_else(|e| panic!("{e}"));
     let mut grab = || {
         camera
             .grab()
@@ -450,4 +454,100 @@ fn a_live_camera_never_repeats_an_image_and_a_frozen_one_always_does() {
     rig.faults().frozen_camera = true;
     let b = geometry.grab().ok().flatten().and_then(|f| f.fingerprint());
     assert_eq!(a, b);
+}
+
+/// A photograph for `camera.tissue_photo`: blue-dominant, where the
+/// procedural tissue is red-dominant, with a ramp so it is not flat.
+fn blue_photograph(dir: &std::path::Path) -> String {
+    use opencv::core::{CV_8UC3, Mat, Scalar, Vector};
+    let mut image = Mat::new_rows_cols_with_default(300, 400, CV_8UC3, Scalar::all(0.0))
+        .unwrap_or_else(|e| panic!("{e}"));
+    let bytes = image.data_bytes_mut().unwrap_or_else(|e| panic!("{e}"));
+    for (i, px) in bytes.chunks_exact_mut(3).enumerate() {
+        let ramp = ((i % 400) / 8) as u8;
+        px.copy_from_slice(&[150 + ramp, 70, 40]);
+    }
+    let path = dir.join("blue.png");
+    let written =
+        opencv::imgcodecs::imwrite(&path, &image, &Vector::new()).unwrap_or_else(|e| panic!("{e}"));
+    assert!(written);
+    path.to_string_lossy().into_owned()
+}
+
+/// Mean (B, G, R) of a frame's rows 0..100 and columns 0..100, away from
+/// the spot at the default start. The vignette darkens that corner to about
+/// half, so callers compare channels by ratio, not by difference.
+fn corner_colour(image: &opencv::core::Mat) -> [f64; 3] {
+    let bytes = image.data_bytes().unwrap_or_else(|e| panic!("{e}"));
+    let width = image.cols() as usize;
+    let mut sum = [0.0; 3];
+    for y in 0..100 {
+        for x in 0..100 {
+            for (c, s) in sum.iter_mut().enumerate() {
+                *s += f64::from(bytes[(y * width + x) * 3 + c]);
+            }
+        }
+    }
+    sum.map(|s| s / 10_000.0)
+}
+
+/// `camera.tissue_photo`: the mock camera draws the photograph as the
+/// tissue, and the spot, where it is and its truth stay the plant's.
+#[test]
+fn a_camera_on_a_photograph_draws_it_as_the_tissue_under_the_same_spot() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let procedural = Config::default();
+    let mut on_photo = Config::default();
+    on_photo.camera.tissue_photo = blue_photograph(dir.path());
+    let grab = |config: &Config| {
+        let rig = MockRig::new(config);
+        let mut camera = rig
+            .camera(config, RenderStyle::default())
+            .unwrap_or_else(|e| panic!("{e}"));
+        camera
+            .grab()
+            .ok()
+            .flatten()
+            .unwrap_or_else(|| panic!("no frame"))
+    };
+    let (tissue, photo) = (grab(&procedural), grab(&on_photo));
+    let [b, _, r] = corner_colour(&tissue.image);
+    assert!(
+        r > 1.3 * b,
+        "procedural tissue is red-dominant: B {b:.0} R {r:.0}"
+    );
+    let [b, _, r] = corner_colour(&photo.image);
+    assert!(b > 2.0 * r, "the photograph is drawn: B {b:.0} R {r:.0}");
+    assert_eq!(
+        tissue.truth, photo.truth,
+        "the spot is the plant's either way"
+    );
+    let truth = photo.truth.unwrap_or_else(|| panic!("no truth"));
+    let bytes = photo.image.data_bytes().unwrap_or_else(|e| panic!("{e}"));
+    let at = (truth.v.round() as usize * 720 + truth.u.round() as usize) * 3;
+    assert!(
+        bytes[at + 2] > 240,
+        "the spot's core is drawn over the photo"
+    );
+}
+
+#[test]
+fn a_tissue_photo_that_cannot_be_read_is_one_line_naming_the_key() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let not_an_image = dir.path().join("notes.jpg");
+    std::fs::write(&not_an_image, "not a photograph").unwrap_or_else(|e| panic!("{e}"));
+    for path in [dir.path().join("missing.jpg"), not_an_image] {
+        let mut config = Config::default();
+        config.camera.tissue_photo = path.to_string_lossy().into_owned();
+        let rig = MockRig::new(&config);
+        let e = rig
+            .camera(&config, RenderStyle::default())
+            .err()
+            .unwrap_or_default();
+        assert!(
+            e.starts_with(&format!("camera.tissue_photo: {}: ", path.display())),
+            "{e}"
+        );
+        assert_eq!(e.lines().count(), 1, "{e}");
+    }
 }

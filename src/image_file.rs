@@ -1,5 +1,8 @@
 //! Reading an image file with a clear, one-line error: the one way every
-//! command reads operator-supplied images (`ctrvs detect`, labelled folders).
+//! command reads operator-supplied images (`ctrvs detect`, labelled folders,
+//! `camera.tissue_photo`). A room of its own at the bottom of the layers, so
+//! that the simulated camera (`sim`) reads photographs the same way as the
+//! detectors (`vision`).
 //!
 //! `imgcodecs::imread` alone has three problems with bad input: a missing
 //! file, a folder or a device all come back as the same empty image; a huge
@@ -55,6 +58,18 @@ fn io_error(e: &std::io::Error) -> ImageFileError {
 /// Reads an image as stored (`IMREAD_UNCHANGED`: grey, BGR, BGRA, 16-bit),
 /// never empty.
 pub fn read_image(path: &Path) -> Result<Mat, ImageFileError> {
+    read_with(path, imgcodecs::IMREAD_UNCHANGED)
+}
+
+/// Reads an image as 8-bit BGR (`IMREAD_COLOR`: OpenCV converts grey,
+/// alpha and 16-bit files), never empty: for a photograph used as a picture
+/// (the simulated tissue), where the file's own depth does not matter.
+pub fn read_colour_image(path: &Path) -> Result<Mat, ImageFileError> {
+    read_with(path, imgcodecs::IMREAD_COLOR)
+}
+
+/// The checks of [`read_image`], then `imread` with `flags`.
+fn read_with(path: &Path, flags: i32) -> Result<Mat, ImageFileError> {
     let meta = std::fs::metadata(path).map_err(|e| io_error(&e))?;
     if !meta.is_file() {
         return Err(ImageFileError::NotAFile);
@@ -66,8 +81,8 @@ pub fn read_image(path: &Path) -> Result<Mat, ImageFileError> {
         return Err(ImageFileError::TooLarge { width, height });
     }
     drop(file);
-    let image = imgcodecs::imread(path, imgcodecs::IMREAD_UNCHANGED)
-        .map_err(|e| ImageFileError::OpenCv(one_line(&e.message)))?;
+    let image =
+        imgcodecs::imread(path, flags).map_err(|e| ImageFileError::OpenCv(one_line(&e.message)))?;
     if image.empty() {
         return Err(ImageFileError::NotAnImage);
     }
