@@ -8,7 +8,7 @@
 //!
 //! Each failure is `(dotted key, reason)`; the loader adds path and line.
 
-use super::{Config, MotorDriver, ObstacleConfig};
+use super::{CameraSource, Config, MotorDriver, ObstacleConfig};
 
 type Check = Result<(), (String, String)>;
 
@@ -252,7 +252,16 @@ fn special_forms(c: &Config) -> Check {
 fn camera(c: &Config) -> Check {
     let cam = &c.camera;
     within("camera.cx", cam.cx, 0.0, f64::from(cam.width))?;
-    within("camera.cy", cam.cy, 0.0, f64::from(cam.height))
+    within("camera.cy", cam.cy, 0.0, f64::from(cam.height))?;
+    // A real camera shows its own tissue: a photo set beside it would be
+    // ignored without a word, and the operator would think it in use.
+    if !cam.tissue_photo.is_empty() && cam.source != CameraSource::Sim {
+        return fail(
+            "camera.tissue_photo",
+            "only the simulated camera (source = \"sim\") draws a photograph as tissue; remove it for a real camera",
+        );
+    }
+    Ok(())
 }
 
 fn obstacles(c: &Config) -> Check {
