@@ -602,6 +602,11 @@ pub struct ServoConfig {
     /// the robot stands still there, so detection noise as large as a
     /// jog's motion is averaged out at the cost of frames, not motion.
     pub init_frames_per_pose: usize,
+    /// Frames in a row without a marker that the initialisation waits
+    /// through at one pose before it refuses: the robot stands still
+    /// there, so a frame the detector missed (a glint, a flicker) costs a
+    /// frame, not the whole initialisation.
+    pub init_missed_frames: usize,
     /// Skip the Broyden update when |dq| is below this, motor radians.
     pub min_dq_rad: f64,
     /// Skip the Broyden update when the marker moved less than this, pixels.
@@ -649,6 +654,7 @@ impl Default for ServoConfig {
             target_radius_px: 5.0,
             init_step_rad: [1.0, 1.0, 0.05],
             init_frames_per_pose: 1,
+            init_missed_frames: 3,
             min_dq_rad: 1e-4,
             noise_floor_px: 0.5,
             max_steps: 300,

@@ -178,6 +178,7 @@ const RANGES: &[Range] = &[
     Range { key: "servo.pso_stall_iterations", lo: 1.0, hi: 1000.0, why: "", get: |c| vec![c.servo.pso_stall_iterations as f64] },
     Range { key: "servo.target_radius_px", lo: 0.1, hi: 1000.0, why: "pixels", get: |c| vec![c.servo.target_radius_px] },
     Range { key: "servo.init_step_rad", lo: 1e-6, hi: TURN, why: "motor rad", get: |c| c.servo.init_step_rad.to_vec() },
+    Range { key: "servo.init_missed_frames", lo: 0.0, hi: 100.0, why: "frames; 100 is over 3 s per pose at 30 fps", get: |c| vec![c.servo.init_missed_frames as f64] },
     Range { key: "servo.init_frames_per_pose", lo: 1.0, hi: 100.0, why: "frames; 100 is over 3 s per pose at 30 fps", get: |c| vec![c.servo.init_frames_per_pose as f64] },
     Range { key: "servo.min_dq_rad", lo: 0.0, hi: 1.0, why: "motor rad", get: |c| vec![c.servo.min_dq_rad] },
     Range { key: "servo.noise_floor_px", lo: 0.0, hi: 100.0, why: "pixels", get: |c| vec![c.servo.noise_floor_px] },

@@ -94,6 +94,10 @@ pub struct JacobianInit {
     scale: JointVector,
     noise_floor_px: f64,
     frames_per_pose: usize,
+    /// Frames without a marker waited through at a pose (`init_missed_frames`).
+    missed_allowed: usize,
+    /// Frames without a marker since the last one with it.
+    missed: usize,
     /// Sum and count of the observations at the current pose.
     pose_sum: Pixel,
     pose_frames: usize,
@@ -122,6 +126,8 @@ impl JacobianInit {
             scale: cfg.joint_scale(),
             noise_floor_px: cfg.noise_floor_px,
             frames_per_pose: cfg.init_frames_per_pose.max(1),
+            missed_allowed: cfg.init_missed_frames,
+            missed: 0,
             pose_sum: Pixel::zeros(),
             pose_frames: 0,
             phase: Phase::Base,
@@ -195,17 +201,7 @@ impl JacobianInit {
         if self.phase == Phase::Finished {
             return;
         }
-        let Some(x) = marker.filter(|m| m.iter().all(|v| v.is_finite())) else {
-            let when = match self.phase {
-                Phase::Base => "before initialisation".to_string(),
-                Phase::SeenOut(i) | Phase::Out(i) => format!("after moving {}", JOINT_NAMES[i]),
-                Phase::SeenBack(i) | Phase::Back(i) => {
-                    format!("after moving {} back", JOINT_NAMES[i])
-                }
-                Phase::Finished => String::new(),
-            };
-            return self.finish(Err(InitRefusal::MarkerLost { when }));
-        };
+        // The move went out whether or not this frame shows the marker.
         match (self.phase, applied) {
             (Phase::Out(_) | Phase::Back(_), _) => {
                 return self.finish(Err(InitRefusal::OutOfOrder(
@@ -216,6 +212,24 @@ impl JacobianInit {
             (Phase::SeenBack(i), Some(a)) => self.applied_back = a[i],
             _ => {}
         }
+        let Some(x) = marker.filter(|m| m.iter().all(|v| v.is_finite())) else {
+            self.missed += 1;
+            if self.missed <= self.missed_allowed {
+                // Still at this pose: the next frame may show it.
+                return;
+            }
+            let pose = match self.phase {
+                Phase::SeenOut(i) => format!("after moving {}", JOINT_NAMES[i]),
+                Phase::SeenBack(i) => format!("after moving {} back", JOINT_NAMES[i]),
+                _ => "before initialisation".to_string(),
+            };
+            let when = match self.missed {
+                1 => pose,
+                n => format!("{pose} ({n} frames in a row)"),
+            };
+            return self.finish(Err(InitRefusal::MarkerLost { when }));
+        };
+        self.missed = 0;
         self.pose_sum += x;
         self.pose_frames += 1;
         if self.pose_frames < self.frames_per_pose {
@@ -481,14 +495,62 @@ mod tests {
 
     #[test]
     fn refuses_when_marker_lost() {
-        let mut init = JacobianInit::new(&ServoConfig::default());
+        let cfg = ServoConfig::default();
+        let mut init = JacobianInit::new(&cfg);
         init.observe(Some(Pixel::new(1.0, 1.0)));
         assert!(init.next_move().is_some());
+        for _ in 0..cfg.init_missed_frames {
+            init.observe(None);
+            assert!(init.result().is_none() && init.wants_observation());
+        }
         init.observe(None);
-        assert!(matches!(
-            init.result(),
-            Some(Err(InitRefusal::MarkerLost { .. }))
-        ));
+        let frames = cfg.init_missed_frames + 1;
+        assert_eq!(
+            init.result().and_then(Result::err).map(|e| e.to_string()),
+            Some(format!(
+                "marker not detected after moving q1 ({frames} frames in a row)"
+            ))
+        );
         assert!(init.next_move().is_none());
+    }
+
+    #[test]
+    fn a_frame_without_the_marker_at_a_pose_is_waited_through() {
+        // Every pose's first frame misses the marker: J0 is the one of a
+        // run without misses, the applied move kept from the missed frame.
+        let cfg = ServoConfig::default();
+        let j = Jacobian::new(10.0, -3.0, 40.0, 2.0, 8.0, -60.0);
+        let at = |q: &JointVector| Pixel::new(100.0, 100.0) + j * q;
+        let mut clean = JacobianInit::new(&cfg);
+        let mut missing = JacobianInit::new(&cfg);
+        let mut q = JointVector::zeros();
+        clean.observe(Some(at(&q)));
+        missing.observe(None);
+        missing.observe(Some(at(&q)));
+        while let (Some(dq), Some(dq_missing)) = (clean.next_move(), missing.next_move()) {
+            assert_eq!(dq, dq_missing);
+            q += dq;
+            clean.observe_applied(&dq, Some(at(&q)));
+            missing.observe_applied(&dq, None);
+            assert!(missing.wants_observation(), "waits at the pose");
+            missing.observe(Some(at(&q)));
+        }
+        let (a, b) = (clean.result(), missing.result());
+        assert!(matches!(a, Some(Ok(_))), "{a:?}");
+        assert_eq!(a, b);
+    }
+
+    #[test]
+    fn with_no_missed_frames_allowed_the_first_miss_refuses() {
+        let cfg = ServoConfig {
+            init_missed_frames: 0,
+            ..ServoConfig::default()
+        };
+        let mut init = JacobianInit::new(&cfg);
+        init.observe(None);
+        assert_eq!(
+            init.result().and_then(Result::err).map(|e| e.to_string()),
+            Some("marker not detected before initialisation".to_string())
+        );
     }
 }
