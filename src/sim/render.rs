@@ -13,6 +13,7 @@ use opencv::core::{CV_8UC3, Mat, Scalar};
 use opencv::prelude::*;
 
 use std::path::Path;
+use std::sync::Arc;
 
 use super::photo_tissue::photo_tissue;
 use super::plant::MarkerView;
@@ -139,7 +140,8 @@ pub struct Renderer {
     height: usize,
     style: RenderStyle,
     seed: u64,
-    tissue: Vec<u8>,
+    /// Shared: a study's renderers draw one photograph's texture, loaded once.
+    tissue: Arc<[u8]>,
     /// Side of the square `tissue`, pixels.
     tile: usize,
     /// The texture point drawn under the spot. On a photograph a point of
@@ -194,14 +196,18 @@ impl Renderer {
         height: u32,
         seed: u64,
         style: RenderStyle,
-        photo: Option<Vec<u8>>,
+        photo: Option<Arc<[u8]>>,
     ) -> Self {
         let (width, height) = (width as usize, height as usize);
         let mut rng = SplitMix(seed ^ 0x005e_ed0f_e4d0);
         let on_photo = photo.is_some();
         let (tissue, tile, tissue_under_spot) = match photo {
             Some(texture) => (texture, 2 * PHOTO_SQUARE, place_on_photo(seed)),
-            None => (tissue_texture(&mut rng, &style), TILE, (0.0, 0.0)),
+            None => (
+                Arc::from(tissue_texture(&mut rng, &style)),
+                TILE,
+                (0.0, 0.0),
+            ),
         };
         let vignette = vignette_gain(width, height);
         let noise = (0..width * height * 3 + NOISE_SLACK)
@@ -554,7 +560,8 @@ mod tests {
             noise_sigma: 0.0,
             ..RenderStyle::default()
         };
-        let mut on_photo = Renderer::with_tissue(720, 576, 1, style.clone(), Some(ramp_texture()));
+        let mut on_photo =
+            Renderer::with_tissue(720, 576, 1, style.clone(), Some(ramp_texture().into()));
         let first = frame(&mut on_photo);
         assert_eq!(
             first,
