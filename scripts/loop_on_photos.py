@@ -11,15 +11,13 @@ marker_lost, init_refused, ...).
 
     python3 scripts/loop_on_photos.py --split heldout --seed 1
 
-Needs a release build (target/release/ctrvs, or --ctrvs PATH); run it from
-the repository (it starts from config/default.toml).
+Needs a release build (target/release/ctrvs, or --ctrvs PATH).
 """
 
 import argparse
 import collections
 import json
 import os
-import re
 import subprocess
 import sys
 import tempfile
@@ -28,17 +26,6 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import render_on_photos  # noqa: E402
 
 corpus = render_on_photos.corpus
-
-
-def config_for(template, photo):
-    """config/default.toml with the photograph as tissue and the noise at 0 px."""
-    text, n_photo = re.subn(r'(?m)^tissue_photo = ""$',
-                            lambda _: "tissue_photo = " + json.dumps(photo), template)
-    text, n_levels = re.subn(r"(?m)^levels_px = .*$", "levels_px = [0.0]", text)
-    if n_photo != 1 or n_levels != 1:
-        sys.exit("loop_on_photos.py: config/default.toml has no single "
-                 "'tissue_photo = \"\"' or 'levels_px =' line any more")
-    return text
 
 
 def main():
@@ -50,8 +37,6 @@ def main():
     ap.add_argument("--cache", default=os.path.expanduser("~/.cache/ctrvs-corpus"))
     ap.add_argument("--ctrvs", default="target/release/ctrvs")
     args = ap.parse_args()
-    with open("config/default.toml") as f:
-        template = f.read()
     reached = collections.Counter()
     runs = collections.Counter()
     outcomes = collections.defaultdict(collections.Counter)
@@ -59,7 +44,8 @@ def main():
         for photo in render_on_photos.photos_of(args.split, args.cache):
             path = os.path.join(tmp, "photo.toml")
             with open(path, "w") as f:
-                f.write(config_for(template, photo))
+                f.write(render_on_photos.photo_config(
+                    photo, "[study.noise]\nlevels_px = [0.0]\n"))
             out = subprocess.run(
                 [args.ctrvs, "sim", "--config", path, "--study", "noise", "--json",
                  "--runs", str(args.runs), "--seed", str(args.seed), "--laws", args.laws],

@@ -19,6 +19,7 @@ Needs a release build (target/release/ctrvs, or --ctrvs PATH).
 
 import argparse
 import csv
+import json
 import os
 import subprocess
 import sys
@@ -40,6 +41,13 @@ def photos_of(split, cache):
     return mine
 
 
+def photo_config(photo, extra=""):
+    """A config with `photo` as the tissue, then `extra` TOML; every other key
+    keeps its built-in default (the same as config/default.toml)."""
+    # A JSON string is a TOML basic string: quotes and backslashes escaped.
+    return f"[camera]\ntissue_photo = {json.dumps(os.path.abspath(photo))}\n{extra}"
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", required=True, help="folder to write (must not exist)")
@@ -59,7 +67,7 @@ def main():
             name = corpus.photo_name(photo)
             config = os.path.join(tmp, "photo.toml")
             with open(config, "w") as f:
-                f.write(f'[camera]\ntissue_photo = "{os.path.abspath(photo)}"\n')
+                f.write(photo_config(photo))
             sub = os.path.join(args.out, name)
             subprocess.run([args.ctrvs, "render", "--config", config, "--out", sub,
                             "--n", str(args.n), "--seed", str(args.seed + i)],
