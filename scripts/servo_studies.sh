@@ -9,6 +9,7 @@
 #     the channel's width up to 28 mm;
 #   - confined with the stick-slip contact (the rigid-wall variant) for
 #     seeds 1-3;
+#   - confined with the soft-wall contact at 0.5-4x the break-away, seeds 1-3;
 #   - singular3 against the inner tube's extension at the start.
 # Everything lands in OUT/*.txt and OUT/*.json; docs/servo.md quotes them.
 set -euo pipefail
@@ -54,6 +55,16 @@ cp "$out/sweep_width_plots/sweep_success.png" docs/servo/sweep_width_success.png
 for seed in 1 2 3; do
   "$bin" sim --study confined --geometry-only --runs 100 --seed "$seed" --json \
     --config config/confined-stick-slip.toml > "$out/confined_stickslip_seed${seed}.txt"
+done
+# The soft-wall contact (config/confined-soft-wall.toml): a tube stuck for a
+# while that catches up, at 0.5, 1, 2 and 4 times the default break-away.
+for scale in 0.5 1 2 4; do
+  cfg="$out/soft_wall_x$scale.toml"
+  awk -v k="$scale" 'BEGIN { printf "[study.confined.contact]\nmodel = \"soft-wall\"\nbreakaway = [%g, %g, %g]\n", k, k, k * 0.013 }' > "$cfg"
+  for seed in 1 2 3; do
+    "$bin" sim --study confined --geometry-only --runs 100 --seed "$seed" --json \
+      --config "$cfg" > "$out/confined_softwall_x${scale}_seed${seed}.txt"
+  done
 done
 # Singular configuration 3 against the inner tube's extension at the start.
 "$bin" sim --study singular3 --geometry-only --runs 100 --seed 1 \

@@ -102,6 +102,21 @@ for s in range(1, 6):
     print(f"| {s} | {d['oracle_reached']} of {d['runs']} | " + " | ".join(pct(L[l]["success_rate"]) for l in LAWS)
           + f" | {num(L['mfvs']['max_cond'])} / {num(L['jo-cn']['max_cond'])} | {ends} |")
 print()
+print("### confined with a soft wall (config/confined-soft-wall.toml), seeds 1 / 2 / 3\n")
+print("| break-away | oracle reached | " + " | ".join(NAMES[l] for l in LAWS) + " | mean max cond MFVS / JO-CN |")
+print("|---|---|" + "---|" * len(LAWS) + "---|")
+for scale in ("0.5", "1", "2", "4"):
+    runs = []
+    for s in (1, 2, 3):
+        p = out / f"confined_softwall_x{scale}_seed{s}.txt"
+        if p.exists():
+            runs.append(json.loads(p.read_text().strip().splitlines()[-1]))
+    if not runs:
+        continue
+    success = ["/".join(f"{100 * d['laws'][l]['success_rate']:.0f}" for d in runs) + " %" for l in LAWS]
+    conds = ", ".join(f"{num(d['laws']['mfvs']['max_cond'])} / {num(d['laws']['jo-cn']['max_cond'])}" for d in runs)
+    print(f"| x{scale} | " + "/".join(str(d["oracle_reached"]) for d in runs) + " | " + " | ".join(success) + f" | {conds} |")
+print()
 print("### singular3 against the inner tube's extension at the start (seed 1)\n")
 p = out / "s3sweep_inner.txt"
 if p.exists():

@@ -243,6 +243,14 @@ pub enum ContactModel {
     /// against the wall, friction makes it stick and slip as in
     /// `stick-slip`. Only the outer tube meeting a wall blocks as rigid.
     Bending,
+    /// A soft wall (a silicone-lined phantom, mucosa): it gives way, so the
+    /// tube keeps the shape and pose its joints give it, but while the
+    /// backbone presses into the wall friction holds the tube as in
+    /// `stick-slip`; on break-away the tube springs to where the drive has
+    /// put it, and nothing of the motion is lost. The tip stalls for a
+    /// while and then catches up: the paper's "singular configuration 4"
+    /// without a wall that changes the kinematics.
+    SoftWall,
 }
 
 /// `[plant.contact]`: the contact model of the tube with obstacles.

@@ -176,7 +176,10 @@ impl Plant {
     ///   motion exceeds the break-away deflection on any joint, friction
     ///   lets go and the stored motion is released as a rigid slide. A free
     ///   sub-step (the drive pulls away from the wall) first releases what
-    ///   was stored, as the bent tube springs back.
+    ///   was stored, as the bent tube springs back;
+    /// * soft wall: stick-slip as above, but the wall gives way, so on
+    ///   break-away (or pulling away) the tube goes all the way to where
+    ///   the drive has put it.
     fn move_joints(&mut self, delta: &JointVector) {
         let n = (0..3)
             .map(|i| (delta[i].abs() / SUBSTEP[i]).ceil())
@@ -191,6 +194,20 @@ impl Plant {
                     Some(f) => self.set_q(candidate, f),
                     None => self.slide(&sub),
                 },
+                ContactModel::SoftWall => {
+                    let pressed = shape.is_none();
+                    if !pressed && self.stored == JointVector::zeros() {
+                        self.set_q(candidate, 1.0);
+                        continue;
+                    }
+                    self.stored += sub;
+                    let broke = (0..3).any(|i| self.stored[i].abs() >= self.breakaway[i]);
+                    if !pressed || broke {
+                        let caught_up = self.physical_limits(self.q + self.stored);
+                        self.stored = JointVector::zeros();
+                        self.set_q(caught_up, 1.0);
+                    }
+                }
                 ContactModel::StickSlip | ContactModel::Bending => {
                     // Stick-slip acts while the tube is pressed against a
                     // wall: blocked (stick-slip) or bent by it (bending).
@@ -246,7 +263,7 @@ impl Plant {
     pub fn breakaway_motor_rad(&self) -> JointVector {
         match self.contact {
             ContactModel::Rigid => JointVector::zeros(),
-            ContactModel::StickSlip | ContactModel::Bending => {
+            ContactModel::StickSlip | ContactModel::Bending | ContactModel::SoftWall => {
                 self.joint_map.motor_delta(&self.breakaway).abs()
             }
         }

@@ -74,6 +74,35 @@ fn stick_slip_stalls_the_tip_then_slips() {
 }
 
 #[test]
+fn a_soft_wall_holds_the_tube_for_a_while_and_then_lets_it_catch_up() {
+    // Pressed into a soft wall, pushing on sticks (the tip stalls) until
+    // the stored push passes the 3 mm break-away; then the wall gives way
+    // and the tube goes to where the drive has put it: nothing is lost.
+    let mut p = pressed(ContactModel::SoftWall);
+    let drive = |p: &Plant| p.joints()[1] + p.stored_motion()[1];
+    let start = drive(&p);
+    let push = JointVector::new(0.0, 0.4, 0.0); // 0.51 mm of q2
+    let mut stalls = 0;
+    for _ in 0..20 {
+        let q = p.joints();
+        p.actuate(&push);
+        if p.joints() == q {
+            stalls += 1;
+        }
+        assert!(p.stored_motion()[1] < 3.0, "never past the break-away");
+    }
+    let pushed = 20.0 * 0.4 * 8.0 / std::f64::consts::TAU;
+    assert!((drive(&p) - start - pushed).abs() < 1e-9, "nothing lost");
+    assert!(stalls >= 10, "the tip stalls in most steps: {stalls}");
+    assert!(
+        p.joints()[1] > start + 5.0,
+        "and catches up: {:?}",
+        p.joints()
+    );
+    assert!(!p.is_free_at(&p.joints()), "the soft wall gave way");
+}
+
+#[test]
 fn bending_keeps_the_tube_inside_the_channel_and_moving() {
     let mut p = pressed(ContactModel::Bending);
     let before = p.tip_pose().position;
