@@ -109,6 +109,36 @@ pub fn silence_opencv_logs() {
     let _ = opencv::core::set_log_level(opencv::core::LogLevel::LOG_LEVEL_SILENT);
 }
 
+/// Runs `f` with standard error sent to /dev/null. OpenCV's AVI reader
+/// prints a broken header's complaint there itself ("Unexpected element.
+/// Expected: LIST. Got: ."), past its log level, before the one line we
+/// print about the file. Only a file's opening is wrapped: it happens
+/// before the console's workers start, so no other line can be lost.
+#[cfg(unix)]
+fn without_stderr<T>(f: impl FnOnce() -> T) -> T {
+    use std::os::fd::AsRawFd;
+    const STDERR: i32 = 2;
+    let null = std::fs::OpenOptions::new().write(true).open("/dev/null");
+    let saved = nix::unistd::dup(STDERR);
+    let muted = match (&null, saved) {
+        (Ok(null), Ok(_)) => nix::unistd::dup2(null.as_raw_fd(), STDERR).is_ok(),
+        _ => false,
+    };
+    let out = f();
+    if let Ok(saved) = saved {
+        if muted {
+            let _ = nix::unistd::dup2(saved, STDERR);
+        }
+        let _ = nix::unistd::close(saved);
+    }
+    out
+}
+
+#[cfg(not(unix))]
+fn without_stderr<T>(f: impl FnOnce() -> T) -> T {
+    f()
+}
+
 /// Why `path` cannot be a video file, before OpenCV is asked: OpenCV's
 /// answer for a missing file, a folder or a device is "not a readable video"
 /// after trying every backend.
@@ -243,7 +273,8 @@ impl OpenCvCamera {
         check_video_file(path)?;
         let shown = path.display().to_string();
         let err = |e: opencv::Error| CameraError::Device(format!("{shown}: {}", e.message));
-        let capture = VideoCapture::from_file(path, videoio::CAP_ANY).map_err(err)?;
+        let capture =
+            without_stderr(|| VideoCapture::from_file(path, videoio::CAP_ANY)).map_err(err)?;
         if !capture.is_opened().map_err(err)? {
             return Err(CameraError::Device(format!(
                 "{shown}: not a readable video"

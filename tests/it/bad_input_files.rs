@@ -371,6 +371,11 @@ fn console_with_a_missing_or_text_camera_file_prints_only_the_clear_line() {
             "0: no such file (for capture device 0 write source = 0, without quotes)",
         ),
         ("folder", work.path().to_path_buf(), ": not a regular file"),
+        (
+            "broken-avi",
+            crate::support::avi_cut_in_its_header(work.path()),
+            "cut.avi: not a readable video",
+        ),
     ] {
         let config = work.path().join(format!("{name}.toml"));
         std::fs::write(

@@ -74,3 +74,26 @@ pub fn build_kind() -> &'static str {
         "release build"
     }
 }
+
+/// An MJPG AVI cut in its header: OpenCV's AVI reader prints its own
+/// complaint straight to standard error ("Unexpected element. Expected:
+/// LIST. Got: ."), past its log level.
+pub fn avi_cut_in_its_header(dir: &std::path::Path) -> std::path::PathBuf {
+    use opencv::core::{Mat, Scalar, Size};
+    use opencv::prelude::*;
+    use opencv::videoio::VideoWriter;
+    let whole = dir.join("whole.avi");
+    let fourcc = VideoWriter::fourcc('M', 'J', 'P', 'G').expect("fourcc");
+    let mut writer =
+        VideoWriter::new(&whole, fourcc, 10.0, Size::new(64, 48), true).expect("writer");
+    let frame = Mat::new_rows_cols_with_default(48, 64, opencv::core::CV_8UC3, Scalar::all(90.0))
+        .expect("frame");
+    for _ in 0..4 {
+        writer.write(&frame).expect("write");
+    }
+    writer.release().expect("release");
+    let bytes = std::fs::read(&whole).expect("read");
+    let cut = dir.join("cut.avi");
+    std::fs::write(&cut, &bytes[..bytes.len().min(300)]).expect("write");
+    cut
+}

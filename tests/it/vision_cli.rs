@@ -168,6 +168,19 @@ fn a_file_that_is_neither_image_nor_video_is_an_error() {
 }
 
 #[test]
+fn a_video_cut_in_its_header_is_one_line() {
+    // OpenCV's AVI reader prints its own complaint to standard error as it
+    // opens such a file; ours is the only line.
+    let dir = tempfile::tempdir().expect("tmp");
+    let cut = crate::support::avi_cut_in_its_header(dir.path());
+    let out = ctrvs().arg("detect").arg(&cut).output().expect("run");
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(err.contains("cut.avi: not a readable video"), "{err}");
+}
+
+#[test]
 fn detects_on_a_video_file_with_the_tracked_mode() {
     use opencv::core::Size;
     use opencv::prelude::*;
