@@ -175,6 +175,11 @@ mod tests {
         queue: VecDeque<u64>,
         /// When each delivered frame's exposure began.
         exposure: Arc<Mutex<Vec<(u64, Instant)>>>,
+        /// Grabs so far, and the grab before which the reading thread is
+        /// held up (descheduled, as on a loaded machine) for `hold`.
+        grabs: u64,
+        held_at: u64,
+        hold: Duration,
     }
 
     impl QueuedDevice {
@@ -195,6 +200,10 @@ mod tests {
 
     impl Camera for QueuedDevice {
         fn grab(&mut self) -> Result<Option<Frame>, CameraError> {
+            self.grabs += 1;
+            if self.grabs == self.held_at {
+                std::thread::sleep(self.hold);
+            }
             self.fill(Instant::now());
             if self.queue.is_empty() {
                 let ready = self.exposure_start(self.exposed + 1);
@@ -221,19 +230,24 @@ mod tests {
         }
     }
 
-    /// Runs the capture task for `run` on a device that exposes a frame
-    /// every `device_period`, read with `camera.fps` giving `read_period`;
-    /// returns, per frame handed on, how long before its stamp its
-    /// exposure began (negative: it began after the stamp, as it must).
-    fn exposure_before_stamp(read_period: Duration, settle: usize) -> Vec<f64> {
+    /// Runs the capture task for 400 ms on a device that exposes a frame
+    /// every 10 ms into a driver queue of `depth`, read with `camera.fps`
+    /// giving `read_period`, the reading thread held up for 60 ms before
+    /// its 10th grab; returns, per frame handed on, how long before its
+    /// stamp its exposure began (negative: it began after the stamp, as it
+    /// must).
+    fn exposure_before_stamp(read_period: Duration, depth: usize, settle: usize) -> Vec<f64> {
         let exposure = Arc::new(Mutex::new(Vec::new()));
         let device = QueuedDevice {
             start: Instant::now(),
             period: Duration::from_millis(10),
-            depth: 4,
+            depth,
             exposed: 0,
             queue: VecDeque::new(),
             exposure: exposure.clone(),
+            grabs: 0,
+            held_at: 10,
+            hold: Duration::from_millis(60),
         };
         let (tx, rx) = sync_channel(64);
         let (ev_tx, _ev_rx) = tokio::sync::mpsc::channel(64);
@@ -274,14 +288,27 @@ mod tests {
         // queue, and with the read's own instant as the stamp every frame
         // would have begun 20-40 ms before it: the first frame after a
         // move would show the robot before the move ended.
-        for read_period in [Duration::from_millis(33), Duration::from_millis(10)] {
-            let late = exposure_before_stamp(read_period, 2);
-            assert!(late.len() > 10, "frames handed on: {}", late.len());
-            let worst = late.iter().copied().fold(f64::MIN, f64::max);
-            assert!(
-                worst <= 0.0,
-                "a frame began {worst:.1} ms before its stamp (read every {read_period:?})"
-            );
+        //
+        // When a read begins, at most `depth` frames wait in the queue and
+        // one is being exposed; the reads after it take the oldest first,
+        // so the frame of the `depth + 1`-th read after it began its
+        // exposure after that read began, however late the thread ran.
+        // With settle_frames = depth + 1 this holds whatever the load on
+        // the machine: a driver that honours the request for one buffer
+        // needs the default 2, one that keeps OpenCV's 4 needs 5. The
+        // thread is held up for 60 ms (six frames) on purpose; the
+        // machine's own load may hold it up more.
+        for (depth, settle) in [(1, 2), (4, 5)] {
+            for read_period in [Duration::from_millis(33), Duration::from_millis(10)] {
+                let late = exposure_before_stamp(read_period, depth, settle);
+                assert!(late.len() > 10, "frames handed on: {}", late.len());
+                let worst = late.iter().copied().fold(f64::MIN, f64::max);
+                assert!(
+                    worst <= 0.0,
+                    "a frame began {worst:.1} ms before its stamp (queue of {depth}, \
+                     settle {settle}, read every {read_period:?})"
+                );
+            }
         }
     }
 
