@@ -194,23 +194,10 @@ impl Plant {
                     Some(f) => self.set_q(candidate, f),
                     None => self.slide(&sub),
                 },
-                ContactModel::SoftWall => {
-                    let pressed = shape.is_none();
-                    if !pressed && self.stored == JointVector::zeros() {
-                        self.set_q(candidate, 1.0);
-                        continue;
-                    }
-                    self.stored += sub;
-                    let broke = (0..3).any(|i| self.stored[i].abs() >= self.breakaway[i]);
-                    if !pressed || broke {
-                        let caught_up = self.physical_limits(self.q + self.stored);
-                        self.stored = JointVector::zeros();
-                        self.set_q(caught_up, 1.0);
-                    }
-                }
-                ContactModel::StickSlip | ContactModel::Bending => {
+                ContactModel::StickSlip | ContactModel::Bending | ContactModel::SoftWall => {
                     // Stick-slip acts while the tube is pressed against a
-                    // wall: blocked (stick-slip) or bent by it (bending).
+                    // wall: blocked (stick-slip), bent by it (bending) or
+                    // pressing into it (soft wall).
                     let pressed = shape.is_none_or(|f| f < 1.0);
                     if !pressed && self.stored == JointVector::zeros() {
                         self.set_q(candidate, 1.0);
@@ -240,8 +227,14 @@ impl Plant {
         }
     }
 
-    /// Releases stored motion as a rigid slide, in sub-steps.
+    /// Releases stored motion: into a soft wall, all of it at once (the
+    /// wall gives way); else as a rigid slide, in sub-steps.
     fn release(&mut self, stored: &JointVector) {
+        if self.contact == ContactModel::SoftWall {
+            let caught_up = self.physical_limits(self.q + stored);
+            self.set_q(caught_up, 1.0);
+            return;
+        }
         let n = (0..3)
             .map(|i| (stored[i].abs() / SUBSTEP[i]).ceil())
             .fold(1.0_f64, f64::max)
