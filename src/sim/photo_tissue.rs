@@ -28,8 +28,8 @@ type TextureKey = (PathBuf, u64, Option<SystemTime>, usize);
 static LAST_TEXTURE: Mutex<Option<(TextureKey, Arc<[u8]>)>> = Mutex::new(None);
 
 /// A seamless square BGR texture of side `2 * half` from the photograph at
-/// `path` (the last one made is shared, not made again): its centred square scaled to `half` pixels and mirrored into the
-/// four quadrants. The renderer wraps its tissue around the view; a photo
+/// `path` (the last one made is shared, not made again): its centred
+/// square scaled to `half` pixels and mirrored into the four quadrants. The renderer wraps its tissue around the view; a photo
 /// tiled as it is would show its borders as straight edges across the
 /// tissue, which a gradient detector would see and no tissue has. Mirrored,
 /// the texture is continuous everywhere (symmetric about the mirror lines).
