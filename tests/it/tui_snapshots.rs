@@ -202,3 +202,90 @@ fn a_feed_that_stopped_says_no_frames_instead_of_found() {
     snap.frames = 0;
     assert!(!render(&servo_app(), &snap, 120, 40).contains("NO FRAMES"));
 }
+
+/// Whether a glyph reads on a dark and on a light terminal background
+/// alike. The terminal's own colours (`Reset`) always contrast with each
+/// other; a fixed white or black on the terminal's background vanishes on
+/// one of the two (white text on xterm's default white, say), yellow and
+/// the light colours are faint on white, and the terminal's own foreground
+/// on a fixed background can be that background.
+fn legible_on_any_background(cell: &ratatui::buffer::Cell) -> bool {
+    use ratatui::style::{Color, Modifier};
+    let drawing = cell
+        .symbol()
+        .chars()
+        .all(|c| c == ' ' || ('\u{2500}'..='\u{259f}').contains(&c));
+    if drawing || cell.modifier.contains(Modifier::REVERSED) {
+        return true;
+    }
+    match (cell.fg, cell.bg) {
+        (
+            Color::White
+            | Color::Black
+            | Color::Gray
+            | Color::Yellow
+            | Color::LightYellow
+            | Color::LightGreen
+            | Color::LightCyan
+            | Color::LightBlue
+            | Color::LightMagenta
+            | Color::LightRed,
+            Color::Reset,
+        ) => false,
+        (Color::Reset, Color::Reset) => true,
+        (Color::Reset, _) => false,
+        (fg, bg) => fg != bg,
+    }
+}
+
+/// Found in xterm, whose default is black on white: the joints' values
+/// were white on the terminal's background and could not be read. Every
+/// text glyph of the console, in colour, in the states an operator sees
+/// (stopped, servoing, a joint near its limit, both popups, at two sizes),
+/// must read on a light background as on a dark one.
+#[test]
+fn every_glyph_reads_on_a_light_and_on_a_dark_terminal() {
+    let keymap = Keymap::default_keymap().expect("keymap");
+    let colour = Theme::new(false, Some("truecolor"), ctrvs::config::CameraColors::Auto);
+    let mut near_limit = servo_snapshot();
+    near_limit.motors.q = Some(JointVector::new(119.5, 0.5, 3.1));
+    let mut help = App::new(&Config::default());
+    help.update(Input::Action(Action::Help));
+    let mut confirm = App::new(&Config::default());
+    confirm.update(Input::Action(Action::ResetStop));
+    let stopped = App::new(&Config::default());
+    let servo = servo_app();
+    let cases: [(&str, &App, &Snapshot); 5] = [
+        ("stopped", &stopped, &Snapshot::default()),
+        ("servo", &servo, &servo_snapshot()),
+        ("near a limit", &servo, &near_limit),
+        ("help", &help, &servo_snapshot()),
+        ("confirm", &confirm, &servo_snapshot()),
+    ];
+    for (name, app, snap) in cases {
+        for (w, h) in [(80, 24), (120, 40)] {
+            let view = View {
+                app,
+                snap,
+                keymap: &keymap,
+                theme: colour,
+                limits: [(20.0, 120.0), (0.0, 100.0), (-180.0, 180.0)],
+            };
+            let mut t = Terminal::new(TestBackend::new(w, h)).expect("terminal");
+            t.draw(|f| ui::draw(f, &view)).expect("draw");
+            let buf = t.backend().buffer();
+            for y in 0..h {
+                for x in 0..w {
+                    let cell = &buf[(x, y)];
+                    assert!(
+                        legible_on_any_background(cell),
+                        "{name} {w}x{h}: {:?} at ({x}, {y}) is {:?} on {:?}",
+                        cell.symbol(),
+                        cell.fg,
+                        cell.bg
+                    );
+                }
+            }
+        }
+    }
+}

@@ -3,8 +3,10 @@
 
 use ratatui::Frame;
 use ratatui::layout::{Constraint, Layout, Rect};
-use ratatui::style::Color;
-use ratatui::widgets::{Gauge, Paragraph};
+use ratatui::style::{Color, Style};
+use ratatui::text::{Line, Span};
+use ratatui::widgets::Paragraph;
+use unicode_width::UnicodeWidthStr;
 
 use super::{View, num, panel};
 use crate::units::JOINT_NAMES;
@@ -40,18 +42,54 @@ pub fn draw(f: &mut Frame, area: Rect, v: &View) {
                 let ratio = ((x - lo) / (hi - lo)).clamp(0.0, 1.0);
                 let near = !(0.05..=0.95).contains(&ratio);
                 let color = if near { Color::Yellow } else { Color::Blue };
-                let g = Gauge::default()
-                    .ratio(ratio)
-                    // White on the bar and off it: a label in the bar's own
-                    // colour disappears where the bar covers it.
-                    .label(ratatui::text::Span::styled(
-                        label,
-                        ratatui::style::Style::default().fg(t.color_of(Color::White)),
-                    ))
-                    .gauge_style(ratatui::style::Style::default().fg(t.color_of(color)));
-                f.render_widget(g, *row);
+                // The value beside the bar, never on it: text over the bar
+                // needs a colour of its own, and any fixed one (white, say)
+                // vanishes on the terminal's background where the bar does
+                // not reach (white on a light theme, as xterm's default).
+                let [bar, text] = Layout::horizontal([
+                    Constraint::Min(1),
+                    Constraint::Length(label.width() as u16 + 1),
+                ])
+                .areas(*row);
+                let (filled, track) = bar_text(ratio, bar.width);
+                let line = Line::from(vec![
+                    Span::styled(filled, Style::default().fg(t.color_of(color))),
+                    Span::styled(track, t.dim()),
+                ]);
+                f.render_widget(Paragraph::new(line), bar);
+                let style = if near { t.warn() } else { Style::default() };
+                f.render_widget(Paragraph::new(format!(" {label}")).style(style), text);
             }
             _ => f.render_widget(Paragraph::new(label), *row),
         }
+    }
+}
+
+/// A horizontal bar of `ratio` of `width` cells, in eighths of a cell, and
+/// the shaded track of the cells it leaves, so the bar's full scale shows.
+fn bar_text(ratio: f64, width: u16) -> (String, String) {
+    const PARTIAL: [&str; 8] = ["", "▏", "▎", "▍", "▌", "▋", "▊", "▉"];
+    let eighths = (ratio.clamp(0.0, 1.0) * f64::from(width) * 8.0).round() as usize;
+    let mut filled = "█".repeat(eighths / 8);
+    filled.push_str(PARTIAL[eighths % 8]);
+    let used = eighths.div_ceil(8);
+    (filled, "░".repeat(usize::from(width) - used))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::bar_text;
+
+    #[test]
+    fn the_bar_fills_its_share_of_the_width_in_eighths() {
+        let bar = |r, w| {
+            let (filled, track) = bar_text(r, w);
+            format!("{filled}|{track}")
+        };
+        assert_eq!(bar(0.0, 4), "|░░░░");
+        assert_eq!(bar(1.0, 4), "████|");
+        assert_eq!(bar(0.5, 4), "██|░░");
+        assert_eq!(bar(0.0625, 10), "▋|░░░░░░░░░");
+        assert_eq!(bar(2.0, 4), "████|", "clamped to the width");
     }
 }

@@ -82,8 +82,16 @@ impl Theme {
     pub fn good(self) -> Style {
         self.fg(Color::Green)
     }
+    /// Black on yellow, not yellow text: yellow on the terminal's own
+    /// background is faint on a light theme (xterm's default), and what
+    /// this style says (STOP and its reason) must read on any.
     pub fn warn(self) -> Style {
-        self.fg(Color::Yellow).add_modifier(Modifier::BOLD)
+        let s = Style::default().add_modifier(Modifier::BOLD);
+        if self.color {
+            s.fg(Color::Black).bg(Color::Yellow)
+        } else {
+            s
+        }
     }
     pub fn bad(self) -> Style {
         self.fg(Color::Red).add_modifier(Modifier::BOLD)
