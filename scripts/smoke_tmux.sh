@@ -6,7 +6,8 @@
 # and its reason are in the run log, and the exit code is 129. A third
 # panics (injected with CTRVS_FAULT) while armed: STOP recorded, exit 70.
 # A fourth loses its terminal (the pty closes, as when SSH drops): STOP
-# recorded, no panic, exit 74 or 129.
+# recorded, no panic, exit 74 or 129. A fifth runs with a Latin-1 locale,
+# as from a terminal without UTF-8: every character on the screen is ASCII.
 #
 # Usage: scripts/smoke_tmux.sh            (builds the debug binary if needed)
 #        CTRVS_BIN=path/to/ctrvs scripts/smoke_tmux.sh
@@ -91,4 +92,21 @@ esac
 grep -Eq "STOP: (terminal lost|signal: SIGHUP)" "$log" || { echo "smoke: lost terminal's STOP not recorded in $log" >&2; cat "$log" >&2; exit 1; }
 if grep -q "panicked" "$log"; then echo "smoke: the console panicked after the terminal went away" >&2; cat "$log" >&2; exit 1; fi
 echo "smoke: terminal gone while armed ok (motors stopped, recorded, no panic, exit $code)"
+# 5. A Latin-1 locale (LANG passed on by SSH from a terminal without UTF-8):
+# the console draws in ASCII only, help popup included, and quits with 0.
+A="$S-latin1"
+rm -rf "$WORK/runs"
+start "$A" "$WORK/config.toml" LC_ALL= LC_CTYPE= LANG=en_US.ISO-8859-1
+wait_for "$A" "+marker-" 60
+tmux send-keys -t "$A" '?'
+wait_for "$A" "help - ? or esc closes"
+if tmux capture-pane -p -t "$A" | LC_ALL=C grep -q '[^ -~]'; then
+  fail "$A" "a character outside ASCII on the screen"
+fi
+tmux send-keys -t "$A" Escape
+sleep 0.3
+tmux send-keys -t "$A" q
+code=$(wait_exit "$A")
+[ "$code" = 0 ] || fail "$A" "quit exited with $code, expected 0"
+echo "smoke: Latin-1 locale ok (ASCII only, help included, exit 0)"
 echo "smoke: PASS"

@@ -852,6 +852,8 @@ pub struct ConsoleConfig {
     pub target_step_px: f64,
     /// Colour depth of the camera image.
     pub camera_colors: CameraColors,
+    /// Box drawing and bars in UTF-8, or ASCII only.
+    pub glyphs: Glyphs,
 }
 
 /// `[console] camera_colors`: how many colours the camera image may use.
@@ -869,6 +871,19 @@ pub enum CameraColors {
     Basic16,
 }
 
+/// `[console] glyphs`: which characters the console draws with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+pub enum Glyphs {
+    /// ASCII when the locale or `TERM` says the terminal has no UTF-8.
+    #[default]
+    #[serde(rename = "auto")]
+    Auto,
+    #[serde(rename = "unicode")]
+    Unicode,
+    #[serde(rename = "ascii")]
+    Ascii,
+}
+
 impl Default for ConsoleConfig {
     fn default() -> Self {
         Self {
@@ -879,6 +894,7 @@ impl Default for ConsoleConfig {
             jog_coarse_rad: [1.0, 1.0, 0.1],
             target_step_px: 10.0,
             camera_colors: CameraColors::Auto,
+            glyphs: Glyphs::Auto,
         }
     }
 }

@@ -209,7 +209,7 @@ async fn session(
         config,
         keymap,
         runtime,
-        Theme::from_env(config.console.camera_colors),
+        Theme::from_env(config.console.camera_colors, config.console.glyphs),
     );
     console.inject_panic_after = std::env::var("CTRVS_FAULT")
         .ok()

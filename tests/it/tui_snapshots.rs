@@ -238,15 +238,14 @@ fn legible_on_any_background(cell: &ratatui::buffer::Cell) -> bool {
     }
 }
 
-/// Found in xterm, whose default is black on white: the joints' values
-/// were white on the terminal's background and could not be read. Every
-/// text glyph of the console, in colour, in the states an operator sees
-/// (stopped, servoing, a joint near its limit, both popups, at two sizes),
-/// must read on a light background as on a dark one.
-#[test]
-fn every_glyph_reads_on_a_light_and_on_a_dark_terminal() {
+/// The screens an operator sees, in colour: stopped, servoing, a joint near
+/// its limit, both popups, each at 80x24 and 120x40.
+fn operator_screens(ascii: bool) -> Vec<(String, ratatui::buffer::Buffer)> {
     let keymap = Keymap::default_keymap().expect("keymap");
-    let colour = Theme::new(false, Some("truecolor"), ctrvs::config::CameraColors::Auto);
+    let theme = Theme {
+        ascii,
+        ..Theme::new(false, Some("truecolor"), ctrvs::config::CameraColors::Auto)
+    };
     let mut near_limit = servo_snapshot();
     near_limit.motors.q = Some(JointVector::new(119.5, 0.5, 3.1));
     let mut help = App::new(&Config::default());
@@ -262,29 +261,63 @@ fn every_glyph_reads_on_a_light_and_on_a_dark_terminal() {
         ("help", &help, &servo_snapshot()),
         ("confirm", &confirm, &servo_snapshot()),
     ];
+    let mut screens = Vec::new();
     for (name, app, snap) in cases {
         for (w, h) in [(80, 24), (120, 40)] {
             let view = View {
                 app,
                 snap,
                 keymap: &keymap,
-                theme: colour,
+                theme,
                 limits: [(20.0, 120.0), (0.0, 100.0), (-180.0, 180.0)],
             };
             let mut t = Terminal::new(TestBackend::new(w, h)).expect("terminal");
             t.draw(|f| ui::draw(f, &view)).expect("draw");
-            let buf = t.backend().buffer();
-            for y in 0..h {
-                for x in 0..w {
-                    let cell = &buf[(x, y)];
-                    assert!(
-                        legible_on_any_background(cell),
-                        "{name} {w}x{h}: {:?} at ({x}, {y}) is {:?} on {:?}",
-                        cell.symbol(),
-                        cell.fg,
-                        cell.bg
-                    );
-                }
+            screens.push((format!("{name} {w}x{h}"), t.backend().buffer().clone()));
+        }
+    }
+    screens
+}
+
+/// Found in xterm, whose default is black on white: the joints' values
+/// were white on the terminal's background and could not be read. Every
+/// text glyph of the console, in every screen of [`operator_screens`],
+/// must read on a light background as on a dark one.
+#[test]
+fn every_glyph_reads_on_a_light_and_on_a_dark_terminal() {
+    for (name, buf) in operator_screens(false) {
+        for (i, cell) in buf.content.iter().enumerate() {
+            assert!(
+                legible_on_any_background(cell),
+                "{name}: {:?} at cell {i} is {:?} on {:?}",
+                cell.symbol(),
+                cell.fg,
+                cell.bg
+            );
+        }
+    }
+}
+
+/// Found in xterm with a Latin-1 locale: every line, bar and dot arrived
+/// as two or three stray characters and the layout fell apart. In ASCII
+/// mode every cell of every screen is one ASCII character, and the
+/// screens keep their layout: where the UTF-8 screen has a blank, a
+/// letter or a digit, the ASCII one has the same.
+#[test]
+fn the_ascii_console_is_ascii_with_the_same_layout() {
+    let unicode = operator_screens(false);
+    for ((name, ascii), (_, utf8)) in operator_screens(true).iter().zip(&unicode) {
+        for (i, (a, u)) in ascii.content.iter().zip(&utf8.content).enumerate() {
+            assert!(
+                a.symbol().is_ascii() && a.symbol().len() == 1,
+                "{name}: cell {i} {:?}",
+                a.symbol()
+            );
+            if u.symbol()
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == ' ')
+            {
+                assert_eq!(a.symbol(), u.symbol(), "{name}: cell {i}");
             }
         }
     }

@@ -1,6 +1,7 @@
 //! The console's screen: one file per panel, laid out from 80x24 up; panels
 //! drop out when the terminal is too small for them.
 
+pub mod ascii;
 pub mod camera;
 pub mod cond;
 pub mod ellipse;
@@ -56,6 +57,9 @@ pub fn draw(f: &mut Frame, v: &View) {
     }
     if let Some(q) = v.app.question {
         help::draw_question(f, area, q, v);
+    }
+    if v.theme.ascii {
+        ascii::asciify(f.buffer_mut());
     }
 }
 

@@ -5,7 +5,7 @@
 
 use ratatui::style::{Color, Modifier, Style};
 
-use crate::config::CameraColors;
+use crate::config::{CameraColors, Glyphs};
 
 /// How the camera image is coloured.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -22,6 +22,8 @@ pub enum ImageDepth {
 pub struct Theme {
     pub color: bool,
     pub image: ImageDepth,
+    /// Draw in ASCII only (`ui::ascii`): the terminal does not speak UTF-8.
+    pub ascii: bool,
 }
 
 impl Theme {
@@ -30,13 +32,19 @@ impl Theme {
     /// 24-bit when the terminal says so (`COLORTERM` = `truecolor` or
     /// `24bit`, as xterm, tmux, kitty, WezTerm, Windows Terminal and iTerm2
     /// set it) and 256 colours otherwise.
-    pub fn from_env(setting: CameraColors) -> Self {
+    pub fn from_env(setting: CameraColors, glyphs: Glyphs) -> Self {
         let var = |k: &str| std::env::var(k).ok().filter(|v| !v.is_empty());
-        Self::new(
-            var("NO_COLOR").is_some(),
-            var("COLORTERM").as_deref(),
-            setting,
-        )
+        let locale = var("LC_ALL")
+            .or_else(|| var("LC_CTYPE"))
+            .or_else(|| var("LANG"));
+        Theme {
+            ascii: ascii_only(glyphs, locale.as_deref(), var("TERM").as_deref()),
+            ..Self::new(
+                var("NO_COLOR").is_some(),
+                var("COLORTERM").as_deref(),
+                setting,
+            )
+        }
     }
 
     /// [`Theme::from_env`] on given values (tests).
@@ -53,12 +61,14 @@ impl Theme {
         Theme {
             color: !no_color,
             image,
+            ascii: false,
         }
     }
 
     pub const PLAIN: Theme = Theme {
         color: false,
         image: ImageDepth::Basic16,
+        ascii: false,
     };
 
     fn fg(self, c: Color) -> Style {
@@ -110,5 +120,60 @@ impl Theme {
     }
     pub fn color_of(self, c: Color) -> Color {
         if self.color { c } else { Color::Reset }
+    }
+}
+
+/// Whether to draw in ASCII only. `auto` does when the locale (the first
+/// set of `LC_ALL`, `LC_CTYPE`, `LANG`, which SSH passes on from the
+/// operator's machine) names a character set other than UTF-8, as
+/// `en_US.ISO-8859-1` does, or when `TERM` is a DEC hardware terminal
+/// (`vt52`, `vt100`, `vt102`, `vt220`, ...), which has no UTF-8. An unset,
+/// `C` or `POSIX` locale names no character set: it is what a server says
+/// when nobody set one, while the terminal on the other end nearly always
+/// speaks UTF-8, so it keeps the box-drawing look.
+pub fn ascii_only(setting: Glyphs, locale: Option<&str>, term: Option<&str>) -> bool {
+    match setting {
+        Glyphs::Unicode => false,
+        Glyphs::Ascii => true,
+        Glyphs::Auto => {
+            let names_other_charset = locale
+                .and_then(|l| l.split('@').next()?.split_once('.'))
+                .is_some_and(|(_, charset)| {
+                    let c = charset.to_ascii_lowercase().replace('-', "");
+                    c != "utf8"
+                });
+            let dec_terminal = term.is_some_and(|t| {
+                let t = t.to_ascii_lowercase();
+                t.starts_with("vt") && !t.starts_with("vte")
+            });
+            names_other_charset || dec_terminal
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ascii_only_where_the_locale_or_terminal_says_no_utf8() {
+        let auto = |locale, term| ascii_only(Glyphs::Auto, locale, term);
+        assert!(!auto(None, Some("xterm-256color")));
+        assert!(!auto(Some("C"), Some("tmux-256color")));
+        assert!(!auto(Some("POSIX"), None));
+        assert!(!auto(Some("en_US.UTF-8"), Some("xterm")));
+        assert!(!auto(Some("de_DE.utf8@euro"), Some("linux")));
+        assert!(!auto(Some("C.UTF-8"), Some("vte-256color")));
+        assert!(auto(Some("en_US.ISO-8859-1"), Some("xterm")));
+        assert!(auto(Some("de_DE.ISO8859-15@euro"), None));
+        assert!(auto(Some("ja_JP.eucJP"), Some("xterm")));
+        assert!(auto(Some("en_US.UTF-8"), Some("vt220")));
+        assert!(auto(None, Some("vt100")));
+        assert!(ascii_only(Glyphs::Ascii, Some("en_US.UTF-8"), None));
+        assert!(!ascii_only(
+            Glyphs::Unicode,
+            Some("en_US.ISO-8859-1"),
+            Some("vt100")
+        ));
     }
 }
