@@ -209,7 +209,9 @@ async fn session(
         config,
         keymap,
         runtime,
-        Theme::from_env(config.console.camera_colors, config.console.glyphs),
+        Theme::from_env(config.console.camera_colors, config.console.glyphs, || {
+            crate::tui::utf8_probe::terminal_decodes_utf8(&mut io::stdout())
+        }),
     );
     console.inject_panic_after = std::env::var("CTRVS_FAULT")
         .ok()

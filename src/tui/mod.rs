@@ -4,3 +4,4 @@
 pub mod app;
 pub mod event;
 pub mod ui;
+pub mod utf8_probe;

@@ -32,13 +32,26 @@ impl Theme {
     /// 24-bit when the terminal says so (`COLORTERM` = `truecolor` or
     /// `24bit`, as xterm, tmux, kitty, WezTerm, Windows Terminal and iTerm2
     /// set it) and 256 colours otherwise.
-    pub fn from_env(setting: CameraColors, glyphs: Glyphs) -> Self {
+    ///
+    /// `probe_utf8` asks the terminal whether it decodes UTF-8 (`None`: no
+    /// answer); it is called only when `glyphs` and the environment leave
+    /// the question open ([`ascii_only`]).
+    pub fn from_env(
+        setting: CameraColors,
+        glyphs: Glyphs,
+        probe_utf8: impl FnOnce() -> Option<bool>,
+    ) -> Self {
         let var = |k: &str| std::env::var(k).ok().filter(|v| !v.is_empty());
         let locale = var("LC_ALL")
             .or_else(|| var("LC_CTYPE"))
             .or_else(|| var("LANG"));
         Theme {
-            ascii: ascii_only(glyphs, locale.as_deref(), var("TERM").as_deref()),
+            ascii: ascii_only(
+                glyphs,
+                locale.as_deref(),
+                var("TERM").as_deref(),
+                probe_utf8,
+            ),
             ..Self::new(
                 var("NO_COLOR").is_some(),
                 var("COLORTERM").as_deref(),
@@ -127,11 +140,18 @@ impl Theme {
 /// set of `LC_ALL`, `LC_CTYPE`, `LANG`, which SSH passes on from the
 /// operator's machine) names a character set other than UTF-8, as
 /// `en_US.ISO-8859-1` does, or when `TERM` is a DEC hardware terminal
-/// (`vt52`, `vt100`, `vt102`, `vt220`, ...), which has no UTF-8. An unset,
-/// `C` or `POSIX` locale names no character set: it is what a server says
-/// when nobody set one, while the terminal on the other end nearly always
-/// speaks UTF-8, so it keeps the box-drawing look.
-pub fn ascii_only(setting: Glyphs, locale: Option<&str>, term: Option<&str>) -> bool {
+/// (`vt52`, `vt100`, `vt220`, ...), which has no UTF-8. Otherwise it asks
+/// the terminal (`probe_utf8`, skipped for `TERM=dumb`, which answers no
+/// queries): an unset, `C` or even `UTF-8` locale describes the server,
+/// not the terminal at the other end of the SSH link. A terminal that does
+/// not answer keeps the box-drawing look: nearly every terminal today
+/// speaks UTF-8.
+pub fn ascii_only(
+    setting: Glyphs,
+    locale: Option<&str>,
+    term: Option<&str>,
+    probe_utf8: impl FnOnce() -> Option<bool>,
+) -> bool {
     match setting {
         Glyphs::Unicode => false,
         Glyphs::Ascii => true,
@@ -142,11 +162,16 @@ pub fn ascii_only(setting: Glyphs, locale: Option<&str>, term: Option<&str>) -> 
                     let c = charset.to_ascii_lowercase().replace('-', "");
                     c != "utf8"
                 });
-            let dec_terminal = term.is_some_and(|t| {
-                let t = t.to_ascii_lowercase();
-                t.starts_with("vt") && !t.starts_with("vte")
-            });
-            names_other_charset || dec_terminal
+            let term = term.map(str::to_ascii_lowercase);
+            let term = term.as_deref();
+            let dec_terminal = term.is_some_and(|t| t.starts_with("vt") && !t.starts_with("vte"));
+            if names_other_charset || dec_terminal {
+                true
+            } else if term == Some("dumb") {
+                false
+            } else {
+                probe_utf8() == Some(false)
+            }
         }
     }
 }
@@ -157,10 +182,11 @@ mod tests {
 
     #[test]
     fn ascii_only_where_the_locale_or_terminal_says_no_utf8() {
-        let auto = |locale, term| ascii_only(Glyphs::Auto, locale, term);
+        // The terminal, when asked, speaks UTF-8 / does not / does not answer.
+        let (utf8, latin1, silent) = (|| Some(true), || Some(false), || None);
+        let auto = |locale, term| ascii_only(Glyphs::Auto, locale, term, utf8);
         assert!(!auto(None, Some("xterm-256color")));
         assert!(!auto(Some("C"), Some("tmux-256color")));
-        assert!(!auto(Some("POSIX"), None));
         assert!(!auto(Some("en_US.UTF-8"), Some("xterm")));
         assert!(!auto(Some("de_DE.utf8@euro"), Some("linux")));
         assert!(!auto(Some("C.UTF-8"), Some("vte-256color")));
@@ -169,11 +195,24 @@ mod tests {
         assert!(auto(Some("ja_JP.eucJP"), Some("xterm")));
         assert!(auto(Some("en_US.UTF-8"), Some("vt220")));
         assert!(auto(None, Some("vt100")));
-        assert!(ascii_only(Glyphs::Ascii, Some("en_US.UTF-8"), None));
+        // The terminal's answer decides what the locale leaves open, and
+        // overrides a UTF-8 locale: that one describes the server.
+        assert!(ascii_only(Glyphs::Auto, None, Some("screen"), latin1));
+        assert!(ascii_only(
+            Glyphs::Auto,
+            Some("en_US.UTF-8"),
+            Some("xterm"),
+            latin1
+        ));
+        assert!(!ascii_only(Glyphs::Auto, Some("C"), Some("xterm"), silent));
+        let never = || -> Option<bool> { panic!("TERM=dumb answers no query") };
+        assert!(!ascii_only(Glyphs::Auto, None, Some("dumb"), never));
+        assert!(ascii_only(Glyphs::Ascii, Some("en_US.UTF-8"), None, utf8));
         assert!(!ascii_only(
             Glyphs::Unicode,
             Some("en_US.ISO-8859-1"),
-            Some("vt100")
+            Some("vt100"),
+            latin1
         ));
     }
 }
