@@ -83,14 +83,35 @@ fn cell_color(rgb: [u8; 3], depth: ImageDepth) -> Color {
     }
 }
 
-fn sample(t: &Thumbnail, fx: f64, fy: f64) -> [u8; 3] {
-    let x = ((fx * t.width as f64) as usize).min(t.width.saturating_sub(1));
-    let y = ((fy * t.height as f64) as usize).min(t.height.saturating_sub(1));
-    let i = (y * t.width + x) * 3;
-    match t.rgb.get(i..i + 3) {
-        Some(p) => [p[0], p[1], p[2]],
-        None => [0, 0, 0],
+/// The mean colour of the thumbnail over the fractions `x` and `y` of its
+/// width and height (at least one pixel): a half cell shows the mean of what
+/// it covers, not one pixel of it, so it does not flicker with the camera's
+/// noise (each changed cell is bytes sent to the terminal again) and a
+/// small spot does not fall between samples.
+fn average(t: &Thumbnail, x: (f64, f64), y: (f64, f64)) -> [u8; 3] {
+    let span = |(a, b): (f64, f64), n: usize| {
+        let lo = ((a * n as f64) as usize).min(n.saturating_sub(1));
+        let hi = ((b * n as f64).ceil() as usize).clamp(lo + 1, n.max(1));
+        lo..hi
+    };
+    let (xs, ys) = (span(x, t.width), span(y, t.height));
+    let mut sum = [0u32; 3];
+    let mut n = 0u32;
+    for yy in ys {
+        for xx in xs.clone() {
+            let i = (yy * t.width + xx) * 3;
+            if let Some(p) = t.rgb.get(i..i + 3) {
+                for c in 0..3 {
+                    sum[c] += u32::from(p[c]);
+                }
+                n += 1;
+            }
+        }
     }
+    if n == 0 {
+        return [0, 0, 0];
+    }
+    sum.map(|v| ((v + n / 2) / n) as u8)
 }
 
 /// Paints the thumbnail into `inner`; `depth` None = characters (NO_COLOR).
@@ -98,9 +119,10 @@ fn paint_frame(buf: &mut Buffer, inner: Rect, t: &Thumbnail, depth: Option<Image
     let (w, h) = (f64::from(inner.width), f64::from(inner.height));
     for cy in 0..inner.height {
         for cx in 0..inner.width {
-            let fx = (f64::from(cx) + 0.5) / w;
-            let top = sample(t, fx, (f64::from(cy) + 0.25) / h);
-            let bot = sample(t, fx, (f64::from(cy) + 0.75) / h);
+            let x = (f64::from(cx) / w, (f64::from(cx) + 1.0) / w);
+            let y = |from: f64, to: f64| ((f64::from(cy) + from) / h, (f64::from(cy) + to) / h);
+            let top = average(t, x, y(0.0, 0.5));
+            let bot = average(t, x, y(0.5, 1.0));
             let Some(cell) = buf.cell_mut((inner.x + cx, inner.y + cy)) else {
                 continue;
             };
