@@ -80,11 +80,7 @@ tmux send-keys -t "$P" "Rya2222"
 wait_for "$P" "confirmation ignored"
 sleep 0.5
 tmux capture-pane -p -t "$P" | grep -qF " STOPPED " || fail "$P" "no longer STOPPED after pasted text"
-tmux send-keys -t "$P" Escape
-sleep 0.2
-tmux send-keys -t "$P" q
-code=$(wait_exit "$P")
-[ "$code" = 0 ] || fail "$P" "quit exited with $code, expected 0"
+escape_and_quit "$P"
 cooked "$P"
 log=$(ls "$WORK"/runs-paste/run-*.csv | head -1)
 grep -q "paste ignored" "$log" || fail "$P" "paste not recorded in $log"

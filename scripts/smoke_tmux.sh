@@ -103,10 +103,6 @@ wait_for "$A" "help - ? or esc closes"
 if tmux capture-pane -p -t "$A" | LC_ALL=C grep -q '[^ -~]'; then
   fail "$A" "a character outside ASCII on the screen"
 fi
-tmux send-keys -t "$A" Escape
-sleep 0.3
-tmux send-keys -t "$A" q
-code=$(wait_exit "$A")
-[ "$code" = 0 ] || fail "$A" "quit exited with $code, expected 0"
+escape_and_quit "$A"
 echo "smoke: Latin-1 locale ok (ASCII only, help included, exit 0)"
 echo "smoke: PASS"

@@ -11,6 +11,7 @@
 #                                        a person would (not within the 50 ms in
 #                                        which the console takes a y for pasted text)
 #   reset_and_arm SESSION                R, y, a: from STOPPED to IDLE (armed)
+#   escape_and_quit SESSION              Esc (closing a popup), then q: exit code 0
 #   cooked SESSION                       the terminal was handed back in cooked mode
 #   fail SESSION MESSAGE                 screen, stderr, exit code; exit 1
 
@@ -83,4 +84,14 @@ cooked() {
   [ -s "$WORK/$1.stty" ] || fail "$1" "no terminal state recorded"
   grep -q -- "-icanon" "$WORK/$1.stty" && fail "$1" "terminal left in raw mode"
   grep -qw "echo" "$WORK/$1.stty" || fail "$1" "terminal echo left off"
+}
+
+escape_and_quit() {
+  tmux send-keys -t "$1" Escape
+  # Apart, or the two read as one alt+q.
+  sleep 0.3
+  tmux send-keys -t "$1" q
+  local code
+  code=$(wait_exit "$1")
+  [ "$code" = 0 ] || fail "$1" "quit exited with $code, expected 0"
 }
