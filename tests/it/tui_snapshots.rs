@@ -184,6 +184,19 @@ fn tiny_terminal_keeps_the_status_bar_and_never_panics() {
     }
 }
 
+/// Found in a real xterm made small: at 60x15 every right-hand panel was
+/// squeezed at once and the marker panel showed its border only. The
+/// least needed panels now go first, so the marker's FOUND and the servo
+/// line stay whole on short terminals.
+#[test]
+fn a_short_terminal_keeps_the_marker_and_servo_lines_whole() {
+    for (w, h) in [(60, 15), (60, 13), (100, 16), (80, 18)] {
+        let text = render(&servo_app(), &servo_snapshot(), w, h);
+        assert!(text.contains("FOUND"), "{w}x{h}:\n{text}");
+        assert!(text.contains("SRVS-JO-CN"), "{w}x{h}:\n{text}");
+    }
+}
+
 #[test]
 fn a_feed_that_stopped_says_no_frames_instead_of_found() {
     let mut snap = servo_snapshot();

@@ -79,48 +79,122 @@ fn draw_main(f: &mut Frame, area: Rect, v: &View) {
         log::draw(f, log_area, v);
     }
     let tall = right.height >= 30;
-    let mut rows = vec![
-        Constraint::Length(3),
-        Constraint::Length(5),
-        Constraint::Length(4),
-        Constraint::Min(5),
+    let panels = right_column(right.height, left.is_none(), log_rows(area), tall);
+    let parts = Layout::vertical(panels.iter().map(|&(_, c)| c)).split(right);
+    for (&(panel, _), &part) in panels.iter().zip(parts.iter()) {
+        match panel {
+            Panel::Marker => marker::draw(f, part, v),
+            Panel::Joints => joints::draw(f, part, v),
+            Panel::Servo => servo::draw(f, part, v),
+            Panel::Charts if tall => {
+                let [c, e] =
+                    Layout::horizontal([Constraint::Percentage(50), Constraint::Percentage(50)])
+                        .areas(part);
+                cond::draw(f, c, v);
+                ellipse::draw(f, e, v);
+            }
+            Panel::Charts => {
+                let [c, e, er] = Layout::horizontal([
+                    Constraint::Percentage(34),
+                    Constraint::Percentage(30),
+                    Constraint::Percentage(36),
+                ])
+                .areas(part);
+                cond::draw(f, c, v);
+                ellipse::draw(f, e, v);
+                error::draw(f, er, v);
+            }
+            Panel::Error => error::draw(f, part, v),
+            Panel::Events => log::draw(f, part, v),
+        }
+    }
+}
+
+/// A panel of the right-hand column.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Panel {
+    Marker,
+    Joints,
+    Servo,
+    /// cond and the ellipse, with the error chart beside them unless `tall`.
+    Charts,
+    /// The error chart in a row of its own (`tall`).
+    Error,
+    Events,
+}
+
+/// The right-hand column's panels, top to bottom, that fit in `height`
+/// rows. When it is short the least needed go first (the error chart of
+/// its own row, the charts, the events, then the joints), so that what
+/// the operator must see, the marker's FOUND / LOST and the servo line,
+/// stays whole at any size: before, every panel was squeezed at once and
+/// at 60x15 the marker panel showed its border only.
+fn right_column(
+    height: u16,
+    with_events: bool,
+    events_rows: u16,
+    tall: bool,
+) -> Vec<(Panel, Constraint)> {
+    // (panel, rows it takes, constraint), in screen order.
+    let mut panels = vec![
+        (Panel::Marker, 3, Constraint::Length(3)),
+        (Panel::Joints, 5, Constraint::Length(5)),
+        (Panel::Servo, 4, Constraint::Length(4)),
+        (Panel::Charts, 5, Constraint::Min(5)),
     ];
     if tall {
-        rows.push(Constraint::Min(8));
+        panels.push((Panel::Error, 8, Constraint::Min(8)));
     }
-    if left.is_none() {
-        rows.push(Constraint::Length(log_rows(area)));
+    if with_events {
+        panels.push((Panel::Events, events_rows, Constraint::Length(events_rows)));
     }
-    let parts = Layout::vertical(rows).split(right);
-    marker::draw(f, parts[0], v);
-    joints::draw(f, parts[1], v);
-    servo::draw(f, parts[2], v);
-    if tall {
-        let [c, e] = Layout::horizontal([Constraint::Percentage(50), Constraint::Percentage(50)])
-            .areas(parts[3]);
-        cond::draw(f, c, v);
-        ellipse::draw(f, e, v);
-        error::draw(f, parts[4], v);
-    } else {
-        let [c, e, er] = Layout::horizontal([
-            Constraint::Percentage(34),
-            Constraint::Percentage(30),
-            Constraint::Percentage(36),
-        ])
-        .areas(parts[3]);
-        cond::draw(f, c, v);
-        ellipse::draw(f, e, v);
-        error::draw(f, er, v);
+    let fits = |panels: &[(Panel, u16, Constraint)]| {
+        panels.iter().map(|&(_, rows, _)| rows).sum::<u16>() <= height
+    };
+    for gone in [Panel::Error, Panel::Charts, Panel::Events, Panel::Joints] {
+        if fits(&panels) {
+            break;
+        }
+        panels.retain(|&(p, _, _)| p != gone);
+        if gone == Panel::Charts {
+            // Without the charts the events take what is left, 3 rows at least.
+            for panel in panels.iter_mut().filter(|(p, _, _)| *p == Panel::Events) {
+                *panel = (Panel::Events, 3, Constraint::Min(3));
+            }
+        }
     }
-    if left.is_none()
-        && let Some(log_area) = parts.last()
-    {
-        log::draw(f, *log_area, v);
-    }
+    panels.into_iter().map(|(p, _, c)| (p, c)).collect()
 }
 
 fn log_rows(area: Rect) -> u16 {
     if area.height >= 36 { 10 } else { 6 }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn names(height: u16, with_events: bool) -> Vec<Panel> {
+        right_column(height, with_events, 6, height >= 30)
+            .into_iter()
+            .map(|(p, _)| p)
+            .collect()
+    }
+
+    #[test]
+    fn a_short_column_drops_the_charts_then_the_events_then_the_joints() {
+        use Panel::*;
+        assert_eq!(
+            names(40, true),
+            [Marker, Joints, Servo, Charts, Error, Events]
+        );
+        assert_eq!(names(23, true), [Marker, Joints, Servo, Charts, Events]);
+        assert_eq!(names(22, true), [Marker, Joints, Servo, Events]);
+        assert_eq!(names(15, true), [Marker, Joints, Servo, Events]);
+        assert_eq!(names(14, true), [Marker, Joints, Servo]);
+        assert_eq!(names(11, true), [Marker, Servo]);
+        assert_eq!(names(17, false), [Marker, Joints, Servo, Charts]);
+    }
 }
 
 /// A fixed-width number, or dashes when unknown.
