@@ -170,6 +170,14 @@ fn log_rows(area: Rect) -> u16 {
     if area.height >= 36 { 10 } else { 6 }
 }
 
+/// A fixed-width number, or dashes when unknown.
+pub fn num(v: Option<f64>, width: usize, prec: usize) -> String {
+    match v.filter(|x| x.is_finite()) {
+        Some(x) => format!("{x:>width$.prec$}"),
+        None => format!("{:>width$}", "-"),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -194,13 +202,5 @@ mod tests {
         assert_eq!(names(14, true), [Marker, Joints, Servo]);
         assert_eq!(names(11, true), [Marker, Servo]);
         assert_eq!(names(17, false), [Marker, Joints, Servo, Charts]);
-    }
-}
-
-/// A fixed-width number, or dashes when unknown.
-pub fn num(v: Option<f64>, width: usize, prec: usize) -> String {
-    match v.filter(|x| x.is_finite()) {
-        Some(x) => format!("{x:>width$.prec$}"),
-        None => format!("{:>width$}", "-"),
     }
 }
