@@ -874,7 +874,8 @@ pub enum CameraColors {
 /// `[console] glyphs`: which characters the console draws with.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 pub enum Glyphs {
-    /// ASCII when the locale or `TERM` says the terminal has no UTF-8.
+    /// ASCII when the locale or `TERM` says the terminal has no UTF-8, or
+    /// the terminal itself says so when asked (`tui::utf8_probe`).
     #[default]
     #[serde(rename = "auto")]
     Auto,

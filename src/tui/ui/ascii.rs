@@ -34,7 +34,7 @@ pub fn asciify(buf: &mut Buffer) {
 }
 
 /// One ASCII character that stands for `c` on screen.
-pub fn ascii_for(c: char) -> char {
+fn ascii_for(c: char) -> char {
     match c {
         '─' | '━' | '═' | '┄' | '┅' | '┈' | '┉' | '╌' | '╍' => '-',
         '│' | '┃' | '║' | '┆' | '┇' | '┊' | '┋' | '╎' | '╏' => '|',
@@ -43,8 +43,8 @@ pub fn ascii_for(c: char) -> char {
         '▁' | '▂' => '_',
         '▃' | '▄' | '▅' => '=',
         '█' | '▆' | '▇' | '▉' | '▊' | '▋' | '▌' | '▓' => '#',
-        '▏' | '▎' | '▍' => '.',
-        '░' => '.',
+        // Under half a cell of bar reads as the track it ends in.
+        '▏' | '▎' | '▍' | '░' => '.',
         '▒' => ':',
         '\u{2580}'..='\u{259f}' => '#',
         '\u{2800}' => ' ',
