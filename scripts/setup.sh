@@ -1,12 +1,14 @@
 #!/usr/bin/env bash
 # Installs the system packages ctrvs needs on Debian/Ubuntu (OpenCV with
-# contrib, clang for the OpenCV bindings, fonts for plots, tmux for the
-# console smoke test, ffmpeg to send the live stream the camera tests read).
+# contrib, clang for the OpenCV bindings, fonts for plots, tmux and mosh for
+# the console's terminal tests, ffmpeg to send the live stream the camera
+# tests read).
 # Safe to run again: it installs only what is missing.
 set -euo pipefail
 
 packages=(libopencv-dev libopencv-contrib-dev clang libclang-dev pkg-config
-          libfontconfig1-dev libfreetype-dev fonts-dejavu-core tmux ffmpeg ca-certificates)
+          libfontconfig1-dev libfreetype-dev fonts-dejavu-core tmux mosh ffmpeg
+          ca-certificates)
 
 missing=()
 for p in "${packages[@]}"; do

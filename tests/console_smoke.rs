@@ -1,6 +1,7 @@
-//! Runs scripts/smoke_tmux.sh against the binary cargo just built: the real
-//! console in a real (tmux) terminal. Fails when tmux is missing:
-//! `scripts/setup.sh` (and so `.ci/run`) installs it.
+//! Runs the scripts that drive the binary cargo just built in real
+//! terminals (scripts/smoke_tmux.sh and bad_input_tmux.sh in tmux,
+//! scripts/mosh_tmux.sh behind mosh). Fails when tmux or mosh is missing:
+//! `scripts/setup.sh` (and so `.ci/run`) installs them.
 
 use std::process::Command;
 use std::sync::Mutex;
@@ -9,9 +10,27 @@ use std::sync::Mutex;
 /// never compete for the two cores and their timeouts.
 static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
 
+/// Runs one of the scripts that drive the real binary in a real terminal,
+/// prints what it said, and fails unless it ends with `PASS_LINE`.
+fn run_terminal_script(script: &str, pass_line: &str) {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    let out = Command::new("bash")
+        .arg(script)
+        .env("CTRVS_BIN", env!("CARGO_BIN_EXE_ctrvs"))
+        .output()
+        .unwrap_or_else(|e| panic!("run {script}: {e}"));
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    println!("{text}");
+    assert!(out.status.success(), "{script} failed:\n{text}");
+    assert!(text.contains(pass_line), "{script} did not pass:\n{text}");
+}
+
 #[test]
 fn real_binary_in_tmux_starts_stopped_takes_keys_quits_and_restores_the_terminal() {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
     let have_tmux = Command::new("tmux")
         .arg("-V")
         .output()
@@ -20,39 +39,22 @@ fn real_binary_in_tmux_starts_stopped_takes_keys_quits_and_restores_the_terminal
         have_tmux,
         "tmux is not installed: scripts/setup.sh installs it (CI runs it first)"
     );
-    let out = Command::new("bash")
-        .arg("scripts/smoke_tmux.sh")
-        .env("CTRVS_BIN", env!("CARGO_BIN_EXE_ctrvs"))
-        .output()
-        .expect("run the smoke script");
-    let text = format!(
-        "{}{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    println!("{text}");
-    assert!(out.status.success(), "smoke test failed:\n{text}");
-    assert!(text.contains("smoke: PASS"));
+    run_terminal_script("scripts/smoke_tmux.sh", "smoke: PASS");
 }
 
 /// Issue #9 rows 1-4 on the real binary: an odd STOP key, pasted text,
 /// and each worker failing (scripts/bad_input_tmux.sh says what it checks).
 #[test]
 fn real_binary_in_tmux_survives_hostile_keys_pastes_and_worker_failures() {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
-    let out = Command::new("bash")
-        .arg("scripts/bad_input_tmux.sh")
-        .env("CTRVS_BIN", env!("CARGO_BIN_EXE_ctrvs"))
-        .output()
-        .expect("run the bad-input script (needs tmux: scripts/setup.sh installs it)");
-    let text = format!(
-        "{}{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    println!("{text}");
-    assert!(out.status.success(), "bad-input test failed:\n{text}");
-    assert!(text.contains("bad-input: PASS"));
+    run_terminal_script("scripts/bad_input_tmux.sh", "bad-input: PASS");
+}
+
+/// The real binary behind mosh, whose terminal emulator is not ours: it
+/// starts, takes keys and STOPs, and quitting mosh while armed stops the
+/// motors (scripts/mosh_tmux.sh; needs mosh, which scripts/setup.sh installs).
+#[test]
+fn real_binary_behind_mosh_takes_keys_stops_and_stops_the_motors_when_mosh_quits() {
+    run_terminal_script("scripts/mosh_tmux.sh", "mosh: PASS");
 }
 
 /// Invariant 5 for threads the runtime does not start itself, such as the
