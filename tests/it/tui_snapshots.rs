@@ -126,6 +126,30 @@ fn servo_120x40() {
     insta::assert_snapshot!("servo_120x40", text);
 }
 
+/// After a run the status bar names what can come next, from the live
+/// keymap: servo again or measure J again after DONE, J again after
+/// FAILED, and back to IDLE (until 2026-12-25 it offered only `n:cancel`).
+#[test]
+fn after_a_run_the_hints_say_what_can_come_next() {
+    let mut done = servo_app();
+    done.update(Input::Runtime(RuntimeEvent::ServoReached));
+    let text = render(&done, &servo_snapshot(), 120, 40);
+    let status = text.lines().nth(39).expect("status row");
+    assert!(status.contains(" DONE "), "{status}");
+    for hint in ["space:STOP", "s:servo again", "i:init jacobian", "n:idle"] {
+        assert!(status.contains(hint), "{hint} missing: {status}");
+    }
+    let mut failed = servo_app();
+    failed.update(Input::Runtime(RuntimeEvent::ServoFailed("marker lost".into())));
+    let text = render(&failed, &servo_snapshot(), 120, 40);
+    let status = text.lines().nth(39).expect("status row");
+    assert!(status.contains(" FAILED "), "{status}");
+    for hint in ["space:STOP", "i:init jacobian", "n:idle"] {
+        assert!(status.contains(hint), "{hint} missing: {status}");
+    }
+    assert!(!status.contains("servo again"), "{status}");
+}
+
 /// A run log that cannot write (a full disk) is never silent: the status
 /// bar says REC FAILED with the rows lost, at 120 and at 80 columns.
 #[test]

@@ -36,7 +36,20 @@ fn hint_actions(mode: Mode) -> &'static [Action] {
             Action::CycleLaw,
             Action::Help,
         ],
-        Mode::Done | Mode::Failed => &[Action::Stop, Action::Cancel, Action::Help],
+        // What can come next: servo again, measure J again, or back to IDLE.
+        Mode::Done => &[
+            Action::Stop,
+            Action::ServoToggle,
+            Action::InitJacobian,
+            Action::Cancel,
+            Action::Help,
+        ],
+        Mode::Failed => &[
+            Action::Stop,
+            Action::InitJacobian,
+            Action::Cancel,
+            Action::Help,
+        ],
     }
 }
 
@@ -80,6 +93,10 @@ pub fn draw(f: &mut Frame, area: Rect, v: &View) {
             let word = match a {
                 Action::Stop => "STOP".to_string(),
                 Action::ServoToggle if app.mode == Mode::Servo => "pause".to_string(),
+                Action::ServoToggle if app.mode == Mode::Done => "servo again".to_string(),
+                Action::Cancel if matches!(app.mode, Mode::Done | Mode::Failed) => {
+                    "idle".to_string()
+                }
                 Action::JogQ1Plus => "jog".to_string(),
                 other => other.name().replace('_', " "),
             };
