@@ -140,7 +140,9 @@ fn after_a_run_the_hints_say_what_can_come_next() {
         assert!(status.contains(hint), "{hint} missing: {status}");
     }
     let mut failed = servo_app();
-    failed.update(Input::Runtime(RuntimeEvent::ServoFailed("marker lost".into())));
+    failed.update(Input::Runtime(RuntimeEvent::ServoFailed(
+        "marker lost".into(),
+    )));
     let text = render(&failed, &servo_snapshot(), 120, 40);
     let status = text.lines().nth(39).expect("status row");
     assert!(status.contains(" FAILED "), "{status}");

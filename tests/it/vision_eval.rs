@@ -414,10 +414,16 @@ fn diagnose_where_spots_are_lost() {
         // maximum of P there at all (every maximum, with C >= 1).
         let within_radius =
             |p: &Peak| distance(p) <= sample.truth.radius_px.unwrap_or(0.0).max(8.0);
-        let no_peak = || {
+        let mut beyond_cap = None;
+        let mut no_peak = || {
             let all = search.peaks_up_to(full, 1, &STAGE1_MODEL, usize::MAX);
             match all.iter().position(near) {
                 Some(i) if all[i].features[0] >= c.spot_contrast => {
+                    let strong = all
+                        .iter()
+                        .filter(|p| p.features[0] >= c.spot_contrast)
+                        .count();
+                    beyond_cap = Some(format!(", C rank {i} of {strong}"));
                     "no peak near the spot: past the cap of the strongest C"
                 }
                 Some(_) => "no peak near the spot: C below spot_contrast",
@@ -438,14 +444,15 @@ fn diagnose_where_spots_are_lost() {
         };
         *counts.entry(stage).or_default() += 1;
         println!(
-            "{}: {stage} (stage-1 rank {}, stage-2 rank {})",
+            "{}: {stage} (stage-1 rank {}, stage-2 rank {}{})",
             sample.name,
             rank1.map_or("-".into(), |r| if r == usize::MAX {
                 "out".into()
             } else {
                 r.to_string()
             }),
-            rank2.map_or("-".into(), |r| r.to_string())
+            rank2.map_or("-".into(), |r| r.to_string()),
+            beyond_cap.unwrap_or_default()
         );
     }
     for (stage, n) in &counts {
