@@ -129,7 +129,10 @@ pub fn run(config: &Config) -> ExitCode {
         }
     };
     if !io::stdout().is_terminal() {
-        crate::stdio::errln!("ctrvs: the console needs a terminal (stdout is not a tty)");
+        // `ssh bench ctrvs` runs it without a terminal; say how to get one.
+        crate::stdio::errln!(
+            "ctrvs: the console needs a terminal (stdout is not a tty; over SSH: ssh -t HOST ctrvs)"
+        );
         return ExitCode::from(EXIT_BAD_INPUT);
     }
     let _log_guard = init_logging(config);

@@ -155,6 +155,19 @@ fn bad_arguments_fail_with_exit_2() {
     assert!(!frames.join("frame_0000.png").exists());
 }
 
+/// The console without a terminal (`ssh bench ctrvs`, a pipe): one line
+/// that says how to get one, exit 2, nothing on stdout.
+#[test]
+fn the_console_without_a_terminal_says_how_to_get_one() {
+    let out = run_with_stdout(&[], std::process::Stdio::piped());
+    assert_eq!(out.status.code(), Some(2), "{}", text(&out.stderr));
+    assert_eq!(
+        text(&out.stderr),
+        "ctrvs: the console needs a terminal (stdout is not a tty; over SSH: ssh -t HOST ctrvs)\n"
+    );
+    assert!(out.stdout.is_empty());
+}
+
 /// The reports of commands that print one (`print!` used to panic on
 /// these): the config template, check-config, a study, an evaluation, the
 /// key bindings.
