@@ -15,7 +15,7 @@
 #   cooked SESSION                       the terminal was handed back in cooked mode
 #   fail SESSION MESSAGE                 screen, stderr, exit code; exit 1
 
-command -v tmux >/dev/null || { echo "$NAME: tmux is not installed" >&2; exit 2; }
+command -v tmux >/dev/null || { echo "$NAME: tmux is not installed (scripts/setup.sh installs it)" >&2; exit 2; }
 # A tmux server of our own: scripts run in parallel (cargo test) must not
 # race to start, or stop, the same default server.
 tmux() { command tmux -L "ctrvs-$NAME-$$" "$@"; }

@@ -11,7 +11,9 @@ use std::sync::Mutex;
 static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
 
 /// Runs one of the scripts that drive the real binary in a real terminal,
-/// prints what it said, and fails unless it ends with `PASS_LINE`.
+/// prints what it said, and fails unless it ends with `PASS_LINE`. A
+/// script without its terminal program (tmux, mosh) says which one is
+/// missing and fails.
 fn run_terminal_script(script: &str, pass_line: &str) {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
     let out = Command::new("bash")
@@ -31,14 +33,6 @@ fn run_terminal_script(script: &str, pass_line: &str) {
 
 #[test]
 fn real_binary_in_tmux_starts_stopped_takes_keys_quits_and_restores_the_terminal() {
-    let have_tmux = Command::new("tmux")
-        .arg("-V")
-        .output()
-        .is_ok_and(|o| o.status.success());
-    assert!(
-        have_tmux,
-        "tmux is not installed: scripts/setup.sh installs it (CI runs it first)"
-    );
     run_terminal_script("scripts/smoke_tmux.sh", "smoke: PASS");
 }
 
