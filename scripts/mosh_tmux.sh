@@ -41,8 +41,6 @@ start_behind_mosh() {
   tmux new-session -d -s "$s" -x 100 -y 30 "MOSH_KEY=$key mosh-client 127.0.0.1 $port; sleep 120"
 }
 
-run_log() { ls "$WORK"/runs/run-*.csv | head -1; }
-
 # 1. The operator's round trip through mosh's emulator.
 S="ctrvs-mosh-$$"
 start_behind_mosh "$S"
@@ -52,7 +50,7 @@ wait_for "$S" "MOCK"
 wait_for "$S" "┌marker"
 tmux send-keys -t "$S" '?'
 wait_for "$S" "help · ? or esc closes"
-tmux send-keys -t "$S" Escape
+escape "$S"
 reset_and_arm "$S"
 tmux send-keys -t "$S" Space
 wait_for "$S" "operator STOP key"

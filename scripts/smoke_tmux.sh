@@ -25,7 +25,7 @@ wait_for "$S" "STOPPED" 60
 wait_for "$S" "MOCK"
 tmux send-keys -t "$S" '?'
 wait_for "$S" "help · ? or esc closes"
-tmux send-keys -t "$S" Escape
+escape "$S"
 tmux send-keys -t "$S" R
 wait_for "$S" "Clear the STOP latch?"
 answer_yes "$S"
@@ -38,7 +38,7 @@ code=$(wait_exit "$S")
 [ "$code" = 0 ] || fail "$S" "quit exited with $code, expected 0"
 cooked "$S"
 tmux send-keys -t "$S" C-c
-log=$(ls "$WORK"/runs/run-*.csv | head -1)
+log=$(run_log)
 grep -q "STOP: operator STOP key" "$log" || { echo "smoke: no STOP row in $log" >&2; exit 1; }
 echo "smoke: start/STOPPED/help/reset/arm/STOP/quit ok (exit 0, terminal restored)"
 
@@ -54,7 +54,7 @@ pid=$(pgrep -P "$pane" -x ctrvs || true)
 kill -HUP "$pid"
 code=$(wait_exit "$H")
 [ "$code" = 129 ] || fail "$H" "SIGHUP exited with $code, expected 129"
-log=$(ls "$WORK"/runs/run-*.csv | head -1)
+log=$(run_log)
 grep -q "STOP: signal: SIGHUP" "$log" || { echo "smoke: SIGHUP STOP not recorded in $log" >&2; cat "$log" >&2; exit 1; }
 cooked "$H"
 echo "smoke: SIGHUP while armed ok (motors stopped, recorded, exit 129)"
@@ -66,7 +66,7 @@ wait_for "$P" "STOPPED" 60
 reset_and_arm "$P"
 code=$(wait_exit "$P")
 [ "$code" = 70 ] || { echo "smoke: panic exited with $code, expected 70" >&2; cat "$WORK/$P.err" >&2; exit 1; }
-log=$(ls "$WORK"/runs/run-*.csv | head -1)
+log=$(run_log)
 grep -q "STOP: worker ui panicked" "$log" || { echo "smoke: panic STOP not recorded in $log" >&2; cat "$log" >&2; exit 1; }
 cooked "$P"
 echo "smoke: panic while armed ok (motors stopped, recorded, terminal restored, exit 70)"
@@ -84,7 +84,7 @@ wait_for "$G" "STOPPED" 60
 reset_and_arm "$G"
 tmux kill-session -t "$G"
 code=$(wait_exit "$G")
-log=$(ls "$WORK"/runs/run-*.csv | head -1)
+log=$(run_log)
 case "$code" in
   74 | 129) ;;
   *) echo "smoke: terminal gone exited with $code, expected 74 or 129" >&2; cat "$log" >&2; exit 1 ;;

@@ -11,8 +11,10 @@
 #                                        a person would (not within the 50 ms in
 #                                        which the console takes a y for pasted text)
 #   reset_and_arm SESSION                R, y, a: from STOPPED to IDLE (armed)
-#   escape_and_quit SESSION              Esc (closing a popup), then q: exit code 0
+#   escape SESSION                       Esc (closing a popup), apart from the next key
+#   escape_and_quit SESSION              escape, then q: exit code 0
 #   cooked SESSION                       the terminal was handed back in cooked mode
+#   run_log                              the path of the session's run log ($WORK/runs)
 #   fail SESSION MESSAGE                 screen, stderr, exit code; exit 1
 
 command -v tmux >/dev/null || { echo "$NAME: tmux is not installed (scripts/setup.sh installs it)" >&2; exit 2; }
@@ -80,16 +82,23 @@ reset_and_arm() {
   wait_for "$1" " IDLE "
 }
 
+run_log() { ls "$WORK"/runs/run-*.csv | head -1; }
+
 cooked() {
   [ -s "$WORK/$1.stty" ] || fail "$1" "no terminal state recorded"
   grep -q -- "-icanon" "$WORK/$1.stty" && fail "$1" "terminal left in raw mode"
   grep -qw "echo" "$WORK/$1.stty" || fail "$1" "terminal echo left off"
 }
 
-escape_and_quit() {
+escape() {
   tmux send-keys -t "$1" Escape
-  # Apart, or the two read as one alt+q.
+  # Then a pause: a key right after Esc reads as alt+key (alt+q, alt+R),
+  # and mosh-client sends the two in one packet.
   sleep 0.3
+}
+
+escape_and_quit() {
+  escape "$1"
   tmux send-keys -t "$1" q
   local code
   code=$(wait_exit "$1")
